@@ -1,0 +1,1 @@
+//! RTL binding (being written).

@@ -1,0 +1,341 @@
+//! Scan tasks: the validated API ([`ScanTask`], [`BeamPlanner`]) and the raw port fields ([`HwTask`]).
+//!
+//! Every task that reaches the hardware through this API is legal by construction: each field is range-checked
+//! and the whole path (every sample and the final step, computed exactly) stays inside the 14-bit DAC range, so
+//! the RTL's saturation is never relied on. Raw [`HwTask`]s can still be built by hand to force the hardware's
+//! last line of defence in tests.
+
+use fixed::types::{I18F14, U18F14};
+use thiserror::Error;
+
+use crate::ports::{AVG_LOG2_MAX, CODE_MAX, MODE_IMAGE, MODE_TRACK, N_MAX, POS_MAX_RAW};
+
+/// A beam position in 14.14 DAC LSBs (stored in a 32-bit fixed-point value; only 0 ..= 16383.99993896 is legal).
+pub type Pos = U18F14;
+/// A per-sample increment in 14.14 DAC LSBs (stored in 32 bits; only -8192 ..= 8191.99993896 is legal).
+pub type Incr = I18F14;
+
+/// The raw port fields of one task, exactly as driven on `task_*_i`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct HwTask {
+    pub x: u32,
+    pub y: u32,
+    /// 28-bit two's complement.
+    pub dx: u32,
+    pub dy: u32,
+    pub n: u16,
+    pub avg: u8,
+    pub settle: u16,
+    pub thresh: u16,
+    pub id: u8,
+    pub mode: u8,
+    pub cont: bool,
+}
+
+impl HwTask {
+    /// Sign-extended increment of the x axis in raw 14.14 units.
+    pub fn dx_raw(&self) -> i64 {
+        sext28(self.dx)
+    }
+    pub fn dy_raw(&self) -> i64 {
+        sext28(self.dy)
+    }
+    /// Number of samples M = N * A (as the hardware would execute it, if legal).
+    pub fn samples(&self) -> u64 {
+        (self.n as u64) << self.avg
+    }
+}
+
+/// Sign-extend a 28-bit two's complement value.
+pub fn sext28(v: u32) -> i64 {
+    (((v << 4) as i32) >> 4) as i64
+}
+
+/// Encode a raw signed 14.14 value into 28-bit two's complement.
+pub fn enc28(v: i64) -> u32 {
+    (v as u32) & POS_MAX_RAW
+}
+
+/// Where a task starts.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Start {
+    /// Jump to `(x, y)` and wait `settle` cycles before the first sample.
+    Jump { x: Pos, y: Pos, settle: u32 },
+    /// Start where the beam is (connected paths): no jump, no settle.
+    Continue,
+}
+
+/// The fields of a task before validation.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TaskSpec {
+    pub start: Start,
+    pub dx: Incr,
+    pub dy: Incr,
+    /// Pixel count N, 1 ..= 16384.
+    pub n: u32,
+    /// Samples per pixel A, a power of two in 1 ..= 16384.
+    pub avg: u32,
+    /// CoG threshold T, 0 ..= 16383.
+    pub thresh: u32,
+    pub id: u8,
+    /// `MODE_TRACK`, `MODE_IMAGE` or both.
+    pub mode: u8,
+}
+
+/// Why a task was rejected. Every variant names the field and its allowed range.
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum TaskError {
+    #[error("scan task field `{field}` = {value} is out of range: allowed {allowed}")]
+    OutOfRange { field: &'static str, value: String, allowed: &'static str },
+    #[error(
+        "scan task path leaves the DAC range on axis {axis}: {what} at {value:.5} LSB, allowed 0 ..= 16383.99993896"
+    )]
+    PathLeavesRange { axis: char, what: &'static str, value: f64 },
+}
+
+fn oor(field: &'static str, value: impl std::fmt::Display, allowed: &'static str) -> TaskError {
+    TaskError::OutOfRange { field, value: value.to_string(), allowed }
+}
+
+/// A task whose fields are all legal. Its path still has to be checked against the beam position it starts
+/// from, which [`BeamPlanner`] does.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ScanTask {
+    spec: TaskSpec,
+    avg_log2: u8,
+}
+
+impl ScanTask {
+    /// Validate every field.
+    pub fn new(spec: TaskSpec) -> Result<ScanTask, TaskError> {
+        if !(1..=N_MAX).contains(&spec.n) {
+            return Err(oor("n", spec.n, "1 ..= 16384"));
+        }
+        if spec.avg == 0 || spec.avg > (1 << AVG_LOG2_MAX) || !spec.avg.is_power_of_two() {
+            return Err(oor("avg", spec.avg, "a power of two in 1 ..= 16384"));
+        }
+        if spec.thresh > CODE_MAX as u32 {
+            return Err(oor("thresh", spec.thresh, "0 ..= 16383"));
+        }
+        if spec.mode == 0 || spec.mode & !(MODE_TRACK | MODE_IMAGE) != 0 {
+            return Err(oor("mode", spec.mode, "1 (track), 2 (image) or 3 (both)"));
+        }
+        let incr_min = -(1i64 << 27);
+        let incr_max = (1i64 << 27) - 1;
+        for (field, d) in [("dx", spec.dx), ("dy", spec.dy)] {
+            let raw = d.to_bits() as i64;
+            if raw < incr_min || raw > incr_max {
+                return Err(oor(field, d, "-8192 ..= 8191.99993896 (signed 14.14)"));
+            }
+        }
+        if let Start::Jump { x, y, settle } = spec.start {
+            for (field, p) in [("x", x), ("y", y)] {
+                if p.to_bits() > POS_MAX_RAW {
+                    return Err(oor(field, p, "0 ..= 16383.99993896 (unsigned 14.14)"));
+                }
+            }
+            if settle > u16::MAX as u32 {
+                return Err(oor("settle", settle, "0 ..= 65535 cycles"));
+            }
+        }
+        Ok(ScanTask { spec, avg_log2: spec.avg.trailing_zeros() as u8 })
+    }
+
+    /// A line from `from` to `to` (DAC LSBs) with `n` pixels of `avg` samples each. The increment is rounded to
+    /// the nearest 14.14 value; the achieved end point is [`ScanTask::end_from`].
+    pub fn line(
+        from: (f64, f64),
+        to: (f64, f64),
+        n: u32,
+        avg: u32,
+        settle: u32,
+        thresh: u32,
+        id: u8,
+        mode: u8,
+    ) -> Result<ScanTask, TaskError> {
+        for (field, v) in [("from.x", from.0), ("from.y", from.1), ("to.x", to.0), ("to.y", to.1)] {
+            if !(0.0..=16383.99993896).contains(&v) {
+                return Err(oor(field, v, "0 ..= 16383.99993896 DAC LSB"));
+            }
+        }
+        if n == 0 || avg == 0 {
+            // Reported with the same wording as `new`.
+            ScanTask::new(TaskSpec {
+                start: Start::Continue,
+                dx: Incr::ZERO,
+                dy: Incr::ZERO,
+                n,
+                avg,
+                thresh,
+                id,
+                mode,
+            })?;
+        }
+        let m = n as f64 * avg as f64;
+        let spec = TaskSpec {
+            start: Start::Jump { x: Pos::from_num(from.0), y: Pos::from_num(from.1), settle },
+            dx: Incr::saturating_from_num((to.0 - from.0) / m),
+            dy: Incr::saturating_from_num((to.1 - from.1) / m),
+            n,
+            avg,
+            thresh,
+            id,
+            mode,
+        };
+        ScanTask::new(spec)
+    }
+
+    pub fn spec(&self) -> &TaskSpec {
+        &self.spec
+    }
+
+    /// Number of samples M = N * A.
+    pub fn samples(&self) -> u64 {
+        (self.spec.n as u64) << self.avg_log2
+    }
+
+    /// The exact raw 14.14 start of the path when the beam rests at `beam` (raw).
+    pub fn start_from(&self, beam: (u32, u32)) -> (u32, u32) {
+        match self.spec.start {
+            Start::Jump { x, y, .. } => (x.to_bits(), y.to_bits()),
+            Start::Continue => beam,
+        }
+    }
+
+    /// The exact raw end point (after the final step) when starting with the beam at `beam`, or the error if
+    /// any sample or the final step would leave the DAC range. The path is linear, so checking both ends is exact.
+    pub fn end_from(&self, beam: (u32, u32)) -> Result<(u32, u32), TaskError> {
+        let (sx, sy) = self.start_from(beam);
+        let m = self.samples() as i64;
+        let mut end = [0u32; 2];
+        for (i, (axis, s, d)) in
+            [('x', sx, self.spec.dx.to_bits()), ('y', sy, self.spec.dy.to_bits())].into_iter().enumerate()
+        {
+            let e = s as i64 + m * d as i64;
+            if e < 0 || e > POS_MAX_RAW as i64 {
+                return Err(TaskError::PathLeavesRange { axis, what: "final step", value: e as f64 / 16384.0 });
+            }
+            end[i] = e as u32;
+        }
+        Ok((end[0], end[1]))
+    }
+
+    /// The raw port fields.
+    pub fn to_hw(&self) -> HwTask {
+        let (x, y, settle, cont) = match self.spec.start {
+            Start::Jump { x, y, settle } => (x.to_bits(), y.to_bits(), settle as u16, false),
+            Start::Continue => (0, 0, 0, true),
+        };
+        HwTask {
+            x,
+            y,
+            dx: enc28(self.spec.dx.to_bits() as i64),
+            dy: enc28(self.spec.dy.to_bits() as i64),
+            n: self.spec.n as u16,
+            avg: self.avg_log2,
+            settle,
+            thresh: self.spec.thresh as u16,
+            id: self.spec.id,
+            mode: self.spec.mode,
+            cont,
+        }
+    }
+}
+
+/// Follows the beam through a sequence of tasks so that every path, including continue tasks, is checked from
+/// the position it will really start at. The only way tasks should reach the hardware.
+#[derive(Clone, Debug, Default)]
+pub struct BeamPlanner {
+    /// Raw 14.14 position where the beam rests after the last planned task.
+    beam: (u32, u32),
+}
+
+impl BeamPlanner {
+    /// A planner for a core just out of reset (beam at 0.0).
+    pub fn new() -> BeamPlanner {
+        BeamPlanner::default()
+    }
+
+    /// The raw 14.14 position after the last accepted task.
+    pub fn beam(&self) -> (u32, u32) {
+        self.beam
+    }
+
+    /// Check `task`'s path from the current beam position; on success return its port fields and advance.
+    pub fn plan(&mut self, task: &ScanTask) -> Result<HwTask, TaskError> {
+        let end = task.end_from(self.beam)?;
+        self.beam = end;
+        Ok(task.to_hw())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spec() -> TaskSpec {
+        TaskSpec {
+            start: Start::Jump { x: Pos::from_num(100), y: Pos::from_num(200), settle: 10 },
+            dx: Incr::from_num(0.5),
+            dy: Incr::ZERO,
+            n: 100,
+            avg: 4,
+            thresh: 1000,
+            id: 7,
+            mode: MODE_TRACK,
+        }
+    }
+
+    #[test]
+    fn legal_task_encodes_fields() {
+        let t = ScanTask::new(spec()).unwrap();
+        let hw = t.to_hw();
+        assert_eq!(hw.x, 100 << 14);
+        assert_eq!(hw.dx, 1 << 13);
+        assert_eq!(hw.avg, 2);
+        assert_eq!(hw.n, 100);
+        assert_eq!(t.end_from((0, 0)).unwrap(), ((100 + 200) << 14, 200 << 14));
+    }
+
+    #[test]
+    fn each_bad_field_is_named() {
+        let cases: Vec<(TaskSpec, &str)> = vec![
+            (TaskSpec { n: 0, ..spec() }, "`n`"),
+            (TaskSpec { n: 16385, ..spec() }, "`n`"),
+            (TaskSpec { avg: 3, ..spec() }, "`avg`"),
+            (TaskSpec { avg: 32768, ..spec() }, "`avg`"),
+            (TaskSpec { thresh: 16384, ..spec() }, "`thresh`"),
+            (TaskSpec { mode: 0, ..spec() }, "`mode`"),
+            (TaskSpec { dx: Incr::from_num(8192), ..spec() }, "`dx`"),
+            (TaskSpec { start: Start::Jump { x: Pos::from_num(16384), y: Pos::ZERO, settle: 0 }, ..spec() }, "`x`"),
+            (TaskSpec { start: Start::Jump { x: Pos::ZERO, y: Pos::ZERO, settle: 70000 }, ..spec() }, "`settle`"),
+        ];
+        for (s, field) in cases {
+            let msg = ScanTask::new(s).unwrap_err().to_string();
+            assert!(msg.contains(field) && msg.contains("allowed"), "{msg}");
+        }
+    }
+
+    #[test]
+    fn path_out_of_range_is_rejected_before_hardware() {
+        let t = ScanTask::new(TaskSpec { dx: Incr::from_num(100), ..spec() }).unwrap();
+        let mut p = BeamPlanner::new();
+        let e = p.plan(&t).unwrap_err();
+        assert!(matches!(e, TaskError::PathLeavesRange { axis: 'x', .. }), "{e}");
+        assert_eq!(p.beam(), (0, 0), "a rejected task must not move the planned beam");
+        // Continue tasks are checked from where the previous one ended.
+        let a = ScanTask::new(TaskSpec { dx: Incr::from_num(-0.25), ..spec() }).unwrap(); // ends at x = 0
+        p.plan(&a).unwrap();
+        assert_eq!(p.beam().0, 0);
+        let c = ScanTask::new(TaskSpec { start: Start::Continue, dx: Incr::from_num(-0.001), ..spec() }).unwrap();
+        assert!(p.plan(&c).is_err());
+    }
+
+    #[test]
+    fn line_reaches_its_end() {
+        let t = ScanTask::line((10.0, 20.0), (110.0, 20.0), 200, 1, 0, 0, 1, MODE_TRACK).unwrap();
+        let (ex, ey) = t.end_from((0, 0)).unwrap();
+        assert!((ex as f64 / 16384.0 - 110.0).abs() < 1.0 / 16384.0 * 200.0);
+        assert_eq!(ey, 20 << 14);
+    }
+}

@@ -1,0 +1,1 @@
+//! Simulated SEM (being written).

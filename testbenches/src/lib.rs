@@ -1,0 +1,1 @@
+//! Lockstep harness (being written).
