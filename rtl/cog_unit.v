@@ -1,0 +1,275 @@
+// cog_unit: pixel averaging, pixel stream and the per-line centre-of-gravity record (SPEC.md section 6).
+//
+// Input: the delayed sample tag and the ADC code paired with it at this edge. Pipeline, for a pixel whose last
+// sample is captured at edge f (the pixel's completion edge):
+//   edge f   : sample stage  - the ADC code is added to the pixel sum (acc_q); RAIL / SAT flags collected.
+//   edge f+1 : stage 1       - p = sum >> log2(A); pixel pushed into the pixel FIFO (IMAGE) or dropped if the
+//                              FIFO is full; t(p) = p - T if p >= T else 0; p > T.
+//   edge f+2 : stage 2       - registered product i * t(p) (14 x 14 bits, one MULT18X18).
+//   edge f+3 : stage 3       - line accumulators s_w, s_v, p_min, p_max, n_above, flags.
+//   edge f+4 : (outside)     - the record of a finished TRACK line is pushed into the result FIFO; the line is
+//                              complete (line_done_o is 1 before this edge).
+// Lines may follow each other with no gap: every accumulator restarts on the first sample / first pixel.
+`default_nettype none
+`timescale 1ns/1ps
+
+module cog_unit (
+    input  wire        clk_i,
+    input  wire        rst_i,          // synchronous, active high
+
+    // Delayed sample tag and its ADC code.
+    input  wire        valid_i,        // a sample's ADC code is captured at this edge
+    input  wire        pfirst_i,       // first sample of its pixel
+    input  wire        plast_i,        // last sample of its pixel: the pixel completes at this edge
+    input  wire        llast_i,        // the pixel is the last one of its line
+    input  wire        sat_i,          // the sample's position saturated
+    input  wire [13:0] idx_i,          // pixel index i
+    input  wire [3:0]  avg_i,          // log2 A, 0 .. 14
+    input  wire [13:0] thresh_i,       // threshold T
+    input  wire [7:0]  id_i,           // line id
+    input  wire [1:0]  mode_i,         // bit 0 TRACK, bit 1 IMAGE
+    input  wire [13:0] adc_i,          // ADC code, 14-bit unsigned
+
+    // Pixel stream (push at this edge).
+    input  wire        pix_full_i,     // the pixel FIFO is full before this edge
+    output wire        pix_push_o,     // push the pixel
+    output wire [13:0] pix_value_o,    // p_i
+    output wire [13:0] pix_index_o,    // i
+    output wire [7:0]  pix_id_o,       // line id
+    output wire        pix_last_o,     // i == N-1
+    output wire        pixdrop_o,      // an IMAGE pixel is dropped at this edge (PIXDROP event)
+
+    // Line record (registered; pushed into the result FIFO at the next edge while rec_push_o).
+    output wire        rec_push_o,     // a TRACK line's record is final
+    output wire [7:0]  rec_id_o,
+    output wire [40:0] rec_sw_o,       // sum i * t(p_i), integer
+    output wire [27:0] rec_sv_o,       // sum t(p_i), integer
+    output wire [13:0] rec_pmin_o,
+    output wire [13:0] rec_pmax_o,
+    output wire [14:0] rec_count_o,    // N
+    output wire [14:0] rec_nabove_o,   // number of p_i > T
+    output wire [2:0]  rec_flags_o,    // bit 0 SAT, bit 1 PIXDROP, bit 2 RAIL
+    output wire        line_done_o     // a line (any mode) is complete at the next edge
+);
+
+    localparam [13:0] ADC_MAX = 14'h3FFF;
+
+    // ---- sample stage ----
+    reg [27:0] acc_q, acc_d;       // sum of the pixel's ADC codes, 28-bit unsigned integer (up to 2^14 codes)
+    reg [1:0]  pfl_q, pfl_d;       // pixel flags so far: {RAIL, SAT}
+    reg        pdone_q, pdone_d;   // a pixel completed at the last edge
+    reg [13:0] s_idx_q, s_idx_d;   // its index
+    reg        s_last_q, s_last_d; // it is the line's last pixel
+    reg [3:0]  s_avg_q, s_avg_d;   // log2 A
+    reg [13:0] s_thr_q, s_thr_d;   // threshold T
+    reg [7:0]  s_id_q, s_id_d;     // line id
+    reg [1:0]  s_mode_q, s_mode_d; // line mode
+
+    // ---- stage 1 ----
+    reg        v1_q, v1_d;         // stage holds a pixel
+    reg [13:0] p1_q, p1_d;         // pixel value p
+    reg [13:0] t1_q, t1_d;         // t(p)
+    reg        ab1_q, ab1_d;       // p > T
+    reg [13:0] idx1_q, idx1_d;
+    reg        last1_q, last1_d;
+    reg [7:0]  id1_q, id1_d;
+    reg        trk1_q, trk1_d;     // TRACK
+    reg [2:0]  fl1_q, fl1_d;       // {RAIL, PIXDROP, SAT}
+
+    // ---- stage 2 ----
+    reg        v2_q, v2_d;
+    reg [27:0] m2_q, m2_d;         // i * t(p), 28-bit unsigned integer
+    reg [13:0] p2_q, p2_d;
+    reg [13:0] t2_q, t2_d;
+    reg        ab2_q, ab2_d;
+    reg [13:0] idx2_q, idx2_d;
+    reg        last2_q, last2_d;
+    reg [7:0]  id2_q, id2_d;
+    reg        trk2_q, trk2_d;
+    reg [2:0]  fl2_q, fl2_d;
+
+    // ---- stage 3: line accumulators ----
+    reg [40:0] sw_q, sw_d;         // s_w, 41-bit unsigned integer (< 2^41, section 6)
+    reg [27:0] sv_q, sv_d;         // s_v, 28-bit unsigned integer (< 2^28)
+    reg [13:0] pmin_q, pmin_d;
+    reg [13:0] pmax_q, pmax_d;
+    reg [14:0] nab_q, nab_d;       // n_above, 0 .. 16384
+    reg [2:0]  lfl_q, lfl_d;       // line flags {RAIL, PIXDROP, SAT}
+    reg [7:0]  rid_q, rid_d;       // line id
+    reg [14:0] cnt_q, cnt_d;       // index + 1 of the latest pixel: N after the last one
+    reg        rpush_q, rpush_d;   // a TRACK line's record is final
+    reg        ldone_q, ldone_d;   // a line's last pixel went through stage 3
+
+    // Stage-1 combinational values.
+    wire [13:0] p     = acc_q[{1'b0, s_avg_q} +: 14];   // floor(sum / A)
+    wire        image = pdone_q & s_mode_q[1];
+    assign pix_push_o  = image & ~pix_full_i;
+    assign pixdrop_o   = image & pix_full_i;
+    assign pix_value_o = p;
+    assign pix_index_o = s_idx_q;
+    assign pix_id_o    = s_id_q;
+    assign pix_last_o  = s_last_q;
+
+    wire rail   = (adc_i == 14'd0) | (adc_i == ADC_MAX);
+    wire first2 = (idx2_q == 14'd0);
+
+    always @* begin
+        // sample stage
+        acc_d    = acc_q;
+        pfl_d    = pfl_q;
+        pdone_d  = 1'b0;
+        s_idx_d  = s_idx_q;
+        s_last_d = s_last_q;
+        s_avg_d  = s_avg_q;
+        s_thr_d  = s_thr_q;
+        s_id_d   = s_id_q;
+        s_mode_d = s_mode_q;
+        if (valid_i) begin
+            acc_d   = (pfirst_i ? 28'd0 : acc_q) + {14'd0, adc_i};
+            pfl_d   = (pfirst_i ? 2'b00 : pfl_q) | {rail, sat_i};
+            pdone_d = plast_i;
+            if (plast_i) begin
+                s_idx_d  = idx_i;
+                s_last_d = llast_i;
+                s_avg_d  = avg_i;
+                s_thr_d  = thresh_i;
+                s_id_d   = id_i;
+                s_mode_d = mode_i;
+            end
+        end
+
+        // stage 1
+        v1_d    = pdone_q;
+        p1_d    = p1_q;
+        t1_d    = t1_q;
+        ab1_d   = ab1_q;
+        idx1_d  = idx1_q;
+        last1_d = last1_q;
+        id1_d   = id1_q;
+        trk1_d  = trk1_q;
+        fl1_d   = fl1_q;
+        if (pdone_q) begin
+            p1_d    = p;
+            t1_d    = (p >= s_thr_q) ? (p - s_thr_q) : 14'd0;
+            ab1_d   = (p > s_thr_q);
+            idx1_d  = s_idx_q;
+            last1_d = s_last_q;
+            id1_d   = s_id_q;
+            trk1_d  = s_mode_q[0];
+            fl1_d   = {pfl_q[1], pixdrop_o, pfl_q[0]};
+        end
+
+        // stage 2
+        v2_d    = v1_q;
+        m2_d    = m2_q;
+        p2_d    = p2_q;
+        t2_d    = t2_q;
+        ab2_d   = ab2_q;
+        idx2_d  = idx2_q;
+        last2_d = last2_q;
+        id2_d   = id2_q;
+        trk2_d  = trk2_q;
+        fl2_d   = fl2_q;
+        if (v1_q) begin
+            m2_d    = {14'd0, idx1_q} * {14'd0, t1_q};
+            p2_d    = p1_q;
+            t2_d    = t1_q;
+            ab2_d   = ab1_q;
+            idx2_d  = idx1_q;
+            last2_d = last1_q;
+            id2_d   = id1_q;
+            trk2_d  = trk1_q;
+            fl2_d   = fl1_q;
+        end
+
+        // stage 3
+        sw_d    = sw_q;
+        sv_d    = sv_q;
+        pmin_d  = pmin_q;
+        pmax_d  = pmax_q;
+        nab_d   = nab_q;
+        lfl_d   = lfl_q;
+        rid_d   = rid_q;
+        cnt_d   = cnt_q;
+        rpush_d = v2_q & last2_q & trk2_q;
+        ldone_d = v2_q & last2_q;
+        if (v2_q) begin
+            sw_d   = (first2 ? 41'd0 : sw_q) + {13'd0, m2_q};
+            sv_d   = (first2 ? 28'd0 : sv_q) + {14'd0, t2_q};
+            pmin_d = (first2 || p2_q < pmin_q) ? p2_q : pmin_q;
+            pmax_d = (first2 || p2_q > pmax_q) ? p2_q : pmax_q;
+            nab_d  = (first2 ? 15'd0 : nab_q) + {14'd0, ab2_q};
+            lfl_d  = (first2 ? 3'b000 : lfl_q) | fl2_q;
+            rid_d  = id2_q;
+            cnt_d  = {1'b0, idx2_q} + 15'd1;
+        end
+    end
+
+    // Valid bits: reset.
+    always @(posedge clk_i) begin
+        if (rst_i) begin
+            pdone_q <= 1'b0;
+            v1_q    <= 1'b0;
+            v2_q    <= 1'b0;
+            rpush_q <= 1'b0;
+            ldone_q <= 1'b0;
+        end else begin
+            pdone_q <= pdone_d;
+            v1_q    <= v1_d;
+            v2_q    <= v2_d;
+            rpush_q <= rpush_d;
+            ldone_q <= ldone_d;
+        end
+    end
+
+    // Datapath: only read under the valid bits above (or restarted by a first sample / first pixel).
+    always @(posedge clk_i) begin
+        acc_q    <= acc_d;
+        pfl_q    <= pfl_d;
+        s_idx_q  <= s_idx_d;
+        s_last_q <= s_last_d;
+        s_avg_q  <= s_avg_d;
+        s_thr_q  <= s_thr_d;
+        s_id_q   <= s_id_d;
+        s_mode_q <= s_mode_d;
+        p1_q     <= p1_d;
+        t1_q     <= t1_d;
+        ab1_q    <= ab1_d;
+        idx1_q   <= idx1_d;
+        last1_q  <= last1_d;
+        id1_q    <= id1_d;
+        trk1_q   <= trk1_d;
+        fl1_q    <= fl1_d;
+        m2_q     <= m2_d;
+        p2_q     <= p2_d;
+        t2_q     <= t2_d;
+        ab2_q    <= ab2_d;
+        idx2_q   <= idx2_d;
+        last2_q  <= last2_d;
+        id2_q    <= id2_d;
+        trk2_q   <= trk2_d;
+        fl2_q    <= fl2_d;
+        sw_q     <= sw_d;
+        sv_q     <= sv_d;
+        pmin_q   <= pmin_d;
+        pmax_q   <= pmax_d;
+        nab_q    <= nab_d;
+        lfl_q    <= lfl_d;
+        rid_q    <= rid_d;
+        cnt_q    <= cnt_d;
+    end
+
+    assign rec_push_o   = rpush_q;
+    assign rec_id_o     = rid_q;
+    assign rec_sw_o     = sw_q;
+    assign rec_sv_o     = sv_q;
+    assign rec_pmin_o   = pmin_q;
+    assign rec_pmax_o   = pmax_q;
+    assign rec_count_o  = cnt_q;
+    assign rec_nabove_o = nab_q;
+    assign rec_flags_o  = lfl_q;
+    assign line_done_o  = ldone_q;
+
+endmodule
+
+`default_nettype wire

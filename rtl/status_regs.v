@@ -1,0 +1,99 @@
+// status_regs: register file, sticky error flags and saturating error counters (SPEC.md sections 7 and 8).
+//
+// Registers (written with reg_we_i at an edge):
+//   0x0 DELAY     wdata[5:0]: beam delay D; accepted iff busy_i (busy_o before the edge) is 0 and wdata < 64.
+//   0x1 ERR_CLEAR wdata[3:0]: clear each flag whose bit is set and its counter; wdata[31:4] must be 0.
+//   0x2..0xF      reserved.
+// A refused write changes nothing and is a CFGERR event. Flags: bit 0 SAT, 1 PIXDROP, 2 BADTASK, 3 CFGERR. A
+// clear and an event of the same kind at the same edge: the clear applies first (flag 1, counter 1 after it).
+`default_nettype none
+`timescale 1ns/1ps
+
+module status_regs (
+    input  wire        clk_i,
+    input  wire        rst_i,           // synchronous, active high: D = 0, flags and counters 0
+    input  wire        reg_we_i,
+    input  wire [3:0]  reg_addr_i,
+    input  wire [31:0] reg_wdata_i,
+    input  wire        busy_i,          // busy_o as it was before this edge
+    input  wire        sat_ev_i,        // SAT event at this edge
+    input  wire        pixdrop_ev_i,    // PIXDROP event at this edge
+    input  wire        badtask_ev_i,    // BADTASK event at this edge
+    output wire [3:0]  err_o,
+    output wire [15:0] cnt_sat_o,
+    output wire [15:0] cnt_pixdrop_o,
+    output wire [15:0] cnt_badtask_o,
+    output wire [15:0] cnt_cfgerr_o,
+    output wire [5:0]  delay_o,         // beam delay D, 0 .. 63
+    output wire        delay_wr_o       // a DELAY write is accepted at this edge
+);
+
+    localparam [3:0] ADDR_DELAY     = 4'h0;
+    localparam [3:0] ADDR_ERR_CLEAR = 4'h1;
+
+    reg [5:0]  delay_q, delay_d;
+    reg [3:0]  err_q, err_d;
+    reg [15:0] csat_q, csat_d;
+    reg [15:0] cdrop_q, cdrop_d;
+    reg [15:0] cbad_q, cbad_d;
+    reg [15:0] ccfg_q, ccfg_d;
+
+    // Counter after an optional clear and an optional event, saturating at 65535.
+    function [15:0] cnt_next;
+        input [15:0] q;
+        input        clr;
+        input        ev;
+        reg   [15:0] c;
+        begin
+            c = clr ? 16'd0 : q;
+            if (ev && c != 16'hFFFF) begin
+                c = c + 16'd1;
+            end
+            cnt_next = c;
+        end
+    endfunction
+
+    wire       delay_ok = reg_we_i & (reg_addr_i == ADDR_DELAY) & ~busy_i & (reg_wdata_i[31:6] == 26'd0);
+    wire       clr_ok   = reg_we_i & (reg_addr_i == ADDR_ERR_CLEAR) & (reg_wdata_i[31:4] == 28'd0);
+    wire       cfg_ev   = reg_we_i & ~delay_ok & ~clr_ok;
+    wire [3:0] clr      = clr_ok ? reg_wdata_i[3:0] : 4'd0;
+    wire [3:0] ev       = {cfg_ev, badtask_ev_i, pixdrop_ev_i, sat_ev_i};
+
+    always @* begin
+        delay_d = delay_ok ? reg_wdata_i[5:0] : delay_q;
+        err_d   = (err_q & ~clr) | ev;
+        csat_d  = cnt_next(csat_q,  clr[0], ev[0]);
+        cdrop_d = cnt_next(cdrop_q, clr[1], ev[1]);
+        cbad_d  = cnt_next(cbad_q,  clr[2], ev[2]);
+        ccfg_d  = cnt_next(ccfg_q,  clr[3], ev[3]);
+    end
+
+    always @(posedge clk_i) begin
+        if (rst_i) begin
+            delay_q <= 6'd0;
+            err_q   <= 4'd0;
+            csat_q  <= 16'd0;
+            cdrop_q <= 16'd0;
+            cbad_q  <= 16'd0;
+            ccfg_q  <= 16'd0;
+        end else begin
+            delay_q <= delay_d;
+            err_q   <= err_d;
+            csat_q  <= csat_d;
+            cdrop_q <= cdrop_d;
+            cbad_q  <= cbad_d;
+            ccfg_q  <= ccfg_d;
+        end
+    end
+
+    assign err_o         = err_q;
+    assign cnt_sat_o     = csat_q;
+    assign cnt_pixdrop_o = cdrop_q;
+    assign cnt_badtask_o = cbad_q;
+    assign cnt_cfgerr_o  = ccfg_q;
+    assign delay_o       = delay_q;
+    assign delay_wr_o    = delay_ok;
+
+endmodule
+
+`default_nettype wire
