@@ -1,1 +1,41 @@
-fn main() {}
+//! `scangen`: the command-line front end. The only crate that parses arguments and writes files (besides the
+//! mismatch waveform of the lockstep checker).
+
+mod bench;
+mod cmd_cosim;
+mod cmd_scan;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(name = "scangen", version, about = "Cycle-accurate co-simulation of the SEM scan generator: RTL (Verilator) in lockstep with the Rust golden model")]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Run seeded random task streams through RTL and golden model in lockstep and print a summary.
+    Cosim(cmd_cosim::CosimArgs),
+    /// Execute one line scan (validated through the task API) in lockstep and print its result record.
+    Scan(cmd_scan::ScanArgs),
+    /// Measure lockstep cycles/s against a plain C++ Verilator main loop over the same RTL and stimulus.
+    Bench(bench::BenchArgs),
+}
+
+fn main() {
+    let cli = Cli::parse();
+    let r = match cli.cmd {
+        Cmd::Cosim(a) => cmd_cosim::run(a),
+        Cmd::Scan(a) => cmd_scan::run(a),
+        Cmd::Bench(a) => bench::run(a),
+    };
+    match r {
+        Ok(code) => std::process::exit(code),
+        Err(e) => {
+            eprintln!("error: {e}");
+            std::process::exit(2);
+        }
+    }
+}

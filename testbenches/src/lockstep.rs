@@ -1,0 +1,300 @@
+//! The lockstep checker: two models of `scan_core` (normally the Verilated RTL and the golden model) get the
+//! same inputs every cycle and every output port is compared, bit for bit, every cycle.
+//!
+//! All mismatches are collected with their cycle numbers (the first [`MAX_LISTED`] in full, the rest counted).
+//! On failure the [`Report`] names the first divergent cycle, port and both values, the seed and a command that
+//! replays the run, and a VCD window of [`WINDOW`] cycles either side of the first divergence is written with the
+//! inputs and both models' outputs.
+
+use std::collections::VecDeque;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use scan_iface::{Inputs, Outputs, ScanCoreModel, INPUT_PORTS, OUTPUT_PORTS};
+
+/// Mismatches listed in full in a report (all are counted).
+pub const MAX_LISTED: usize = 32;
+/// Cycles kept either side of the first mismatch in the waveform window.
+pub const WINDOW: usize = 64;
+
+/// One output port that differed at one cycle.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Mismatch {
+    /// Edge number, counted from 0 at the first step.
+    pub cycle: u64,
+    pub port: &'static str,
+    /// Value of the device under test (the RTL).
+    pub dut: u64,
+    /// Value of the reference (the golden model).
+    pub reference: u64,
+}
+
+/// What identifies a run so that it can be replayed.
+#[derive(Clone, Debug, Default)]
+pub struct RunInfo {
+    /// Short name, used in the waveform file name.
+    pub name: String,
+    pub seed: u64,
+    /// A shell command that replays this run.
+    pub replay: String,
+}
+
+#[derive(Clone, Copy)]
+struct Snap {
+    cycle: u64,
+    inputs: Inputs,
+    dut: Outputs,
+    reference: Outputs,
+}
+
+/// Drives a device under test and a reference model in lockstep.
+pub struct Lockstep<D: ScanCoreModel, R: ScanCoreModel> {
+    pub dut: D,
+    pub reference: R,
+    info: RunInfo,
+    cycle: u64,
+    listed: Vec<Mismatch>,
+    mismatching_ports: u64,
+    mismatching_cycles: u64,
+    history: VecDeque<Snap>,
+    window: Vec<Snap>,
+    window_open: bool,
+    vcd_dir: Option<PathBuf>,
+}
+
+impl<D: ScanCoreModel, R: ScanCoreModel> Lockstep<D, R> {
+    pub fn new(dut: D, reference: R, info: RunInfo) -> Self {
+        Lockstep {
+            dut,
+            reference,
+            info,
+            cycle: 0,
+            listed: Vec::new(),
+            mismatching_ports: 0,
+            mismatching_cycles: 0,
+            history: VecDeque::with_capacity(WINDOW + 1),
+            window: Vec::new(),
+            window_open: false,
+            vcd_dir: Some(default_vcd_dir()),
+        }
+    }
+
+    /// Where the mismatch waveform goes (`None`: write none).
+    pub fn set_vcd_dir(&mut self, dir: Option<PathBuf>) {
+        self.vcd_dir = dir;
+    }
+
+    pub fn info(&self) -> &RunInfo {
+        &self.info
+    }
+
+    /// Apply one edge to both models and compare. Returns the device's outputs.
+    #[inline]
+    pub fn step(&mut self, inputs: &Inputs) -> Outputs {
+        let d = self.dut.step(inputs);
+        let r = self.reference.step(inputs);
+        if d != r {
+            self.record(inputs, &d, &r);
+        } else if self.window_open {
+            self.push_window(inputs, &d, &r);
+        } else {
+            if self.history.len() == WINDOW {
+                self.history.pop_front();
+            }
+            self.history.push_back(Snap { cycle: self.cycle, inputs: *inputs, dut: d, reference: r });
+        }
+        self.cycle += 1;
+        d
+    }
+
+    #[cold]
+    fn record(&mut self, inputs: &Inputs, d: &Outputs, r: &Outputs) {
+        self.mismatching_cycles += 1;
+        for p in OUTPUT_PORTS {
+            let (a, b) = ((p.get)(d), (p.get)(r));
+            if a != b {
+                self.mismatching_ports += 1;
+                if self.listed.len() < MAX_LISTED {
+                    self.listed.push(Mismatch { cycle: self.cycle, port: p.name, dut: a, reference: b });
+                }
+            }
+        }
+        if self.window.is_empty() && !self.window_open {
+            self.window_open = true;
+            self.window.extend(self.history.drain(..));
+        }
+        self.push_window(inputs, d, r);
+    }
+
+    fn push_window(&mut self, inputs: &Inputs, d: &Outputs, r: &Outputs) {
+        self.window.push(Snap { cycle: self.cycle, inputs: *inputs, dut: *d, reference: *r });
+        if self.window.len() >= 2 * WINDOW + 1 {
+            self.window_open = false;
+        }
+    }
+
+    /// Edges applied so far.
+    pub fn cycles(&self) -> u64 {
+        self.cycle
+    }
+
+    /// Number of cycles in which at least one port differed.
+    pub fn mismatching_cycles(&self) -> u64 {
+        self.mismatching_cycles
+    }
+
+    /// The outputs of both models are equal so far.
+    pub fn clean(&self) -> bool {
+        self.mismatching_cycles == 0
+    }
+
+    /// End the run: write the waveform window if there was a mismatch, and return the report.
+    pub fn finish(&mut self) -> Report {
+        let mut vcd = None;
+        if !self.window.is_empty() {
+            if let Some(dir) = &self.vcd_dir {
+                let first = self.listed[0].cycle;
+                let path = dir.join(format!("{}-seed{}-cycle{}.vcd", sanitize(&self.info.name), self.info.seed, first));
+                vcd = Some(match write_window(&path, &self.window) {
+                    Ok(()) => Ok(path),
+                    Err(e) => Err(format!("{}: {e}", path.display())),
+                });
+            }
+        }
+        Report {
+            info: self.info.clone(),
+            cycles: self.cycle,
+            mismatching_cycles: self.mismatching_cycles,
+            mismatching_ports: self.mismatching_ports,
+            listed: self.listed.clone(),
+            first_inputs: self.window.iter().find(|s| s.dut != s.reference).map(|s| s.inputs),
+            vcd,
+        }
+    }
+}
+
+fn sanitize(s: &str) -> String {
+    s.chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' }).collect()
+}
+
+/// `<workspace>/target/lockstep`, or `$CARGO_TARGET_DIR/lockstep`.
+pub fn default_vcd_dir() -> PathBuf {
+    let target = std::env::var_os("CARGO_TARGET_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join("target"));
+    target.join("lockstep")
+}
+
+/// The outcome of a lockstep run.
+#[derive(Clone, Debug)]
+pub struct Report {
+    pub info: RunInfo,
+    pub cycles: u64,
+    pub mismatching_cycles: u64,
+    pub mismatching_ports: u64,
+    pub listed: Vec<Mismatch>,
+    first_inputs: Option<Inputs>,
+    /// The waveform window, if one was written (or why it could not be).
+    pub vcd: Option<Result<PathBuf, String>>,
+}
+
+impl Report {
+    pub fn passed(&self) -> bool {
+        self.mismatching_cycles == 0
+    }
+
+    pub fn first(&self) -> Option<&Mismatch> {
+        self.listed.first()
+    }
+
+    /// Panic with the full report if the run diverged.
+    #[track_caller]
+    pub fn assert_clean(&self) {
+        if !self.passed() {
+            panic!("{self}");
+        }
+    }
+}
+
+impl std::fmt::Display for Report {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.passed() {
+            return write!(f, "lockstep `{}`: {} cycles, RTL == golden on every port every cycle", self.info.name, self.cycles);
+        }
+        let first = &self.listed[0];
+        writeln!(
+            f,
+            "LOCKSTEP MISMATCH in `{}`: {} mismatching cycles, {} port-cycles, out of {} cycles",
+            self.info.name, self.mismatching_cycles, self.mismatching_ports, self.cycles
+        )?;
+        writeln!(
+            f,
+            "first divergence: cycle {} port {}: rtl = {} (0x{:x}), golden = {} (0x{:x})",
+            first.cycle, first.port, first.dut, first.dut, first.reference, first.reference
+        )?;
+        if let Some(i) = &self.first_inputs {
+            let mut s = String::new();
+            for (name, _, get) in INPUT_PORTS {
+                let v = get(i);
+                if v != 0 {
+                    let _ = write!(s, " {name}={v}");
+                }
+            }
+            writeln!(f, "inputs at that edge (non-zero):{s}")?;
+        }
+        writeln!(f, "mismatches (first {} of {}):", self.listed.len(), self.mismatching_ports)?;
+        for m in &self.listed {
+            writeln!(f, "  cycle {:>10}  {:<14} rtl {:>16}  golden {:>16}", m.cycle, m.port, m.dut, m.reference)?;
+        }
+        writeln!(f, "seed: {}", self.info.seed)?;
+        writeln!(f, "replay: {}", self.info.replay)?;
+        match &self.vcd {
+            Some(Ok(p)) => writeln!(f, "waveform (inputs, rtl.*, golden.*, +-{WINDOW} cycles): {}", p.display()),
+            Some(Err(e)) => writeln!(f, "waveform could not be written: {e}"),
+            None => writeln!(f, "waveform: none requested"),
+        }
+    }
+}
+
+fn write_window(path: &Path, snaps: &[Snap]) -> std::io::Result<()> {
+    use vcd::{TimescaleUnit, Value};
+    if let Some(d) = path.parent() {
+        std::fs::create_dir_all(d)?;
+    }
+    let file = std::io::BufWriter::new(std::fs::File::create(path)?);
+    let mut w = vcd::Writer::new(file);
+    w.timescale(20, TimescaleUnit::NS)?;
+    w.add_module("lockstep")?;
+    let clk = w.add_wire(1, "clk")?;
+    let cyc = w.add_wire(64, "cycle")?;
+    let mism = w.add_wire(1, "mismatch")?;
+    w.add_module("inputs")?;
+    let ins: Vec<_> = INPUT_PORTS.iter().map(|(n, wd, _)| w.add_wire(*wd, n)).collect::<Result<_, _>>()?;
+    w.upscope()?;
+    w.add_module("rtl")?;
+    let rtl: Vec<_> = OUTPUT_PORTS.iter().map(|p| w.add_wire(p.width, p.name)).collect::<Result<_, _>>()?;
+    w.upscope()?;
+    w.add_module("golden")?;
+    let gold: Vec<_> = OUTPUT_PORTS.iter().map(|p| w.add_wire(p.width, p.name)).collect::<Result<_, _>>()?;
+    w.upscope()?;
+    w.upscope()?;
+    w.enddefinitions()?;
+    let bits = |v: u64, width: u32| (0..width).rev().map(move |b| if (v >> b) & 1 == 1 { Value::V1 } else { Value::V0 });
+    for s in snaps {
+        // The edge of cycle c is at time 2c+1 (in 20 ns half periods); inputs are set before it, outputs after.
+        w.timestamp(2 * s.cycle)?;
+        w.change_scalar(clk, Value::V0)?;
+        for ((_, wd, get), id) in INPUT_PORTS.iter().zip(&ins) {
+            w.change_vector(*id, bits(get(&s.inputs), *wd))?;
+        }
+        w.timestamp(2 * s.cycle + 1)?;
+        w.change_scalar(clk, Value::V1)?;
+        w.change_vector(cyc, bits(s.cycle, 64))?;
+        w.change_scalar(mism, if s.dut != s.reference { Value::V1 } else { Value::V0 })?;
+        for (p, (a, b)) in OUTPUT_PORTS.iter().zip(rtl.iter().zip(&gold)) {
+            w.change_vector(*a, bits((p.get)(&s.dut), p.width))?;
+            w.change_vector(*b, bits((p.get)(&s.reference), p.width))?;
+        }
+    }
+    w.flush()
+}
