@@ -1,1 +1,609 @@
-//! Golden model (being written).
+//! Bit-exact, cycle-accurate golden model of the scan engine core `scan_core`.
+//!
+//! # What it is for
+//!
+//! [`Golden`] implements [`ScanCoreModel`]: one call of [`ScanCoreModel::step`] is one rising clock edge of
+//! `scan_core`, and the returned [`Outputs`] are the values of every output port after that edge. The lockstep
+//! testbenches drive the Verilated RTL and this model with the same inputs and compare every output port, every
+//! cycle, bit for bit. The model is the executable reading of `rtl/SPEC.md`; where the two could disagree the
+//! spec wins and the model is the bug.
+//!
+//! # What it is not for
+//!
+//! It is not a netlist and not a translation of the Verilog: it models the *behaviour* the spec describes
+//! (a beam engine that emits one sample per cycle into a delay line keyed by the edge at which its ADC code is
+//! captured, a collector that completes pixels and lines, and small event queues for the pushes at f+1 and f+4).
+//! Nothing that is not observable at the ports (pipelining, encodings, FIFO implementation) is meant to match the
+//! RTL. It models only `scan_core`, not the board top, the beam transform or any interface.
+//!
+//! # Invariants
+//!
+//! * Written from `rtl/SPEC.md` alone; it has no dependency on the RTL and was not derived from it.
+//! * No IO, no printing, no allocation after construction, no randomness: a pure function of the reset state and
+//!   the sequence of inputs.
+//! * Inputs are masked to their port widths ([`Inputs::masked`]) before use; bits above a port width never
+//!   matter. Every decision at an edge uses the state before the edge; the outputs are Moore outputs, a function
+//!   of the state after the edge only.
+//! * Positions are 28-bit unsigned 14.14 ([`U18F14`] holding values `0 ..= 2^28-1` raw), increments 28-bit signed
+//!   14.14 ([`I18F14`], sign-extended from the port). Every step is the exact sum, clamped to the 28-bit range.
+//!
+//! # Readings of the spec
+//!
+//! Where `rtl/SPEC.md` leaves room, the model takes the reading that is most consistent with the rest of it; each
+//! is marked `SPEC READING` at the place it is implemented:
+//!
+//! 1. An invalid task with TRACK set must pass the credit check to be popped (section 4 says so), but it does not
+//!    take a credit: it produces no record, so it never enters `pending` (otherwise the credit would leak).
+//! 2. `DELAY` accepts the write iff the whole 32-bit `reg_wdata` is < 64 (not only bits [5:0]) and `busy_o`
+//!    after the previous edge was 0.
+//! 3. A saturating final step that becomes sample 0 of a continue task (popped at L+1) sets `SAT` in the
+//!    *continue task's* record (that position is one of its samples). A final step followed by nothing, or by an
+//!    invalid task, counts in `err_o[0]`/`cnt_sat_o` but flags no record. A final step replaced by a jump is not
+//!    taken, so it cannot saturate.
+//! 4. A mode-0 task is a "popped valid task", so it keeps `busy_o` high until its line is complete at f+4.
+//! 5. `RAIL` looks at every captured ADC code of the line (all N*A samples, not the averaged pixels).
+//! 6. `pmin`/`pmax` are over the averaged pixel values p_i.
+//! 7. A register write at a reset edge is ignored (reset wins over everything).
+
+#![forbid(unsafe_code)]
+
+mod ring;
+#[cfg(test)]
+mod tests;
+
+pub use fixed::types::{I18F14, U18F14};
+pub use scan_iface::{Inputs, Outputs, ScanCoreModel};
+
+use ring::Ring;
+use scan_iface::{
+    sext28, HwTask, Pixel, ResultRecord, AVG_LOG2_MAX, CODE_MAX, ERR_BADTASK, ERR_CFGERR, ERR_PIXDROP, ERR_SAT,
+    MODE_IMAGE, MODE_TRACK, N_MAX, PIX_DEPTH, POS_MAX_RAW, REG_DELAY, REG_ERR_CLEAR, RES_DEPTH, RFLAG_PIXDROP,
+    RFLAG_RAIL, RFLAG_SAT, TASK_DEPTH,
+};
+
+/// Capacity of every FIFO ring: the largest legal depth parameter (section 3: a power of two in 2..=64).
+const FIFO_CAP: usize = 64;
+
+/// Slots of the delay line, keyed by the edge number (mod 128) at which a sample was shown. A sample shown after
+/// edge e is captured at edge e+1+D <= e+64, so 128 slots never alias.
+const HIST_SLOTS: usize = 128;
+
+/// Slots of the line table, keyed by a per-valid-pop sequence number. A line popped at edge j is complete at the
+/// latest 5+D edges after its successor is popped, so at most 4+D+2 <= 69 lines are in flight at once.
+const LINE_SLOTS: usize = 128;
+
+/// Slots of the line-completion queue, keyed by the edge (mod 8) at which the line completes (f+4).
+const DONE_SLOTS: usize = 8;
+
+/// Largest raw position as a fixed-point value.
+const POS_MAX: I18F14 = I18F14::from_bits(POS_MAX_RAW as i32);
+
+/// The state of the beam engine (section 5).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum BeamState {
+    /// No task; the beam rests at its position.
+    Idle,
+    /// After a jump, before sample 0; `left` more settle edges follow this one.
+    Settle { left: u16 },
+    /// Sample `k` of the current task is shown.
+    Scan,
+}
+
+/// The beam engine: position, the task being executed and where in it we are.
+#[derive(Clone, Copy, Debug)]
+struct Beam {
+    state: BeamState,
+    x: U18F14,
+    y: U18F14,
+    dx: I18F14,
+    dy: I18F14,
+    /// Number of the sample shown (valid in `Scan`).
+    k: u32,
+    /// Samples of the current task, M = N*A.
+    m: u32,
+    /// Line-table slot of the current task.
+    slot: u8,
+}
+
+impl Beam {
+    const RESET: Beam = Beam {
+        state: BeamState::Idle,
+        x: U18F14::ZERO,
+        y: U18F14::ZERO,
+        dx: I18F14::ZERO,
+        dy: I18F14::ZERO,
+        k: 0,
+        m: 0,
+        slot: 0,
+    };
+
+    /// One step P -> P + d on both axes; returns whether either axis saturated (one event per step).
+    #[inline]
+    fn advance(&mut self) -> bool {
+        let (x, sx) = sat_step(self.x, self.dx);
+        let (y, sy) = sat_step(self.y, self.dy);
+        self.x = x;
+        self.y = y;
+        sx | sy
+    }
+}
+
+/// The exact sum of a 28-bit unsigned 14.14 position and a sign-extended 28-bit 14.14 increment, clamped to
+/// `0 ..= 2^28-1` raw; the flag says whether it was clamped. (|p| < 2^14 and |d| < 2^13 in integer LSBs, so the
+/// sum is exact in `I18F14`, whose integer range is +-2^17.)
+#[inline]
+fn sat_step(p: U18F14, d: I18F14) -> (U18F14, bool) {
+    let s = I18F14::from_bits(p.to_bits() as i32) + d;
+    if s < I18F14::ZERO {
+        (U18F14::ZERO, true)
+    } else if s > POS_MAX {
+        (U18F14::from_bits(POS_MAX_RAW), true)
+    } else {
+        (U18F14::from_bits(s.to_bits() as u32), false)
+    }
+}
+
+/// The DAC code of a position: its integer part, bits [27:14].
+#[inline]
+fn dac_code(p: U18F14) -> u16 {
+    (p.to_bits() >> 14) as u16
+}
+
+/// A sample in the delay line: which line, which sample number of it.
+#[derive(Clone, Copy, Debug, Default)]
+struct Tag {
+    valid: bool,
+    slot: u8,
+    k: u32,
+}
+
+/// Everything about one popped valid task's line: its constant fields and the accumulating record.
+#[derive(Clone, Copy, Debug, Default)]
+struct Line {
+    id: u8,
+    mode: u8,
+    n: u16,
+    avg: u8,
+    thresh: u16,
+    flags: u8,
+    sw: u64,
+    sv: u32,
+    pmin: u16,
+    pmax: u16,
+    nabove: u16,
+}
+
+/// Bit-exact, cycle-accurate model of `scan_core` (see the crate documentation).
+#[derive(Clone, Debug)]
+pub struct Golden {
+    task_depth: usize,
+    res_depth: usize,
+    pix_depth: usize,
+
+    /// Edge counter (wrapping); only its low bits are used, to key the delay line and the completion queue.
+    edge: u32,
+
+    // Registers and status.
+    delay: u8,
+    err: u8,
+    /// Counters in `err_o` bit order: SAT, PIXDROP, BADTASK, CFGERR.
+    cnt: [u16; 4],
+
+    tasks: Ring<HwTask, FIFO_CAP>,
+    beam: Beam,
+
+    lines: [Line; LINE_SLOTS],
+    next_slot: u8,
+    /// Popped valid tasks whose line is not complete yet (section 6, "line completion").
+    open_lines: u32,
+    /// Popped valid TRACK tasks whose record is not yet in the result FIFO (section 4, credit scheme).
+    pending: usize,
+
+    /// Delay line: `hist[e % 128]` is the sample shown after edge e, taken when its ADC code is captured.
+    hist: [Tag; HIST_SLOTS],
+    /// Running sum of the ADC codes of the pixel being collected.
+    pix_sum: u32,
+    /// Pixel completed at the previous edge, to be pushed (or dropped) at this one (f+1), with its line slot.
+    pix_sched: Option<(Pixel, u8)>,
+    /// `done[e % 8]`: the line (slot) that completes at edge e (f+4).
+    done: [Option<u8>; DONE_SLOTS],
+
+    res: Ring<ResultRecord, FIFO_CAP>,
+    pix: Ring<Pixel, FIFO_CAP>,
+}
+
+impl Default for Golden {
+    fn default() -> Self {
+        Golden::new()
+    }
+}
+
+impl Golden {
+    /// A core with the default depths (`TASK_DEPTH`, `RES_DEPTH`, `PIX_DEPTH`), in its reset state.
+    pub fn new() -> Golden {
+        Golden::with_depths(TASK_DEPTH, RES_DEPTH, PIX_DEPTH)
+    }
+
+    /// A core with the given FIFO depth parameters, in its reset state.
+    ///
+    /// # Panics
+    /// If a depth is not a power of two in 2..=64 (section 3).
+    pub fn with_depths(task: usize, res: usize, pix: usize) -> Golden {
+        for (name, d) in [("TASK_DEPTH", task), ("RES_DEPTH", res), ("PIX_DEPTH", pix)] {
+            assert!(
+                d.is_power_of_two() && (2..=FIFO_CAP).contains(&d),
+                "{name} = {d}: must be a power of two in 2..=64"
+            );
+        }
+        Golden {
+            task_depth: task,
+            res_depth: res,
+            pix_depth: pix,
+            edge: 0,
+            delay: 0,
+            err: 0,
+            cnt: [0; 4],
+            tasks: Ring::new(),
+            beam: Beam::RESET,
+            lines: [Line::default(); LINE_SLOTS],
+            next_slot: 0,
+            open_lines: 0,
+            pending: 0,
+            hist: [Tag::default(); HIST_SLOTS],
+            pix_sum: 0,
+            pix_sched: None,
+            done: [None; DONE_SLOTS],
+            res: Ring::new(),
+            pix: Ring::new(),
+        }
+    }
+
+    /// The depth parameters `(TASK_DEPTH, RES_DEPTH, PIX_DEPTH)`.
+    pub fn depths(&self) -> (usize, usize, usize) {
+        (self.task_depth, self.res_depth, self.pix_depth)
+    }
+
+    /// The exact beam position after the last edge (x, y), 14.14; the DAC codes are its integer parts. Not a port:
+    /// for tests that check the fractional bits of the accumulators.
+    pub fn position(&self) -> (U18F14, U18F14) {
+        (self.beam.x, self.beam.y)
+    }
+
+    /// Synchronous reset (section 9): everything but the depth parameters back to the reset state.
+    /// Cold and out of line: the reset state is a large temporary that must not burden every `step`.
+    #[cold]
+    #[inline(never)]
+    fn reset(&mut self) {
+        *self = Golden::with_depths(self.task_depth, self.res_depth, self.pix_depth);
+    }
+
+    /// `busy_o` as a function of the current state (section 7).
+    #[inline]
+    fn busy(&self) -> bool {
+        self.beam.state != BeamState::Idle || self.tasks.len() != 0 || self.open_lines != 0
+    }
+
+    #[inline(always)]
+    fn compute_outputs(&self) -> Outputs {
+        let r = self.res.front().copied().unwrap_or_default();
+        let p = self.pix.front().copied().unwrap_or_default();
+        Outputs {
+            res_sw: r.sw,
+            res_sv: r.sv,
+            dac_x: dac_code(self.beam.x),
+            dac_y: dac_code(self.beam.y),
+            res_pmin: r.pmin,
+            res_pmax: r.pmax,
+            res_count: r.count,
+            res_nabove: r.nabove,
+            pix_value: p.value,
+            pix_index: p.index,
+            cnt_sat: self.cnt[0],
+            cnt_pixdrop: self.cnt[1],
+            cnt_badtask: self.cnt[2],
+            cnt_cfgerr: self.cnt[3],
+            task_ready: (self.tasks.len() < self.task_depth) as u8,
+            res_valid: (self.res.len() != 0) as u8,
+            res_id: r.id,
+            res_flags: r.flags,
+            pix_valid: (self.pix.len() != 0) as u8,
+            pix_id: p.id,
+            pix_last: p.last as u8,
+            busy: self.busy() as u8,
+            err: self.err,
+            delay: self.delay,
+            _pad: [0; 2],
+        }
+    }
+
+    /// Start executing valid task `t` (popped at this edge): allocate its line, take its credit.
+    /// The caller has already set the position (jump, or the final step / current position for a continue task).
+    #[inline]
+    fn start_line(&mut self, t: &HwTask) {
+        let slot = self.next_slot;
+        self.next_slot = self.next_slot.wrapping_add(1) & (LINE_SLOTS as u8 - 1);
+        self.lines[slot as usize] = Line {
+            id: t.id,
+            mode: t.mode,
+            n: t.n,
+            avg: t.avg,
+            thresh: t.thresh,
+            ..Line::default()
+        };
+        self.open_lines += 1;
+        if t.mode & MODE_TRACK != 0 {
+            self.pending += 1;
+        }
+        self.beam.slot = slot;
+        self.beam.k = 0;
+        self.beam.m = (t.n as u32) << t.avg;
+        self.beam.dx = I18F14::from_bits(sext28(t.dx) as i32);
+        self.beam.dy = I18F14::from_bits(sext28(t.dy) as i32);
+    }
+
+    /// The collector: the ADC code `adc` captured at edge `e` belongs to sample `tag`.
+    #[inline]
+    fn collect(&mut self, tag: Tag, adc: u16, e: u32) {
+        let slot = tag.slot;
+        let l = &mut self.lines[slot as usize];
+        if adc == 0 || adc == CODE_MAX {
+            l.flags |= RFLAG_RAIL;
+        }
+        let amask = (1u32 << l.avg) - 1;
+        if tag.k & amask == 0 {
+            self.pix_sum = 0;
+        }
+        self.pix_sum += adc as u32;
+        if tag.k & amask != amask {
+            return;
+        }
+        // Pixel i complete at f = e.
+        let p = (self.pix_sum >> l.avg) as u16;
+        let i = (tag.k >> l.avg) as u16;
+        let t = p.saturating_sub(l.thresh); // t(p) = p - T if p >= T else 0
+        l.sw += i as u64 * t as u64;
+        l.sv += t as u32;
+        if i == 0 {
+            l.pmin = p;
+            l.pmax = p;
+        } else {
+            l.pmin = l.pmin.min(p);
+            l.pmax = l.pmax.max(p);
+        }
+        if p > l.thresh {
+            l.nabove += 1;
+        }
+        let last = i + 1 == l.n;
+        if l.mode & MODE_IMAGE != 0 {
+            self.pix_sched = Some((Pixel { value: p, index: i, id: l.id, last }, slot));
+        }
+        if last {
+            self.done[(e.wrapping_add(4) as usize) & (DONE_SLOTS - 1)] = Some(slot);
+        }
+    }
+}
+
+/// Whether the raw (masked) task fields are executable (section 4).
+#[inline]
+fn task_is_valid(t: &HwTask) -> bool {
+    t.n != 0 && (t.n as u32) <= N_MAX && t.avg <= AVG_LOG2_MAX
+}
+
+#[inline]
+fn task_from_inputs(i: &Inputs) -> HwTask {
+    HwTask {
+        x: i.task_x,
+        y: i.task_y,
+        dx: i.task_dx,
+        dy: i.task_dy,
+        n: i.task_n,
+        avg: i.task_avg,
+        settle: i.task_settle,
+        thresh: i.task_thresh,
+        id: i.task_id,
+        mode: i.task_mode,
+        cont: i.task_cont != 0,
+    }
+}
+
+impl ScanCoreModel for Golden {
+    fn step(&mut self, raw: &Inputs) -> Outputs {
+        let i = raw.masked();
+        if i.rst != 0 {
+            // SPEC READING 7: reset wins over every other input, register writes included.
+            self.reset();
+            return self.compute_outputs();
+        }
+        let e = self.edge;
+
+        // The state before the edge, as far as decisions need it.
+        let busy_pre = self.busy();
+        let res_len_pre = self.res.len();
+        let pix_len_pre = self.pix.len();
+        let task_len_pre = self.tasks.len();
+        let pending_pre = self.pending;
+        let delay_pre = self.delay as u32;
+
+        // Error events of this edge (err_o bit positions) and the ERR_CLEAR mask (applied first).
+        let mut ev = 0u8;
+        let mut clear = 0u8;
+        let mut delay_new = self.delay;
+
+        // Registers (section 8).
+        if i.reg_we != 0 {
+            match i.reg_addr {
+                REG_DELAY => {
+                    // SPEC READING 2: the whole 32-bit wdata must be < 64.
+                    if !busy_pre && i.reg_wdata < 64 {
+                        delay_new = i.reg_wdata as u8;
+                    } else {
+                        ev |= ERR_CFGERR;
+                    }
+                }
+                REG_ERR_CLEAR => {
+                    if i.reg_wdata >> 4 == 0 {
+                        clear = (i.reg_wdata & 0xf) as u8;
+                    } else {
+                        ev |= ERR_CFGERR;
+                    }
+                }
+                _ => ev |= ERR_CFGERR,
+            }
+        }
+
+        // Stream pops (FWFT; the valid seen by the consumer is the one after the previous edge).
+        if res_len_pre != 0 && i.res_ready != 0 {
+            self.res.pop();
+        }
+        if pix_len_pre != 0 && i.pix_ready != 0 {
+            self.pix.pop();
+        }
+
+        // Pixel push at f+1: room is judged on the occupancy before the edge (a pop now does not make room).
+        if let Some((px, slot)) = self.pix_sched.take() {
+            if pix_len_pre < self.pix_depth {
+                self.pix.push(px);
+            } else {
+                ev |= ERR_PIXDROP;
+                self.lines[slot as usize].flags |= RFLAG_PIXDROP;
+            }
+        }
+
+        // Line completion at f+4: the record of a TRACK line enters the result FIFO (never full: credit).
+        if let Some(slot) = self.done[(e as usize) & (DONE_SLOTS - 1)].take() {
+            let l = &self.lines[slot as usize];
+            if l.mode & MODE_TRACK != 0 {
+                self.res.push(ResultRecord {
+                    id: l.id,
+                    sw: l.sw,
+                    sv: l.sv,
+                    pmin: l.pmin,
+                    pmax: l.pmax,
+                    count: l.n,
+                    nabove: l.nabove,
+                    flags: l.flags,
+                });
+                debug_assert!(self.res.len() <= self.res_depth);
+                self.pending -= 1;
+            }
+            self.open_lines -= 1;
+        }
+
+        // Capture: the sample shown after edge e-1-D takes the ADC code presented before this edge.
+        let hslot = (e.wrapping_sub(1 + delay_pre) as usize) & (HIST_SLOTS - 1);
+        let tag = std::mem::take(&mut self.hist[hslot]);
+        if tag.valid {
+            self.collect(tag, i.adc, e);
+        }
+
+        // Task FIFO pop (section 4), decided on the state before the edge.
+        let ready = match self.beam.state {
+            BeamState::Idle => true,
+            BeamState::Scan => self.beam.k + 1 == self.beam.m,
+            BeamState::Settle { .. } => false,
+        };
+        let mut popped: Option<HwTask> = None;
+        if ready && task_len_pre != 0 {
+            let head = *self.tasks.front().expect("non-empty");
+            // The credit check applies to every head task with TRACK set, valid or not.
+            let credit = head.mode & MODE_TRACK == 0 || pending_pre + res_len_pre < self.res_depth;
+            if credit {
+                self.tasks.pop();
+                if task_is_valid(&head) {
+                    popped = Some(head);
+                } else {
+                    // SPEC READING 1: popped, flagged, but no line and no credit taken.
+                    ev |= ERR_BADTASK;
+                }
+            }
+        }
+        // Task FIFO push: task_ready_o after the previous edge.
+        if i.task_valid != 0 && task_len_pre < self.task_depth {
+            self.tasks.push(task_from_inputs(&i));
+        }
+
+        // Beam engine (section 5).
+        let mut shown = false;
+        match self.beam.state {
+            BeamState::Settle { left } => {
+                if left == 0 {
+                    self.beam.state = BeamState::Scan; // sample 0 = S, already in the position register
+                    shown = true;
+                } else {
+                    self.beam.state = BeamState::Settle { left: left - 1 };
+                }
+            }
+            BeamState::Scan if !ready => {
+                self.beam.k += 1;
+                if self.beam.advance() {
+                    ev |= ERR_SAT;
+                    self.lines[self.beam.slot as usize].flags |= RFLAG_SAT;
+                }
+                shown = true;
+            }
+            // IDLE, or SCAN with the last sample shown: ready for a task.
+            _ => {
+                let finishing = self.beam.state == BeamState::Scan;
+                match popped {
+                    Some(t) if !t.cont => {
+                        // Jump (replaces a finishing task's final step; never saturates).
+                        self.beam.x = U18F14::from_bits(t.x);
+                        self.beam.y = U18F14::from_bits(t.y);
+                        self.start_line(&t);
+                        if t.settle == 0 {
+                            self.beam.state = BeamState::Scan;
+                            shown = true;
+                        } else {
+                            self.beam.state = BeamState::Settle { left: t.settle - 1 };
+                        }
+                    }
+                    Some(t) => {
+                        // Continue: from IDLE sample 0 is the current position; at L+1 it is the final step.
+                        let sat = finishing && self.beam.advance();
+                        self.start_line(&t);
+                        if sat {
+                            // SPEC READING 3: the saturated position is sample 0 of the continue task.
+                            ev |= ERR_SAT;
+                            self.lines[self.beam.slot as usize].flags |= RFLAG_SAT;
+                        }
+                        self.beam.state = BeamState::Scan;
+                        shown = true;
+                    }
+                    None => {
+                        if finishing {
+                            // Final step, followed by nothing: counted, but no record gets SAT.
+                            if self.beam.advance() {
+                                ev |= ERR_SAT;
+                            }
+                            self.beam.state = BeamState::Idle;
+                        }
+                    }
+                }
+            }
+        }
+        self.hist[(e as usize) & (HIST_SLOTS - 1)] =
+            Tag { valid: shown, slot: self.beam.slot, k: if shown { self.beam.k } else { 0 } };
+
+        // Sticky flags and saturating counters: the clear first, then this edge's events.
+        if clear | ev != 0 {
+            self.err = (self.err & !clear) | ev;
+            for b in 0..4 {
+                if clear & (1 << b) != 0 {
+                    self.cnt[b] = 0;
+                }
+                if ev & (1 << b) != 0 {
+                    self.cnt[b] = self.cnt[b].saturating_add(1);
+                }
+            }
+        }
+        self.delay = delay_new;
+
+        self.edge = e.wrapping_add(1);
+        // Moore outputs: built from the new state only (not stored: building them is cheaper than a copy).
+        self.compute_outputs()
+    }
+
+    fn outputs(&self) -> Outputs {
+        self.compute_outputs()
+    }
+}

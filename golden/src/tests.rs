@@ -1,0 +1,801 @@
+//! Tests of the golden model against expectations worked out by hand from `rtl/SPEC.md` (edge numbers, DAC
+//! codes, record fields are computed in the comments next to each assertion, never taken from the model).
+//!
+//! Convention: `Sim::new(first)` numbers the first edge it applies `first`; `s.o(e)` are the outputs after edge
+//! e. A task pushed at edge e-1 is popped at edge e at the earliest, so "task popped at edge 0" of the SPEC
+//! diagrams means "pushed at edge -1".
+
+use super::*;
+use scan_iface::{enc28, ResultRecord, POS_MAX_RAW};
+
+const LSB: f64 = 16384.0;
+
+/// Raw 14.14 position of `v` LSB (must be exactly representable).
+fn pos(v: f64) -> u32 {
+    let r = v * LSB;
+    assert!(r.fract() == 0.0 && (0.0..=POS_MAX_RAW as f64).contains(&r), "{v} is not a 14.14 position");
+    r as u32
+}
+
+/// 28-bit two's complement 14.14 increment of `v` LSB (must be exactly representable).
+fn inc(v: f64) -> u32 {
+    let r = v * LSB;
+    assert!(r.fract() == 0.0, "{v} is not a 14.14 increment");
+    enc28(r as i64)
+}
+
+/// A non-continue task at `x` (y = 1000) stepping `dx` (dy = 0), TRACK, threshold 0, id 0.
+fn task(x: f64, dx: f64, n: u16, avg: u8, settle: u16) -> HwTask {
+    HwTask {
+        x: pos(x),
+        y: pos(1000.0),
+        dx: inc(dx),
+        dy: 0,
+        n,
+        avg,
+        settle,
+        thresh: 0,
+        id: 0,
+        mode: MODE_TRACK,
+        cont: false,
+    }
+}
+
+/// A continue task stepping `dx`; start point and settle deliberately set to junk that must be ignored.
+fn cont(dx: f64, n: u16, avg: u8) -> HwTask {
+    HwTask { x: pos(12345.0), y: pos(54.0), settle: 7, cont: true, ..task(0.0, dx, n, avg, 0) }
+}
+
+/// Idle inputs with a harmless ADC code (not a rail code) and both consumers not ready.
+fn base() -> Inputs {
+    Inputs { adc: 1000, ..Inputs::default() }
+}
+
+fn push(t: &HwTask) -> Inputs {
+    base().with_task(t)
+}
+
+fn write(addr: u8, data: u32) -> Inputs {
+    Inputs { reg_we: 1, reg_addr: addr, reg_wdata: data, ..base() }
+}
+
+fn reset_outputs() -> Outputs {
+    Outputs { task_ready: 1, ..Outputs::default() }
+}
+
+struct Sim {
+    g: Golden,
+    first: i64,
+    next: i64,
+    outs: Vec<Outputs>,
+}
+
+impl Sim {
+    fn new(first: i64) -> Sim {
+        Sim::with(Golden::new(), first)
+    }
+
+    fn with(g: Golden, first: i64) -> Sim {
+        Sim { g, first, next: first, outs: Vec::new() }
+    }
+
+    fn step(&mut self, i: Inputs) -> Outputs {
+        let o = self.g.step(&i);
+        assert_eq!(o, self.g.outputs(), "outputs() must return what step() returned");
+        self.outs.push(o);
+        self.next += 1;
+        o
+    }
+
+    /// Apply `f(e)` at every edge from the next one up to and including `last`.
+    fn run_to(&mut self, last: i64, mut f: impl FnMut(i64) -> Inputs) {
+        while self.next <= last {
+            let i = f(self.next);
+            self.step(i);
+        }
+    }
+
+    fn o(&self, e: i64) -> Outputs {
+        self.outs[(e - self.first) as usize]
+    }
+
+    fn col<T>(&self, edges: std::ops::RangeInclusive<i64>, f: impl Fn(&Outputs) -> T) -> Vec<T> {
+        edges.map(|e| f(&self.o(e))).collect()
+    }
+}
+
+// ---------------------------------------------------------------------------------------------------------------
+// Reset
+// ---------------------------------------------------------------------------------------------------------------
+
+#[test]
+fn reset_state_and_synchronous_reset() {
+    let g = Golden::new();
+    assert_eq!(g.outputs(), reset_outputs());
+    assert_eq!(g.depths(), (4, 4, 16));
+    assert_eq!(g.position(), (U18F14::ZERO, U18F14::ZERO));
+
+    // Build up state everywhere: a delay, errors, a running task, a queued task, a result and pixels.
+    let mut s = Sim::new(0);
+    s.step(write(REG_DELAY, 3));
+    s.step(write(7, 0)); // CFGERR
+    let t = HwTask { mode: MODE_TRACK | MODE_IMAGE, ..task(500.0, 1.0, 8, 0, 0) };
+    s.run_to(20, |e| if e < 6 { push(&t) } else { base() });
+    let o = s.o(20);
+    assert!(o.busy == 1 && o.err != 0 && o.delay == 3 && o.pix_valid == 1 && o.dac_x != 0, "{o:?}");
+
+    // A reset edge wins over every other input, a register write and a task included.
+    let r = Inputs { rst: 1, reg_we: 1, reg_addr: REG_DELAY, reg_wdata: 5, res_ready: 1, pix_ready: 1, ..push(&t) };
+    assert_eq!(s.step(r), reset_outputs());
+    assert_eq!(s.g.position(), (U18F14::ZERO, U18F14::ZERO));
+
+    // Afterwards it behaves exactly like a fresh core.
+    let mut fresh = Golden::new();
+    for e in 0..60i64 {
+        let i = if e < 3 { push(&t) } else { Inputs { adc: 100 + e as u16, pix_ready: 1, ..base() } };
+        assert_eq!(s.step(i), fresh.step(&i), "edge {e} after reset");
+    }
+}
+
+#[test]
+fn inputs_are_masked_to_port_widths() {
+    // task_n = 0x8002 is N = 2 on a 15-bit port; adc bits above 14 are ignored; reg_addr 0x10 is DELAY.
+    let t = HwTask { n: 0x8002, x: pos(10.0) | 0xf000_0000, ..task(10.0, 1.0, 2, 0, 0) };
+    let mut s = Sim::new(-2);
+    s.step(Inputs { reg_we: 1, reg_addr: 0x10, reg_wdata: 1, ..base() });
+    assert_eq!(s.o(-2).delay, 1);
+    s.step(push(&t));
+    // Samples shown after 0 and 1, captured at 2 and 3 (D = 1); last pixel f = 3, record at 7.
+    s.run_to(8, |e| Inputs { adc: 0xc000 | (100 + e as u16), ..base() });
+    assert_eq!(s.o(0).dac_x, 10);
+    assert_eq!(s.o(1).dac_x, 11);
+    let r = ResultRecord::from_outputs(&s.o(7)).expect("record at f+4 = 7");
+    assert_eq!((r.count, r.pmin, r.pmax, r.flags), (2, 102, 103, 0));
+    assert_eq!(s.g.cnt, [0; 4]);
+}
+
+// ---------------------------------------------------------------------------------------------------------------
+// SPEC section 10: timing diagrams
+// ---------------------------------------------------------------------------------------------------------------
+
+#[test]
+fn diagram_jump_settle_stepping_final_step() {
+    // S = (100.75, 200.25), d = (+1.5, -0.5), s = 2, N = 3, A = 1, popped at edge 0.
+    let t = HwTask { y: pos(200.25), dy: inc(-0.5), ..task(100.75, 1.5, 3, 0, 2) };
+    let mut s = Sim::new(-1);
+    s.step(push(&t));
+    assert_eq!((s.o(-1).busy, s.o(-1).task_ready, s.o(-1).dac_x), (1, 1, 0));
+    s.run_to(12, |_| base());
+    // edge:        0    1    2(s0) 3(s1)  4(s2)  5(E)   6(E)
+    // x:        100.75 100.75 100.75 102.25 103.75 105.25 105.25
+    // y:        200.25 200.25 200.25 199.75 199.25 198.75 198.75
+    assert_eq!(s.col(0..=6, |o| o.dac_x), [100, 100, 100, 102, 103, 105, 105]);
+    assert_eq!(s.col(0..=6, |o| o.dac_y), [200, 200, 200, 199, 199, 198, 198]);
+    assert_eq!(s.g.position(), (U18F14::from_num(105.25), U18F14::from_num(198.75)));
+    // Last sample shown after 4, captured at 5 (D = 0) = f; record and line completion at f+4 = 9.
+    assert_eq!(s.col(-1..=9, |o| o.busy), [1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 0]);
+    assert_eq!(s.col(7..=10, |o| o.res_valid), [0, 0, 1, 1]);
+    assert_eq!(s.o(12), Outputs { res_valid: 1, res_count: 3, res_id: 0, ..s.o(12) });
+}
+
+#[test]
+fn diagram_delayed_sampling_and_result_at_f_plus_4() {
+    // D = 2; TRACK, s = 0, N = 2, A = 1, T = 100, popped at edge 0.
+    let t = HwTask { thresh: 100, id: 0x5a, ..task(300.0, 2.0, 2, 0, 0) };
+    let mut s = Sim::new(-2);
+    s.step(write(REG_DELAY, 2));
+    s.step(push(&t));
+    // a0 = adc before edge 3 (0+1+D), a1 = adc before edge 4; every other edge carries a different code.
+    s.run_to(12, |e| match e {
+        3 => Inputs { adc: 500, ..base() },
+        4 => Inputs { adc: 1234, ..base() },
+        _ => Inputs { adc: 7000 + e as u16, ..base() },
+    });
+    assert_eq!(s.o(-2).delay, 2);
+    assert_eq!(s.col(0..=3, |o| o.dac_x), [300, 302, 304, 304]); // s0 s1 E E
+    // p0 = 500, p1 = 1234; t = 400, 1134; sv = 1534; sw = 0*400 + 1*1134; both above T.
+    assert_eq!(s.col(6..=9, |o| o.res_valid), [0, 0, 1, 1]);
+    assert_eq!(s.o(7), Outputs { res_valid: 0, ..reset_outputs_with(&s.o(7)) });
+    let r = ResultRecord::from_outputs(&s.o(8)).unwrap();
+    assert_eq!(r, ResultRecord { id: 0x5a, sw: 1134, sv: 1534, pmin: 500, pmax: 1234, count: 2, nabove: 2, flags: 0 });
+}
+
+/// The outputs `o` with every res_*/pix_* field zero (what an empty FIFO must show).
+fn reset_outputs_with(o: &Outputs) -> Outputs {
+    Outputs {
+        res_sw: 0,
+        res_sv: 0,
+        res_pmin: 0,
+        res_pmax: 0,
+        res_count: 0,
+        res_nabove: 0,
+        res_id: 0,
+        res_flags: 0,
+        res_valid: 0,
+        pix_value: 0,
+        pix_index: 0,
+        pix_id: 0,
+        pix_last: 0,
+        pix_valid: 0,
+        ..*o
+    }
+}
+
+#[test]
+fn diagram_averaging() {
+    // A = 2, N = 2, D = 0, IMAGE|TRACK, T = 8, popped at edge 0: samples after 0..3, captured at 1..4.
+    let t = HwTask { mode: MODE_TRACK | MODE_IMAGE, thresh: 8, id: 3, ..task(50.0, 0.25, 2, 1, 0) };
+    let mut s = Sim::new(-1);
+    s.step(push(&t));
+    let adc = [10u16, 13, 7, 8]; // p0 = floor(23/2) = 11, p1 = floor(15/2) = 7
+    s.run_to(12, |e| Inputs {
+        adc: if (1..=4).contains(&e) { adc[e as usize - 1] } else { 3000 },
+        pix_ready: (e == 6 || e == 7) as u8,
+        ..base()
+    });
+    // dac: s0 50.0, s1 50.25, s2 50.5, s3 50.75, E 51.0
+    assert_eq!(s.col(0..=5, |o| o.dac_x), [50, 50, 50, 50, 51, 51]);
+    // p0 complete at 2, pushed at 3; p1 complete at 4, pushed at 5; pops at 6 and 7.
+    assert_eq!(s.col(1..=8, |o| o.pix_valid), [0, 0, 1, 1, 1, 1, 0, 0]);
+    let p0 = Pixel { value: 11, index: 0, id: 3, last: false };
+    let p1 = Pixel { value: 7, index: 1, id: 3, last: true };
+    assert_eq!(Pixel::from_outputs(&s.o(3)), Some(p0));
+    assert_eq!(Pixel::from_outputs(&s.o(5)), Some(p0), "head stays until popped");
+    assert_eq!(Pixel::from_outputs(&s.o(6)), Some(p1));
+    assert_eq!((s.o(7).pix_value, s.o(7).pix_index, s.o(7).pix_id, s.o(7).pix_last), (0, 0, 0, 0));
+    // Record at f+4 = 8: t(11) = 3, t(7) = 0; sv = 3, sw = 0*3 + 1*0 = 0; nabove = 1 (7 is not > 8).
+    assert_eq!(s.o(7).res_valid, 0);
+    let r = ResultRecord::from_outputs(&s.o(8)).unwrap();
+    assert_eq!(r, ResultRecord { id: 3, sw: 0, sv: 3, pmin: 7, pmax: 11, count: 2, nabove: 1, flags: 0 });
+}
+
+#[test]
+fn diagram_back_to_back_non_continue() {
+    // A: x = 1000, d = +2, N = 3, mode 0, popped at 0 (samples after 0, 1, 2; L = 2).
+    // B: x = 5000, d = +1, N = 2, settle 1, pushed at 0, popped at L+1 = 3: jump replaces A's final step.
+    let a = HwTask { mode: 0, ..task(1000.0, 2.0, 3, 0, 0) };
+    let b = task(5000.0, 1.0, 2, 0, 1);
+    let mut s = Sim::new(-1);
+    s.step(push(&a));
+    s.step(push(&b));
+    s.run_to(20, |_| base());
+    // edge:  0(A:s0) 1(A:s1) 2(A:s2) 3(B:S) 4(B:s0) 5(B:s1) 6(E) 7
+    assert_eq!(s.col(0..=7, |o| o.dac_x), [1000, 1002, 1004, 5000, 5000, 5001, 5002, 5002]);
+    assert!(s.col(0..=20, |o| o.dac_x).iter().all(|&x| x != 1006), "A's final step is never taken");
+    // Only B (TRACK) gives a record: last sample after 5, f = 6, record at 10.
+    assert_eq!(s.col(9..=11, |o| o.res_valid), [0, 1, 1]);
+    assert_eq!(s.o(11).res_count, 2);
+}
+
+#[test]
+fn diagram_back_to_back_continue() {
+    // A as above; C continue, d = -3, N = 2: C:s0 = A's final step P_A(3) = 1006, shown after L+1 = 3.
+    let a = task(1000.0, 2.0, 3, 0, 0);
+    let c = cont(-3.0, 2, 0);
+    let mut s = Sim::new(-1);
+    s.step(push(&a));
+    s.step(push(&c));
+    s.run_to(20, |_| base());
+    // edge:  0  1  2  3(C:s0) 4(C:s1) 5(E)  6
+    assert_eq!(s.col(0..=6, |o| o.dac_x), [1000, 1002, 1004, 1006, 1003, 1000, 1000]);
+    assert_eq!(s.col(0..=6, |o| o.dac_y), [1000; 7], "the continue task's y field is ignored");
+    // A: f = 3, record at 7; C: last sample after 4, f = 5, record at 9 (no idle cycle between).
+    assert_eq!(s.col(6..=9, |o| o.res_valid), [0, 1, 1, 1]);
+    assert_eq!(s.o(9).busy, 0);
+    assert_eq!(s.o(8).busy, 1);
+}
+
+#[test]
+fn continue_task_from_idle_starts_at_the_resting_position() {
+    // A: x = 200, d = +0.5, N = 1: s0 after 0, E = 200.5 after 1, IDLE.
+    // C: pushed at 3, popped at 4 while IDLE: C:s0 = 200.5 (no step) after 4, s1 = 201.25 after 5, E = 202.0.
+    let a = task(200.0, 0.5, 1, 0, 0);
+    let c = HwTask { thresh: 10, ..cont(0.75, 2, 0) };
+    let mut s = Sim::new(-1);
+    s.step(push(&a));
+    s.run_to(2, |_| base());
+    assert_eq!(s.g.position().0, U18F14::from_num(200.5));
+    s.step(push(&c)); // edge 3
+    s.step(Inputs { adc: 9, ..base() }); // edge 4: C popped (A: f = 1, its record comes at 5)
+    assert_eq!(s.g.position().0, U18F14::from_num(200.5), "sample 0 of a continue task from IDLE: no step");
+    s.step(Inputs { adc: 30, ..base() }); // edge 5 captures C:s0 (shown after 4)
+    assert_eq!(s.g.position().0, U18F14::from_num(201.25));
+    s.step(Inputs { adc: 40, ..base() }); // edge 6 captures C:s1; f = 6
+    assert_eq!(s.g.position().0, U18F14::from_num(202.0));
+    s.run_to(12, |_| Inputs { res_ready: 1, ..base() });
+    assert_eq!(s.col(4..=6, |o| o.dac_x), [200, 201, 202]);
+    // A's record at 5 (popped at 7), C's at f+4 = 10: p = 30, 40; t = 20, 30; sv = 50, sw = 0*20 + 1*30.
+    assert_eq!(s.col(8..=10, |o| o.res_valid), [0, 0, 1]);
+    let r = ResultRecord::from_outputs(&s.o(10)).unwrap();
+    assert_eq!((r.count, r.sv, r.sw, r.pmin, r.pmax, r.nabove), (2, 50, 30, 30, 40, 2));
+}
+
+#[test]
+fn diagram_result_backpressure_releases_at_e_plus_1() {
+    // Nine TRACK tasks N = 1 at x = 1000*i; T_i (i = 1..=8) is offered at edge i-1; T9 is held valid at edges
+    // 8..=14. res_ready = 0 except a single pop at edge 12, then 1 from edge 30.
+    let t = |i: u16| HwTask { id: i as u8, ..task(1000.0 * i as f64, 0.5, 1, 0, 0) };
+    let mut s = Sim::new(0);
+    s.run_to(60, |e| {
+        let mut i = match e {
+            0..=7 => push(&t(e as u16 + 1)),
+            8..=14 => push(&t(9)),
+            _ => base(),
+        };
+        i.res_ready = (e == 12 || e >= 30) as u8;
+        i
+    });
+    // T1..T4 popped at 1..4 (DAC shows x_i after edge i). At 5 pending = 4: T5 waits, T4 takes its final step.
+    assert_eq!(s.col(1..=5, |o| o.dac_x), [1000, 2000, 3000, 4000, 4000]);
+    // Records of T1..T4 pushed at f+4 = 6..9 (f = pop+1).
+    assert_eq!(s.col(5..=9, |o| o.res_valid), [0, 1, 1, 1, 1]);
+    // Task FIFO: T5 pushed at 4, T6 at 5, T7 at 6, T8 at 7 -> full after edge 7.
+    assert_eq!(s.col(4..=7, |o| o.task_ready), [1, 1, 1, 0]);
+    assert!(s.col(7..=12, |o| o.task_ready).iter().all(|&r| r == 0));
+    // Engine IDLE at T4's end point until the pop at edge 12 makes a credit; T5 is popped at 13.
+    assert!(s.col(5..=12, |o| o.dac_x).iter().all(|&x| x == 4000));
+    assert_eq!(s.o(13).dac_x, 5000);
+    assert_eq!((s.o(11).res_id, s.o(12).res_id), (1, 2));
+    // T5 popped at 13 frees a FIFO entry: ready after 13, T9 pushed at 14 (once), full again after 14.
+    assert_eq!(s.col(13..=15, |o| o.task_ready), [1, 0, 0]);
+    // T5's credit makes pending + res_count = 4 again: T6 waits until results are consumed.
+    assert!(s.col(14..=30, |o| o.dac_x).iter().all(|&x| x == 5000));
+    // Everything is eventually executed, each record exactly once, in order: the records popped are the heads
+    // shown before each edge with res_ready = 1 (edge 12 and 30..).
+    let popped: Vec<u8> = std::iter::once(12)
+        .chain(30..=60)
+        .filter_map(|e| ResultRecord::from_outputs(&s.o(e - 1)).map(|r| r.id))
+        .collect();
+    assert_eq!(popped, (1..=9).collect::<Vec<u8>>());
+    assert_eq!(s.o(60).busy, 0);
+}
+
+#[test]
+fn credit_check_applies_only_to_track_tasks() {
+    // T1..T4 TRACK N = 1 popped at 1..4 take all four credits; T5 (IMAGE only, x = 5000) at the head at edge 5
+    // is popped anyway (its jump replaces T4's final step); T6 (TRACK) then waits for ever (res_ready = 0).
+    let t = |i: u16| HwTask { id: i as u8, ..task(1000.0 * i as f64, 0.5, 1, 0, 0) };
+    let t5 = HwTask { mode: MODE_IMAGE, ..t(5) };
+    let mut s = Sim::new(0);
+    s.run_to(40, |e| match e {
+        0..=3 => push(&t(e as u16 + 1)),
+        4 => push(&t5),
+        5 => push(&t(6)),
+        _ => base(),
+    });
+    assert_eq!(s.col(1..=6, |o| o.dac_x), [1000, 2000, 3000, 4000, 5000, 5000]);
+    assert!(s.col(6..=40, |o| o.dac_x).iter().all(|&x| x == 5000), "T6 must not be popped");
+    assert_eq!(s.o(40).res_valid, 1);
+    assert_eq!(s.o(40).busy, 1);
+    assert_eq!(s.o(40).task_ready, 1);
+}
+
+#[test]
+fn single_pixel_line() {
+    // N = 1, A = 1, TRACK|IMAGE, T = 50, D = 0, popped at 0: s0 after 0, captured at 1 = f.
+    let t = HwTask { mode: MODE_TRACK | MODE_IMAGE, thresh: 50, id: 9, ..task(77.0, 3.0, 1, 0, 0) };
+    let mut s = Sim::new(-1);
+    s.step(push(&t));
+    s.run_to(8, |e| Inputs { adc: if e == 1 { 80 } else { 16383 }, ..base() });
+    assert_eq!(s.col(0..=2, |o| o.dac_x), [77, 80, 80]);
+    // Pixel pushed at f+1 = 2; record at f+4 = 5: sw = 0*30, sv = 30, one pixel above.
+    assert_eq!(s.col(1..=3, |o| o.pix_valid), [0, 1, 1]);
+    assert_eq!(Pixel::from_outputs(&s.o(2)), Some(Pixel { value: 80, index: 0, id: 9, last: true }));
+    assert_eq!(s.col(4..=5, |o| o.res_valid), [0, 1]);
+    let r = ResultRecord::from_outputs(&s.o(5)).unwrap();
+    assert_eq!(r, ResultRecord { id: 9, sw: 0, sv: 30, pmin: 80, pmax: 80, count: 1, nabove: 1, flags: 0 });
+    assert_eq!(s.col(4..=5, |o| o.busy), [1, 0]);
+}
+
+#[test]
+fn hand_computed_line_statistics() {
+    // N = 5, A = 2, T = 100, D = 1, settle 3, TRACK|IMAGE, popped at 0. Sample k is shown after edge 3+k and
+    // captured at 3+k+1+D = 5+k; pixel i completes at 6+2i, is pushed at 7+2i (pix_ready = 1: popped at 8+2i).
+    let t = HwTask { mode: MODE_TRACK | MODE_IMAGE, thresh: 100, id: 0xc3, ..task(2000.0, 0.5, 5, 1, 3) };
+    let codes = [99u16, 100, 100, 100, 300, 303, 16383, 16381, 150, 151];
+    let mut s = Sim::new(-2);
+    s.step(write(REG_DELAY, 1));
+    s.step(push(&t));
+    s.run_to(24, |e| Inputs {
+        adc: if (5..=14).contains(&e) { codes[e as usize - 5] } else { 5000 },
+        pix_ready: 1,
+        ..base()
+    });
+    // Pixels: 199/2 = 99, 200/2 = 100, 603/2 = 301, 32764/2 = 16382, 301/2 = 150.
+    // t(p): 0, 0 (p == T), 201, 16282, 50.  nabove: 301, 16382, 150 -> 3 (100 is not > 100).
+    // sv = 201 + 16282 + 50 = 16533;  sw = 2*201 + 3*16282 + 4*50 = 402 + 48846 + 200 = 49448.
+    let px = [99u16, 100, 301, 16382, 150];
+    for e in 0..=24 {
+        let want = (0..5)
+            .find(|&i| e == 7 + 2 * i as i64)
+            .map(|i| Pixel { value: px[i], index: i as u16, id: 0xc3, last: i == 4 });
+        assert_eq!(Pixel::from_outputs(&s.o(e)), want, "pixel after edge {e}");
+    }
+    // DAC: settle at 2000 after 0..2, then 2000 + 0.5k after 3+k, final step 2005 after 13.
+    assert_eq!(s.col(0..=14, |o| o.dac_x), [2000, 2000, 2000, 2000, 2000, 2001, 2001, 2002, 2002, 2003, 2003, 2004, 2004, 2005, 2005]);
+    // Last pixel f = 14, record at 18 (RAIL: a code 16383 was captured).
+    assert_eq!(s.col(17..=18, |o| o.res_valid), [0, 1]);
+    let r = ResultRecord::from_outputs(&s.o(18)).unwrap();
+    assert_eq!(
+        r,
+        ResultRecord { id: 0xc3, sw: 49448, sv: 16533, pmin: 99, pmax: 16382, count: 5, nabove: 3, flags: RFLAG_RAIL }
+    );
+    assert_eq!(s.col(17..=18, |o| o.busy), [1, 0]);
+}
+
+#[test]
+fn rail_flag_on_code_zero() {
+    // N = 2, A = 2: one sample captured as 0 within an otherwise ordinary pixel flags RAIL.
+    let t = task(10.0, 1.0, 2, 1, 0);
+    let mut s = Sim::new(-1);
+    s.step(push(&t));
+    s.run_to(12, |e| Inputs { adc: if e == 2 { 0 } else { 400 }, ..base() });
+    // Captured at 1..4; p0 = (400+0)/2 = 200, p1 = 400; f = 4, record at 8.
+    let r = ResultRecord::from_outputs(&s.o(8)).unwrap();
+    assert_eq!((r.pmin, r.pmax, r.flags, r.sv, r.sw), (200, 400, RFLAG_RAIL, 600, 400));
+}
+
+// ---------------------------------------------------------------------------------------------------------------
+// Saturation
+// ---------------------------------------------------------------------------------------------------------------
+
+#[test]
+fn saturation_at_zero_counts_per_step_and_flags_the_record() {
+    // x = 1.5, d = -1, N = 4, popped at 0: 1.5, 0.5, -0.5 -> 0 (SAT), 0-1 -> 0 (SAT); final step 0-1 -> 0 (SAT).
+    let t = task(1.5, -1.0, 4, 0, 0);
+    let mut s = Sim::new(-1);
+    s.step(push(&t));
+    s.run_to(10, |_| base());
+    assert_eq!(s.col(0..=4, |o| o.dac_x), [1, 0, 0, 0, 0]);
+    assert_eq!(s.col(0..=5, |o| o.cnt_sat), [0, 0, 1, 2, 3, 3]);
+    assert_eq!(s.col(0..=2, |o| o.err), [0, 0, ERR_SAT]);
+    assert_eq!(s.g.position().0, U18F14::ZERO);
+    // f = 4, record at 8 with SAT.
+    assert_eq!(ResultRecord::from_outputs(&s.o(8)).unwrap().flags, RFLAG_SAT);
+}
+
+#[test]
+fn saturation_at_the_top_in_both_axes_counts_once() {
+    // (16383.5, 16383.75) + (0.5, 0.5): both axes clamp to 2^28-1 at edge 1 (one event), again at the final step.
+    let t = HwTask { y: pos(16383.75), dy: inc(0.5), ..task(16383.5, 0.5, 2, 0, 0) };
+    let mut s = Sim::new(-1);
+    s.step(push(&t));
+    s.step(base());
+    s.step(base());
+    let max = U18F14::from_bits(POS_MAX_RAW);
+    assert_eq!(s.g.position(), (max, max));
+    s.run_to(8, |_| base());
+    assert_eq!(s.col(0..=3, |o| o.cnt_sat), [0, 1, 2, 2]);
+    assert_eq!(s.col(0..=2, |o| (o.dac_x, o.dac_y)), [(16383, 16383); 3]);
+    assert_eq!(s.o(2).err, ERR_SAT);
+    // f = 2, record at 6 with SAT.
+    assert_eq!(ResultRecord::from_outputs(&s.o(6)).unwrap().flags, RFLAG_SAT);
+}
+
+#[test]
+fn exact_range_ends_do_not_saturate() {
+    // Bottom: 10 - 4*2.5 = 0.0 exactly. Top: (2^28-1 - 2000) + 2*1000 = 2^28-1 exactly.
+    let lo = task(10.0, -2.5, 4, 0, 0);
+    let hi = HwTask { x: POS_MAX_RAW - 2000, dx: 1000, ..task(0.0, 0.0, 2, 0, 0) };
+    let mut s = Sim::new(-1);
+    s.step(push(&lo));
+    s.run_to(10, |_| base());
+    assert_eq!(s.g.position().0, U18F14::ZERO);
+    s.step(push(&hi));
+    s.run_to(20, |_| base());
+    assert_eq!(s.g.position().0.to_bits(), POS_MAX_RAW);
+    assert_eq!((s.o(20).cnt_sat, s.o(20).err), (0, 0));
+    assert!(s.col(0..=20, |o| o.res_flags & RFLAG_SAT).iter().all(|&f| f == 0));
+}
+
+#[test]
+fn saturating_final_step_followed_by_nothing_flags_no_record() {
+    // 9, 6.5, 4, 1.5; final step -1 -> 0 at edge 4: counted, but not a sample of any line.
+    let t = task(9.0, -2.5, 4, 0, 0);
+    let mut s = Sim::new(-1);
+    s.step(push(&t));
+    s.run_to(10, |_| base());
+    assert_eq!(s.col(0..=4, |o| o.dac_x), [9, 6, 4, 1, 0]);
+    assert_eq!(s.col(3..=4, |o| o.cnt_sat), [0, 1]);
+    assert_eq!(s.o(4).err, ERR_SAT);
+    assert_eq!(ResultRecord::from_outputs(&s.o(8)).unwrap().flags, 0); // f = 4, record at 8
+}
+
+#[test]
+fn saturating_final_step_into_a_continue_task_flags_the_continue_record() {
+    // A (id 1) as above; C (id 2) continue d = +1, N = 2 popped at 4: C:s0 = sat(1.5 - 2.5) = 0, C:s1 = 1.
+    let a = HwTask { id: 1, ..task(9.0, -2.5, 4, 0, 0) };
+    let c = HwTask { id: 2, ..cont(1.0, 2, 0) };
+    let mut s = Sim::new(-1);
+    s.step(push(&a));
+    s.step(push(&c));
+    s.run_to(14, |e| Inputs { res_ready: (e == 11) as u8, ..base() });
+    assert_eq!(s.col(3..=6, |o| o.dac_x), [1, 0, 1, 2]);
+    assert_eq!(s.col(3..=6, |o| o.cnt_sat), [0, 1, 1, 1]);
+    // A: f = 4, record at 8, no SAT (its samples never saturated). C: f = 6, record at 10, SAT.
+    let ra = ResultRecord::from_outputs(&s.o(10)).unwrap();
+    assert_eq!((ra.id, ra.flags), (1, 0));
+    let rc = ResultRecord::from_outputs(&s.o(11)).unwrap();
+    assert_eq!((rc.id, rc.flags), (2, RFLAG_SAT));
+}
+
+#[test]
+fn final_step_replaced_by_a_jump_cannot_saturate() {
+    let a = task(9.0, -2.5, 4, 0, 0);
+    let b = task(100.0, 1.0, 1, 0, 0);
+    let mut s = Sim::new(-1);
+    s.step(push(&a));
+    s.step(push(&b));
+    s.run_to(12, |_| base());
+    assert_eq!(s.col(3..=5, |o| o.dac_x), [1, 100, 101]);
+    assert!(s.col(0..=12, |o| o.cnt_sat).iter().all(|&c| c == 0));
+    assert_eq!(s.o(12).err, 0);
+}
+
+// ---------------------------------------------------------------------------------------------------------------
+// Invalid tasks
+// ---------------------------------------------------------------------------------------------------------------
+
+#[test]
+fn invalid_tasks_are_popped_counted_and_not_executed() {
+    let bad = [
+        HwTask { n: 0, mode: MODE_TRACK | MODE_IMAGE, ..task(5000.0, 1.0, 1, 0, 0) },
+        HwTask { n: 16385, mode: MODE_TRACK | MODE_IMAGE, ..task(5000.0, 1.0, 1, 0, 0) },
+        HwTask { avg: 15, mode: MODE_TRACK | MODE_IMAGE, ..task(5000.0, 1.0, 1, 0, 0) },
+    ];
+    let mut s = Sim::new(-1);
+    s.run_to(30, |e| if e <= 1 { push(&bad[(e + 1) as usize]) } else { base() });
+    assert_eq!(s.col(-1..=3, |o| o.cnt_badtask), [0, 1, 2, 3, 3]);
+    assert_eq!(s.col(-1..=0, |o| o.err), [0, ERR_BADTASK]);
+    assert_eq!(s.col(-1..=3, |o| o.busy), [1, 1, 1, 0, 0], "no line: busy drops as soon as the FIFO is empty");
+    assert!(s.col(-1..=30, |o| (o.dac_x, o.res_valid, o.pix_valid)).iter().all(|&v| v == (0, 0, 0)));
+
+    // The largest legal N and avg are valid.
+    let ok = [HwTask { n: 16384, mode: 0, ..task(1.0, 0.0, 1, 0, 0) }, HwTask { avg: 14, mode: 0, ..task(1.0, 0.0, 1, 0, 0) }];
+    let mut s = Sim::new(0);
+    s.run_to(5, |e| if e < 2 { push(&ok[e as usize]) } else { base() });
+    assert_eq!((s.o(5).cnt_badtask, s.o(5).busy, s.o(5).dac_x), (0, 1, 1));
+}
+
+#[test]
+fn invalid_task_at_line_end_lets_the_final_step_happen() {
+    // A: 100 + k, N = 2, popped at 0 (L = 1). The invalid task is popped at L+1 = 2: A's final step (102) is
+    // taken and the engine is IDLE after 2, so B (pushed at 1) is popped at 3.
+    let a = task(100.0, 1.0, 2, 0, 0);
+    let bad = HwTask { n: 0, cont: true, ..task(7000.0, 1.0, 1, 0, 0) };
+    let b = task(3000.0, 1.0, 1, 0, 0);
+    let mut s = Sim::new(-1);
+    s.step(push(&a));
+    s.step(push(&bad));
+    s.step(push(&b));
+    s.run_to(6, |_| base());
+    assert_eq!(s.col(0..=4, |o| o.dac_x), [100, 101, 102, 3000, 3001]);
+    assert_eq!(s.col(1..=2, |o| o.cnt_badtask), [0, 1]);
+}
+
+#[test]
+fn invalid_track_task_waits_for_a_credit_but_takes_none() {
+    // SPEC READING 1. T1..T4 TRACK take the credits; T5 invalid with TRACK waits at the head; the result pop at
+    // edge 12 gives a credit, T5 is popped at 13 (BADTASK), and since it took no credit T6 (TRACK, x = 6000) is
+    // popped at 14 (pending 0 + res_count 3 < 4).
+    let t = |i: u16| HwTask { id: i as u8, ..task(1000.0 * i as f64, 0.5, 1, 0, 0) };
+    let t5 = HwTask { n: 0, ..t(5) };
+    let mut s = Sim::new(0);
+    s.run_to(20, |e| {
+        let mut i = match e {
+            0..=3 => push(&t(e as u16 + 1)),
+            4 => push(&t5),
+            5 => push(&t(6)),
+            _ => base(),
+        };
+        i.res_ready = (e == 12) as u8;
+        i
+    });
+    assert_eq!(s.col(11..=14, |o| o.cnt_badtask), [0, 0, 1, 1]);
+    assert_eq!(s.col(12..=15, |o| o.dac_x), [4000, 4000, 6000, 6000]);
+}
+
+// ---------------------------------------------------------------------------------------------------------------
+// Registers, flags, counters
+// ---------------------------------------------------------------------------------------------------------------
+
+#[test]
+fn delay_register_write_rules() {
+    let mut s = Sim::new(0);
+    s.step(write(REG_DELAY, 64)); // 0: refused
+    s.step(write(REG_DELAY, 0x100)); // 1: refused (SPEC READING 2: whole wdata must be < 64)
+    s.step(write(REG_DELAY, 63)); // 2: accepted
+    s.step(write(REG_DELAY, 0)); // 3: accepted
+    assert_eq!(s.col(0..=3, |o| o.delay), [0, 0, 63, 0]);
+    assert_eq!(s.col(0..=3, |o| o.cnt_cfgerr), [1, 2, 2, 2]);
+    assert_eq!(s.o(0).err, ERR_CFGERR);
+
+    // 4: a task push and a DELAY write at the same edge: busy_o was 0 before it, so the write is accepted.
+    let t = task(10.0, 1.0, 1, 0, 0);
+    s.step(Inputs { reg_we: 1, reg_addr: REG_DELAY, reg_wdata: 5, ..push(&t) });
+    assert_eq!((s.o(4).delay, s.o(4).busy, s.o(4).cnt_cfgerr), (5, 1, 2));
+    // 5: busy_o was 1: refused, ignored. The task is popped at 5, its sample captured at 5+1+5 = 11 = f, the line
+    // is complete at 15.
+    s.step(write(REG_DELAY, 9));
+    assert_eq!((s.o(5).delay, s.o(5).cnt_cfgerr), (5, 3));
+    s.run_to(14, |e| Inputs { adc: if e == 11 { 777 } else { 2000 }, ..base() });
+    s.step(write(REG_DELAY, 2)); // 15: busy_o after 14 was 1: refused
+    s.step(write(REG_DELAY, 2)); // 16: busy_o after 15 was 0: accepted
+    assert_eq!(s.col(14..=16, |o| o.busy), [1, 0, 0]);
+    assert_eq!(s.col(14..=16, |o| o.delay), [5, 5, 2]);
+    assert_eq!(s.col(14..=16, |o| o.cnt_cfgerr), [3, 4, 4]);
+    let r = ResultRecord::from_outputs(&s.o(15)).unwrap();
+    assert_eq!(r.pmin, 777, "D = 5 pairs the sample shown after 5 with adc before 11");
+
+    // Reserved addresses and a bad ERR_CLEAR: CFGERR, nothing else changes.
+    let before = s.o(16);
+    s.step(write(2, 1));
+    s.step(write(0xf, 0));
+    s.step(write(REG_ERR_CLEAR, 0x10 | ERR_CFGERR as u32));
+    let after = s.o(19);
+    assert_eq!(after, Outputs { cnt_cfgerr: 7, ..before });
+}
+
+#[test]
+fn err_clear_clears_flags_and_counters_first_then_events() {
+    let bad = HwTask { n: 0, ..task(0.0, 0.0, 1, 0, 0) };
+    let mut s = Sim::new(0);
+    s.step(write(9, 0)); // 0: CFGERR
+    s.step(write(9, 0)); // 1: CFGERR
+    s.step(push(&bad)); // 2: pushed
+    s.step(push(&bad)); // 3: popped (BADTASK 1), pushed
+    s.step(base()); // 4: popped (BADTASK 2)
+    assert_eq!((s.o(4).err, s.o(4).cnt_cfgerr, s.o(4).cnt_badtask), (ERR_CFGERR | ERR_BADTASK, 2, 2));
+    s.step(write(REG_ERR_CLEAR, 0)); // 5: legal, clears nothing
+    assert_eq!(s.o(5), s.o(4));
+    s.step(write(REG_ERR_CLEAR, ERR_CFGERR as u32)); // 6
+    assert_eq!((s.o(6).err, s.o(6).cnt_cfgerr, s.o(6).cnt_badtask), (ERR_BADTASK, 0, 2));
+    // 7: push another invalid task; 8: ERR_CLEAR BADTASK at the edge that pops it: flag 1, counter 1.
+    s.step(push(&bad));
+    s.step(write(REG_ERR_CLEAR, ERR_BADTASK as u32));
+    assert_eq!((s.o(8).err, s.o(8).cnt_badtask), (ERR_BADTASK, 1));
+    s.step(write(REG_ERR_CLEAR, 0xf)); // 9
+    assert_eq!(s.o(9), reset_outputs());
+}
+
+#[test]
+fn counters_saturate_at_65535() {
+    // CFGERR: one event per edge at edges 0..; after edge 65534 the counter is 65535.
+    let mut g = Golden::new();
+    for e in 0..65540u32 {
+        let o = g.step(&write(3, 0));
+        assert_eq!(o.cnt_cfgerr as u32, (e + 1).min(65535));
+    }
+    assert_eq!(g.step(&write(REG_ERR_CLEAR, ERR_CFGERR as u32)).cnt_cfgerr, 0);
+
+    // BADTASK: an invalid task pushed at every edge from 0 is popped at every edge from 1.
+    let bad = HwTask { n: 0, ..task(0.0, 0.0, 1, 0, 0) };
+    let mut g = Golden::new();
+    for e in 0..65540u32 {
+        assert_eq!(g.step(&push(&bad)).cnt_badtask as u32, e.min(65535));
+    }
+
+    // SAT: x = 0, d = -1, M = 16384*8: every step k -> k+1 (edges 1..M-1) and the final step (edge M) saturates.
+    let t = task(0.0, -1.0, 16384, 3, 0);
+    let mut g = Golden::new();
+    g.step(&push(&t)); // edge -1
+    for e in 0..=131075u32 {
+        let o = g.step(&base());
+        assert_eq!(o.cnt_sat as u32, e.min(131072).min(65535), "edge {e}");
+    }
+
+    // PIXDROP: five connected IMAGE lines of 16384 pixels, pix_ready = 0: sample g shown after edge g, pixel
+    // pushed at g+2; pixels 0..15 fit, drop c happens at edge 17+c.
+    let first = HwTask { mode: MODE_IMAGE, ..task(100.0, 0.0, 16384, 0, 0) };
+    let next = HwTask { mode: MODE_IMAGE, ..cont(0.0, 16384, 0) };
+    let mut g = Golden::new();
+    g.step(&push(&first)); // -1
+    for e in 0..5 * 16384 + 10 {
+        let o = g.step(&if e < 4 { push(&next) } else { base() });
+        let drops = (e - 17).clamp(0, 5 * 16384 - 16);
+        assert_eq!(o.cnt_pixdrop as i64, drops.min(65535), "edge {e}");
+    }
+}
+
+// ---------------------------------------------------------------------------------------------------------------
+// Pixel FIFO
+// ---------------------------------------------------------------------------------------------------------------
+
+#[test]
+fn pixel_fifo_overflow_drops_and_a_same_edge_pop_makes_no_room() {
+    // N = 20, A = 1, D = 0, IMAGE|TRACK: pixel k completes at k+1, is pushed at k+2 if occupancy < 16.
+    // pix_ready only at edge 18 (one pop) and from edge 30.
+    let t = HwTask { mode: MODE_TRACK | MODE_IMAGE, id: 4, ..task(0.0, 1.0, 20, 0, 0) };
+    let mut s = Sim::new(-1);
+    s.step(push(&t));
+    s.run_to(60, |e| Inputs { pix_ready: (e == 18 || e >= 30) as u8, adc: 100 + e as u16, ..base() });
+    // 2..17: pixels 0..15 pushed. 18: pixel 16 dropped (full before the edge; the pop does not help).
+    // 19: pixel 17 pushed (15 before). 20, 21: pixels 18, 19 dropped.
+    assert_eq!(s.col(16..=22, |o| o.cnt_pixdrop), [0, 0, 1, 1, 2, 3, 3]);
+    assert_eq!(s.col(17..=18, |o| o.err), [0, ERR_PIXDROP]);
+    // Record at f+4 = 24 (f = 20) with PIXDROP.
+    assert_eq!(ResultRecord::from_outputs(&s.o(24)).unwrap().flags, RFLAG_PIXDROP);
+    // Heads: pixel 0 until the pop at 18, then 1; from 30 one pop per edge: 1..=15, 17, then empty.
+    assert_eq!(s.o(17).pix_index, 0);
+    let heads: Vec<u16> = (29..=46).filter_map(|e| Pixel::from_outputs(&s.o(e)).map(|p| p.index)).collect();
+    let mut want: Vec<u16> = (1..=15).collect();
+    want.push(17);
+    assert_eq!(heads, want);
+    let o = s.o(45);
+    assert_eq!((o.pix_valid, o.pix_value, o.pix_index, o.pix_id, o.pix_last), (0, 0, 0, 0, 0));
+    // Pixel value = its ADC code: pixel k captured at edge k+1, code 100 + k + 1.
+    assert_eq!((s.o(44).pix_index, s.o(44).pix_value, s.o(45).pix_valid), (17, 118, 0));
+    assert!(s.col(29..=46, |o| o.pix_last).iter().all(|&l| l == 0), "the last pixel was dropped");
+}
+
+#[test]
+fn dropping_the_last_pixel_still_flags_the_record() {
+    // N = 17: pixels 0..15 fill the FIFO, pixel 16 (last, complete at f = 17) is dropped at f+1 = 18, before the
+    // record is pushed at f+4 = 21.
+    let t = HwTask { mode: MODE_TRACK | MODE_IMAGE, ..task(0.0, 1.0, 17, 0, 0) };
+    let mut s = Sim::new(-1);
+    s.step(push(&t));
+    s.run_to(22, |_| base());
+    assert_eq!(s.col(17..=18, |o| o.cnt_pixdrop), [0, 1]);
+    assert_eq!(s.col(20..=21, |o| o.res_valid), [0, 1]);
+    assert_eq!(s.o(21).res_flags, RFLAG_PIXDROP);
+}
+
+// ---------------------------------------------------------------------------------------------------------------
+// Modes, depths, busy
+// ---------------------------------------------------------------------------------------------------------------
+
+#[test]
+fn mode_zero_moves_the_beam_and_emits_nothing() {
+    let t = HwTask { mode: 0, ..task(100.0, 1.0, 3, 0, 0) };
+    let mut s = Sim::new(-1);
+    s.step(push(&t));
+    s.run_to(10, |_| Inputs { adc: 0, ..base() });
+    assert_eq!(s.col(0..=4, |o| o.dac_x), [100, 101, 102, 103, 103]);
+    assert!(s.col(-1..=10, |o| (o.res_valid, o.pix_valid)).iter().all(|&v| v == (0, 0)));
+    // Last sample after 2, f = 3, line complete at 7 (SPEC READING 4).
+    assert_eq!(s.col(5..=8, |o| o.busy), [1, 1, 0, 0]);
+}
+
+#[test]
+fn custom_depths() {
+    // TASK_DEPTH = 2, RES_DEPTH = 2, PIX_DEPTH = 2.
+    let long = HwTask { mode: 0, ..task(10.0, 0.0, 50, 0, 0) };
+    let ta = HwTask { id: 1, mode: MODE_TRACK | MODE_IMAGE, ..task(1000.0, 0.5, 3, 0, 0) };
+    let tb = HwTask { id: 2, ..task(2000.0, 0.5, 1, 0, 0) };
+    let tc = HwTask { id: 3, ..task(3000.0, 0.5, 1, 0, 0) };
+    let td = HwTask { id: 4, ..task(4000.0, 0.5, 1, 0, 0) };
+    let mut s = Sim::with(Golden::with_depths(2, 2, 2), -1);
+    assert_eq!(s.g.depths(), (2, 2, 2));
+    s.run_to(80, |e| match e {
+        -1 => push(&long),
+        0 => push(&ta),
+        1 => push(&tb),
+        2..=5 => push(&tc), // never accepted: the FIFO is full until edge 50
+        54 => push(&td),
+        _ => base(),
+    });
+    assert_eq!(s.col(-1..=1, |o| o.task_ready), [1, 1, 0]);
+    assert!(s.col(1..=49, |o| o.task_ready).iter().all(|&r| r == 0));
+    // long: samples after 0..49; TA popped at 50 (3 samples, 50..52), TB popped at 53, final step at 54.
+    assert_eq!(s.col(49..=55, |o| o.dac_x), [10, 1000, 1000, 1001, 2000, 2000, 2000]);
+    // TA: f = 53 (its 3 pixels pushed at 52, 53, 54: the third is dropped with PIX_DEPTH = 2), record at 57.
+    assert_eq!(s.col(53..=54, |o| o.cnt_pixdrop), [0, 1]);
+    // TD waits: pending + res_count = 2 = RES_DEPTH from edge 53 on, and nobody pops results.
+    assert!(s.col(55..=80, |o| o.dac_x).iter().all(|&x| x == 2000));
+    let o = s.o(80);
+    assert_eq!((o.res_valid, o.res_id, o.res_flags, o.task_ready), (1, 1, RFLAG_PIXDROP, 1));
+    assert!(s.col(0..=80, |o| o.res_id).iter().all(|&id| id != 3), "TC was never accepted");
+}
+
+#[test]
+#[should_panic(expected = "power of two")]
+fn depth_must_be_a_power_of_two() {
+    Golden::with_depths(4, 3, 16);
+}
+
+#[test]
+#[should_panic(expected = "power of two")]
+fn depth_must_be_at_most_64() {
+    Golden::with_depths(128, 4, 16);
+}
