@@ -43,7 +43,6 @@ pub struct SyntheticSource {
     pub peak: u16,
     pub noise: u16,
     pub rail_per_mille: u32,
-    lag: usize,
     past: VecDeque<(u16, u16)>,
     rng: XorShift,
 }
@@ -58,7 +57,7 @@ impl SyntheticSource {
             peak: 12000,
             noise: 600,
             rail_per_mille: 0,
-            lag,
+
             past: VecDeque::from(vec![(0, 0); lag + 1]),
             rng: XorShift::new(seed),
         }
