@@ -1,6 +1,6 @@
 //! Steps per second of the golden model on a representative line-scan stream: back-to-back tasks with N = 256,
 //! A = 1..4 (random), TRACK|IMAGE, random settle 0..8, one in four a continue task, random ADC codes, both
-//! consumers always ready, D = 3.
+//! consumers always ready, D = 3. The loop reads the returned outputs the way a lockstep comparison would.
 //!
 //! `cargo run --release -p scan-golden --example step_rate [-- <cycles>]`
 
@@ -57,25 +57,27 @@ fn main() {
     inp.res_ready = 1;
     inp.pix_ready = 1;
 
-    let mut out = g.outputs();
+    let mut ready = true;
     let mut next_task = 0usize;
     let mut results = 0u64;
     let mut pixels = 0u64;
     let t0 = Instant::now();
     for c in 0..cycles {
         inp.adc = adc[(c & 4095) as usize];
-        if out.task_ready != 0 {
+        if ready {
             inp = inp.with_task(&tasks[next_task & 63]);
             next_task += 1;
         } else {
             inp.task_valid = 0;
         }
-        out = g.step(black_box(&inp));
-        results += out.res_valid as u64;
-        pixels += out.pix_valid as u64;
+        // Read the ports the stimulus needs straight from the returned value, as a lockstep comparison would.
+        let o = g.step(black_box(&inp));
+        ready = o.task_ready != 0;
+        results += o.res_valid as u64;
+        pixels += o.pix_valid as u64;
     }
     let dt = t0.elapsed().as_secs_f64();
-    black_box(&out);
+    let out = g.outputs();
     println!(
         "{cycles} steps in {dt:.3} s: {:.1} Msteps/s ({:.2} ns/step); {results} results, {pixels} pixels, {} errors",
         cycles as f64 / dt / 1e6,

@@ -193,7 +193,7 @@ fn diagram_delayed_sampling_and_result_at_f_plus_4() {
     });
     assert_eq!(s.o(-2).delay, 2);
     assert_eq!(s.col(0..=3, |o| o.dac_x), [300, 302, 304, 304]); // s0 s1 E E
-    // p0 = 500, p1 = 1234; t = 400, 1134; sv = 1534; sw = 0*400 + 1*1134; both above T.
+                                                                 // p0 = 500, p1 = 1234; t = 400, 1134; sv = 1534; sw = 0*400 + 1*1134; both above T.
     assert_eq!(s.col(6..=9, |o| o.res_valid), [0, 0, 1, 1]);
     assert_eq!(s.o(7), Outputs { res_valid: 0, ..reset_outputs_with(&s.o(7)) });
     let r = ResultRecord::from_outputs(&s.o(8)).unwrap();
@@ -219,6 +219,15 @@ fn reset_outputs_with(o: &Outputs) -> Outputs {
         pix_valid: 0,
         ..*o
     }
+}
+
+/// Whether the res_* fields are 0 when res_valid is 0 and the pix_* fields when pix_valid is 0.
+fn empty_fifos_show_zeros(o: &Outputs) -> bool {
+    let z = reset_outputs_with(o);
+    (o.res_valid == 1
+        || (o.res_sw, o.res_sv, o.res_pmin, o.res_pmax, o.res_count, o.res_nabove, o.res_id, o.res_flags)
+            == (z.res_sw, z.res_sv, z.res_pmin, z.res_pmax, z.res_count, z.res_nabove, z.res_id, z.res_flags))
+        && (o.pix_valid == 1 || (o.pix_value, o.pix_index, o.pix_id, o.pix_last) == (0, 0, 0, 0))
 }
 
 #[test]
@@ -406,13 +415,19 @@ fn hand_computed_line_statistics() {
     // sv = 201 + 16282 + 50 = 16533;  sw = 2*201 + 3*16282 + 4*50 = 402 + 48846 + 200 = 49448.
     let px = [99u16, 100, 301, 16382, 150];
     for e in 0..=24 {
-        let want = (0..5)
-            .find(|&i| e == 7 + 2 * i as i64)
-            .map(|i| Pixel { value: px[i], index: i as u16, id: 0xc3, last: i == 4 });
+        let want = (0..5).find(|&i| e == 7 + 2 * i as i64).map(|i| Pixel {
+            value: px[i],
+            index: i as u16,
+            id: 0xc3,
+            last: i == 4,
+        });
         assert_eq!(Pixel::from_outputs(&s.o(e)), want, "pixel after edge {e}");
     }
     // DAC: settle at 2000 after 0..2, then 2000 + 0.5k after 3+k, final step 2005 after 13.
-    assert_eq!(s.col(0..=14, |o| o.dac_x), [2000, 2000, 2000, 2000, 2000, 2001, 2001, 2002, 2002, 2003, 2003, 2004, 2004, 2005, 2005]);
+    assert_eq!(
+        s.col(0..=14, |o| o.dac_x),
+        [2000, 2000, 2000, 2000, 2000, 2001, 2001, 2002, 2002, 2003, 2003, 2004, 2004, 2005, 2005]
+    );
     // Last pixel f = 14, record at 18 (RAIL: a code 16383 was captured).
     assert_eq!(s.col(17..=18, |o| o.res_valid), [0, 1]);
     let r = ResultRecord::from_outputs(&s.o(18)).unwrap();
@@ -551,7 +566,10 @@ fn invalid_tasks_are_popped_counted_and_not_executed() {
     assert!(s.col(-1..=30, |o| (o.dac_x, o.res_valid, o.pix_valid)).iter().all(|&v| v == (0, 0, 0)));
 
     // The largest legal N and avg are valid.
-    let ok = [HwTask { n: 16384, mode: 0, ..task(1.0, 0.0, 1, 0, 0) }, HwTask { avg: 14, mode: 0, ..task(1.0, 0.0, 1, 0, 0) }];
+    let ok = [
+        HwTask { n: 16384, mode: 0, ..task(1.0, 0.0, 1, 0, 0) },
+        HwTask { avg: 14, mode: 0, ..task(1.0, 0.0, 1, 0, 0) },
+    ];
     let mut s = Sim::new(0);
     s.run_to(5, |e| if e < 2 { push(&ok[e as usize]) } else { base() });
     assert_eq!((s.o(5).cnt_badtask, s.o(5).busy, s.o(5).dac_x), (0, 1, 1));
@@ -798,4 +816,198 @@ fn depth_must_be_a_power_of_two() {
 #[should_panic(expected = "power of two")]
 fn depth_must_be_at_most_64() {
     Golden::with_depths(128, 4, 16);
+}
+
+// ---------------------------------------------------------------------------------------------------------------
+// Properties
+// ---------------------------------------------------------------------------------------------------------------
+
+mod props {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// A legal task whose path, started at `from` (raw x) for a continue task, stays inside the range: the
+    /// increment is drawn from the range that keeps the final step (and so, the path being linear, every
+    /// sample) inside 0 ..= 2^28-1. Returns the task and its exact raw end point.
+    fn legal(from: (i64, i64), r: [u64; 6], cont: bool) -> (HwTask, (i64, i64)) {
+        let n = 1 + (r[0] % 64) as u16;
+        let avg = (r[1] % 4) as u8;
+        let m = (n as i64) << avg;
+        let start = if cont {
+            from
+        } else {
+            ((r[2] % (POS_MAX_RAW as u64 + 1)) as i64, (r[3] % (POS_MAX_RAW as u64 + 1)) as i64)
+        };
+        let pick = |s: i64, r: u64| {
+            // d in [ceil(-s/m), floor((MAX-s)/m)], also a legal 28-bit increment.
+            let lo = -(s.div_euclid(m)); // ceil(-s/m) = -floor(s/m)
+            let lo = lo.max(-(1 << 27));
+            let hi = (POS_MAX_RAW as i64 - s).div_euclid(m).min((1 << 27) - 1);
+            lo + (r % (hi - lo + 1) as u64) as i64
+        };
+        let (dx, dy) = (pick(start.0, r[4]), pick(start.1, r[5]));
+        let t = HwTask {
+            x: if cont { 0 } else { start.0 as u32 },
+            y: if cont { 0 } else { start.1 as u32 },
+            dx: enc28(dx),
+            dy: enc28(dy),
+            n,
+            avg,
+            settle: if cont { 0 } else { (r[0] >> 8) as u16 % 5 },
+            thresh: (r[1] >> 8) as u16 & CODE_MAX,
+            id: r[2] as u8,
+            mode: (r[3] >> 40) as u8 & 3,
+            cont,
+        };
+        (t, (start.0 + m * dx, start.1 + m * dy))
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
+
+        /// For random legal task sequences (jumps and continue tasks, any mode, consumers ready), the position
+        /// after the last final step equals start + sum of M*d exactly, the DAC shows its integer part, and
+        /// nothing saturates.
+        #[test]
+        fn final_position_is_exact(seeds in prop::collection::vec((any::<[u64; 6]>(), any::<bool>()), 1..5)) {
+            let mut tasks = Vec::new();
+            let mut at = (0i64, 0i64);
+            for (i, (r, c)) in seeds.iter().enumerate() {
+                let (t, end) = legal(at, *r, i > 0 && *c);
+                tasks.push(t);
+                at = end;
+            }
+            let mut g = Golden::new();
+            let mut o = g.outputs();
+            let mut next = 0;
+            for _ in 0..100_000 {
+                let mut i = Inputs { adc: 5000, res_ready: 1, pix_ready: 1, ..Inputs::default() };
+                if o.task_ready == 1 && next < tasks.len() {
+                    i = i.with_task(&tasks[next]);
+                    next += 1;
+                }
+                o = g.step(&i);
+                if next == tasks.len() && o.busy == 0 {
+                    break;
+                }
+            }
+            prop_assert_eq!(o.busy, 0);
+            let (x, y) = g.position();
+            prop_assert_eq!((x.to_bits() as i64, y.to_bits() as i64), at);
+            prop_assert_eq!((o.dac_x as i64, o.dac_y as i64), (at.0 >> 14, at.1 >> 14));
+            prop_assert_eq!((x.int().to_num::<u16>(), y.int().to_num::<u16>()), (o.dac_x, o.dac_y));
+            prop_assert_eq!((o.err, o.cnt_sat), (0, 0));
+        }
+
+        /// One task with random N, A, settle, D, threshold, mode and ADC codes: every output after every edge
+        /// (DAC path, pixel stream, record, busy) equals what the SPEC's formulas give, computed here directly from
+        /// the sample -> ADC pairing (sample k shown after edge s+k is paired with adc before edge s+k+1+D).
+        #[test]
+        fn one_line_matches_the_spec_formulas(
+            n in 1u16..=12, avg in 0u8..=2, settle in 0u16..=3, d in 0u32..=6, thresh in 0u16..=16383,
+            // |dx| < 32 LSB and M <= 48: the path stays within 2000 -+ 1536 .. 14000 + 1536, never saturating.
+            mode in 0u8..=3, dx in -(1i64 << 19)..(1i64 << 19), x in (2000u32 << 14)..(14000u32 << 14),
+            adc in prop::collection::vec(prop_oneof![1 => Just(0u16), 1 => Just(16383u16), 8 => 0u16..=16383], 80),
+        ) {
+            let t = HwTask { x, y: pos(3.5), dx: enc28(dx), dy: 0, n, avg, settle, thresh, id: 0x77, mode, cont: false };
+            let mut s = Sim::new(-1);
+            // DELAY write and task push at the same edge (busy_o 0 before it); popped at 0.
+            s.step(Inputs { reg_we: 1, reg_addr: REG_DELAY, reg_wdata: d, ..push(&t) });
+            s.run_to(79, |e| Inputs { adc: adc[e as usize], res_ready: 1, pix_ready: 1, ..Inputs::default() });
+
+            let (a, m, s0, d) = (1i64 << avg, (n as i64) << avg, settle as i64, d as i64);
+            let code = |k: i64| adc[(s0 + k + 1 + d) as usize] as u32;
+            let f = |i: i64| s0 + i * a + a - 1 + 1 + d; // completion edge of pixel i
+            let p: Vec<u16> = (0..n as i64).map(|i| ((0..a).map(|j| code(i * a + j)).sum::<u32>() >> avg) as u16).collect();
+            let tp = |v: u16| if v >= thresh { (v - thresh) as u64 } else { 0 };
+            let rec = ResultRecord {
+                id: 0x77,
+                sw: p.iter().enumerate().map(|(i, &v)| i as u64 * tp(v)).sum(),
+                sv: p.iter().map(|&v| tp(v)).sum::<u64>() as u32,
+                pmin: *p.iter().min().unwrap(),
+                pmax: *p.iter().max().unwrap(),
+                count: n,
+                nabove: p.iter().filter(|&&v| v > thresh).count() as u16,
+                flags: if (0..m).any(|k| code(k) == 0 || code(k) == 16383) { RFLAG_RAIL } else { 0 },
+            };
+            let done = f(n as i64 - 1) + 4;
+            for e in 0..80i64 {
+                let o = s.o(e);
+                let want_x = if e < s0 { x as i64 } else { x as i64 + (e - s0).min(m) * dx };
+                prop_assert_eq!(o.dac_x as i64, want_x >> 14, "dac after edge {}", e);
+                let want_pix = (mode & MODE_IMAGE != 0)
+                    .then(|| (0..n as i64).find(|&i| f(i) + 1 == e))
+                    .flatten()
+                    .map(|i| Pixel { value: p[i as usize], index: i as u16, id: 0x77, last: i == n as i64 - 1 });
+                prop_assert_eq!(Pixel::from_outputs(&o), want_pix, "pixel after edge {}", e);
+                let want_rec = (mode & MODE_TRACK != 0 && e == done).then_some(rec);
+                prop_assert_eq!(ResultRecord::from_outputs(&o), want_rec, "record after edge {}", e);
+                prop_assert_eq!(o.busy, (e < done) as u8, "busy after edge {}", e);
+                prop_assert!(empty_fifos_show_zeros(&o), "empty FIFOs show zeros: {:?}", o);
+                prop_assert_eq!((o.err, o.delay), (0, d as u8));
+            }
+        }
+
+        /// Random raw port values (invalid tasks, saturating paths, random register writes, random consumers,
+        /// rare resets): the model never panics and keeps the invariants the spec implies at every edge.
+        #[test]
+        fn random_stimulus_keeps_invariants(seed in any::<u64>(), depths in 0usize..4) {
+            let (td, rd, pd) = [(4, 4, 16), (2, 2, 2), (64, 64, 64), (8, 2, 4)][depths];
+            let mut g = Golden::with_depths(td, rd, pd);
+            let mut r = seed | 1;
+            let mut rnd = move || { r ^= r << 13; r ^= r >> 7; r ^= r << 17; r };
+            let mut prev = g.outputs();
+            for _ in 0..4000 {
+                let a = rnd();
+                let b = rnd();
+                let n = match a % 8 { 0 => 0, 1 => 16385, 2 => (b % 3000) as u16, _ => 1 + (b % 6) as u16 };
+                let i = Inputs {
+                    rst: (a % 3000 == 7) as u8,
+                    task_valid: (a >> 8) as u8 & (a >> 9) as u8 & 1,
+                    task_x: (b >> 4) as u32,
+                    task_y: (b >> 20) as u32,
+                    task_dx: if (a >> 10) & 1 == 1 { (b >> 36) as u32 } else { enc28(((b >> 40) % 2048) as i64 - 1024) },
+                    task_dy: (b >> 30) as u32,
+                    task_n: n,
+                    task_avg: if (a >> 11) % 16 == 0 { 15 } else { ((a >> 15) % 3) as u8 },
+                    task_settle: ((a >> 17) % 4) as u16,
+                    task_thresh: (b >> 50) as u16,
+                    task_id: (a >> 20) as u8,
+                    task_mode: (a >> 28) as u8,
+                    task_cont: (a >> 30) as u8,
+                    reg_we: ((a >> 31) % 16 == 0) as u8,
+                    reg_addr: if (a >> 35) % 4 == 0 { (a >> 37) as u8 } else { ((a >> 37) % 2) as u8 },
+                    reg_wdata: if (a >> 41) % 4 == 0 { (b >> 7) as u32 } else { ((b >> 7) % 8) as u32 },
+                    adc: (b >> 45) as u16,
+                    res_ready: ((a >> 45) % 3 != 0) as u8,
+                    pix_ready: ((a >> 47) % 3 != 0) as u8,
+                    _pad: [0xff; 2],
+                };
+                let o = g.step(&i);
+                prop_assert_eq!(o, g.outputs());
+                // Internal invariants: FIFO occupancies within their depths, the credit never overdrawn.
+                prop_assert!(g.tasks.len() <= td && g.res.len() <= rd && g.pix.len() <= pd);
+                prop_assert!(g.pending + g.res.len() <= rd);
+                prop_assert!(g.open_lines as usize <= 70);
+                // Port-level invariants.
+                prop_assert!(empty_fifos_show_zeros(&o), "{:?}", o);
+                prop_assert_eq!(o.task_ready, (g.tasks.len() < td) as u8);
+                prop_assert!(o.busy == 1 || o.task_ready == 1);
+                for (b, c) in [o.cnt_sat, o.cnt_pixdrop, o.cnt_badtask, o.cnt_cfgerr].into_iter().enumerate() {
+                    prop_assert_eq!(o.err >> b & 1 == 1, c != 0, "flag {} and its counter", b);
+                }
+                let cleared = i.rst == 1 || (i.reg_we == 1 && i.reg_addr & 0xf == REG_ERR_CLEAR);
+                if !cleared {
+                    prop_assert!(o.cnt_sat >= prev.cnt_sat && o.cnt_pixdrop >= prev.cnt_pixdrop);
+                    prop_assert!(o.cnt_badtask >= prev.cnt_badtask && o.cnt_cfgerr >= prev.cnt_cfgerr);
+                    prop_assert!(o.err & prev.err == prev.err, "flags are sticky");
+                }
+                if i.rst == 1 {
+                    prop_assert_eq!(o, reset_outputs());
+                }
+                prop_assert!(o.delay <= 63 && o.err <= 15 && o.res_flags <= 7 && o.dac_x <= CODE_MAX && o.dac_y <= CODE_MAX);
+                prev = o;
+            }
+        }
+    }
 }
