@@ -232,29 +232,71 @@ mod tests {
         }
     }
 
-    #[test]
-    fn pmf_matches() {
-        // Frequencies of k = 0..12 for lambda = 3.3 against the pmf, 5 binomial standard errors.
-        let lam: f64 = 3.3;
-        let n = 1_000_000usize;
-        let mut rng = Xoshiro256pp::seed_from_u64(5);
+    /// Frequencies of k = 0..=kmax against the pmf, 5 binomial standard errors each.
+    fn check_pmf(lam: f64, kmax: usize, n: usize, seed: u64) {
+        let mut rng = Xoshiro256pp::seed_from_u64(seed);
         let mut s = PoissonSampler::new(&mut rng);
-        let mut hist = [0usize; 13];
+        let mut hist = vec![0usize; kmax + 1];
         for _ in 0..n {
             let k = s.sample(&mut rng, lam) as usize;
-            if k < hist.len() {
+            if k <= kmax {
                 hist[k] += 1;
             }
         }
-        let mut p = (-lam).exp();
+        let mut log_p = -lam;
         for (k, &h) in hist.iter().enumerate() {
             if k > 0 {
-                p *= lam / k as f64;
+                log_p += lam.ln() - (k as f64).ln();
             }
+            let p = log_p.exp();
             let f = h as f64 / n as f64;
             let se = (p * (1.0 - p) / n as f64).sqrt();
-            assert!((f - p).abs() < 5.0 * se + 1e-7, "k {k}: freq {f} vs pmf {p}");
+            assert!((f - p).abs() < 5.0 * se + 1e-7, "lambda {lam}, k {k}: freq {f} vs pmf {p}");
         }
+    }
+
+    #[test]
+    fn pmf_matches() {
+        check_pmf(0.06, 4, 1_000_000, 4); // fractional part only (the Poisson process)
+        check_pmf(3.3, 12, 1_000_000, 5); // table + process
+        check_pmf(30.05, 60, 1_000_000, 6);
+        check_pmf(100.0, 160, 1_000_000, 7); // PTRS
+    }
+
+    #[test]
+    fn varying_means_stay_independent_and_exact() {
+        // The fractional-part process carries state from sample to sample; with a mean that jumps between
+        // levels every sample, each level's counts must still have mean = variance = lambda, and successive
+        // counts must be uncorrelated.
+        let lams = [0.07, 3.36, 0.124, 12.5, 1.0, 64.0, 70.0];
+        let n = 200_000usize;
+        let mut rng = Xoshiro256pp::seed_from_u64(8);
+        let mut s = PoissonSampler::new(&mut rng);
+        let mut sums = [(0.0f64, 0.0f64); 7];
+        let mut prev = 0.0;
+        let mut cross = 0.0;
+        for i in 0..n * lams.len() {
+            let j = i % lams.len();
+            let k = s.sample(&mut rng, lams[j]) as f64;
+            sums[j].0 += k;
+            sums[j].1 += k * k;
+            if j == 1 {
+                prev = k - lams[1];
+            } else if j == 2 {
+                cross += prev * (k - lams[2]);
+            }
+        }
+        let nf = n as f64;
+        for (j, &lam) in lams.iter().enumerate() {
+            let mean = sums[j].0 / nf;
+            let var = sums[j].1 / nf - mean * mean;
+            assert!((mean - lam).abs() < 5.0 * (lam / nf).sqrt(), "lambda {lam}: mean {mean}");
+            let se_var = ((lam + 2.0 * lam * lam) / nf).sqrt();
+            assert!((var - lam).abs() < 5.0 * se_var, "lambda {lam}: variance {var}");
+        }
+        // Covariance of consecutive counts (3.36 then 0.124): standard error sqrt(3.36 * 0.124 / n).
+        let cov = cross / nf;
+        assert!(cov.abs() < 5.0 * (3.36f64 * 0.124 / nf).sqrt(), "covariance {cov}");
     }
 
     #[test]
