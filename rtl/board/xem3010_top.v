@@ -1,0 +1,323 @@
+// xem3010_top: board top of the SEM scan generator for the Opal Kelly XEM3010 (Spartan-3 xc3s1000/xc3s1500,
+// fg320) with the analog extension board (two parallel 14-bit DACs, one parallel 14-bit ADC, 25 MSps).
+//
+// What is here (details and the host protocol: rtl/board/README.md; pins and timing: rtl/board/xem3010.ucf):
+// * Clocking (board_clk): the 25 MHz sample clock comes straight from the CY22393 PLL output CLK1 (programmed to
+//   25 MHz), through IBUFG and a de-skew DCM onto a BUFG. One clock domain for the whole design: the DAC clock,
+//   the ADC encode clock and the FX2's IFCLK are forwarded copies of it (board_clk_fwd, IOB DDR registers).
+// * Reset (board_rst_sync): push button (active low) or DCM not locked, asserted asynchronously, released
+//   synchronously; also asserted after configuration.
+// * DAC / ADC pins: every data pin has an IOB register. They add PIN_LATENCY = 2 cycles to the DAC -> ADC loop
+//   (one on the way out, one on the way in); the firmware adds them to the beam-delay register D (the STATUS
+//   packet reports the figure). The DACs latch on the rising edge of dac_clk_o, which is the inverted clock
+//   (mid-way between two data changes); the ADC samples on the rising edge of adc_clk_o (clock phase) and its
+//   data are captured at the next rising edge.
+// * Host interface: the XEM3010's Cypress FX2 as a 16-bit synchronous slave FIFO (fx2_phy), carrying a
+//   word-serial packet protocol (host_rx: tasks, register writes, status requests; host_tx: results, pixels,
+//   status). This needs FX2 firmware of our own (slave FIFO, EP2 OUT / EP6 IN, external IFCLK); the Opal Kelly
+//   FrontPanel firmware and its FPGA-side HDL (okHost & co.) are proprietary netlists that cannot be used in this
+//   open flow, so the FrontPanel API does not talk to this design.
+// * No CAN: the scan core has no CAN controller (CAN is the microcontroller's job, DESIGN.md); no CAN pin is
+//   driven or reserved.
+// * LEDs (active low): 0 heartbeat, 1 clock locked, 2 busy, 3 reset, 7..4 err[3:0].
+`default_nettype none
+`timescale 1ns/1ps
+
+module xem3010_top #(
+    // scan_core task FIFO depth, a power of two in 2 .. 64.
+    parameter TASK_DEPTH = 4,
+    // scan_core result FIFO depth, a power of two in 2 .. 64.
+    parameter RES_DEPTH  = 4,
+    // scan_core pixel FIFO depth, a power of two in 2 .. 64.
+    parameter PIX_DEPTH  = 16,
+    // 1: de-skew DCM on the clock input; 0: IBUFG -> BUFG only (board_clk). 0 or 1.
+    parameter USE_DCM    = 1,
+    // FX2 EP6 packet size in 16-bit words, as the FX2 firmware sets it: 256 (512-byte high-speed bulk packets)
+    // or 32 (full speed); a power of two in 2 .. 512 (the testbench uses small packets).
+    parameter FX2_PKT_WORDS = 256
+) (
+    // Clock and reset.
+    input  wire        clk1_i,            // 25 MHz from CY22393 output CLK1
+    input  wire        button_n_i,        // push button, 0 = pressed = reset
+
+    output wire [7:0]  led_n_o,           // LEDs, 0 = lit
+
+    // Analog extension board (pin assignment assumed, see xem3010.ucf).
+    output wire [13:0] dac_x_o,           // DAC x code (straight binary), IOB registers
+    output wire [13:0] dac_y_o,           // DAC y code (straight binary), IOB registers
+    output wire        dac_clk_o,         // DAC latch clock, both DACs (inverted core clock)
+    input  wire [13:0] adc_d_i,           // ADC code (straight binary), IOB registers
+    output wire        adc_clk_o,         // ADC encode clock (core clock phase)
+
+    // Cypress FX2 slave FIFO bus.
+    output wire        fx2_ifclk_o,       // IFCLK, externally sourced by the FPGA (core clock phase)
+    inout  wire [15:0] fx2_fd_io,         // FD[15:0]
+    output wire        fx2_slrd_n_o,      // SLRD#
+    output wire        fx2_slwr_n_o,      // SLWR#
+    output wire        fx2_sloe_n_o,      // SLOE#
+    output wire [1:0]  fx2_fifoadr_o,     // FIFOADR[1:0]
+    output wire        fx2_pktend_n_o,    // PKTEND#
+    input  wire        fx2_flaga_i,       // FLAGA = EP2 empty flag, active low
+    input  wire        fx2_flagb_i,       // FLAGB = EP6 full flag, active low
+    output wire        hi_muxsel_o        // XEM3010 host-bus mux select: held 0, as in Opal Kelly's designs
+);
+
+`ifndef SYNTHESIS
+    initial begin
+        if (USE_DCM != 0 && USE_DCM != 1) begin
+            $display("ERROR: xem3010_top: USE_DCM = %0d, legal 0 or 1", USE_DCM);
+            $finish;
+        end
+        // TASK_DEPTH, RES_DEPTH and PIX_DEPTH are checked by scan_core, FX2_PKT_WORDS by fx2_phy.
+    end
+`endif
+
+    // Register stages between the core and the DAC / ADC pins (one IOB register each way).
+    localparam PIN_LATENCY = 2;
+
+    // ---------------------------------------------------------------- clock and reset
+    wire clk;          // 25 MHz, global
+    wire locked;       // clock stable
+    wire rst;          // synchronous to clk, active high
+
+    board_clk #(
+        .USE_DCM (USE_DCM)
+    ) u_clk (
+        .clk_pad_i (clk1_i),
+        .dcm_rst_i (1'b0),
+        .clk_o     (clk),
+        .locked_o  (locked)
+    );
+
+    board_rst_sync #(
+        .STAGES (4)
+    ) u_rst (
+        .clk_i  (clk),
+        .arst_i (~button_n_i | ~locked),
+        .rst_o  (rst)
+    );
+
+    board_clk_fwd #(.INVERT(1)) u_fwd_dac   (.clk_i(clk), .clk_pad_o(dac_clk_o));
+    board_clk_fwd #(.INVERT(0)) u_fwd_adc   (.clk_i(clk), .clk_pad_o(adc_clk_o));
+    board_clk_fwd #(.INVERT(0)) u_fwd_ifclk (.clk_i(clk), .clk_pad_o(fx2_ifclk_o));
+
+    // ---------------------------------------------------------------- DAC / ADC pin registers
+    wire [13:0] core_dac_x;
+    wire [13:0] core_dac_y;
+    reg  [13:0] dac_x_q;   // IOB output registers: the core's DAC code of the previous cycle
+    reg  [13:0] dac_y_q;
+    reg  [13:0] adc_q;     // IOB input register: the ADC pins at the previous edge
+
+    always @(posedge clk) begin
+        dac_x_q <= core_dac_x;
+        dac_y_q <= core_dac_y;
+        adc_q   <= adc_d_i;
+    end
+
+    assign dac_x_o = dac_x_q;
+    assign dac_y_o = dac_y_q;
+
+    // ---------------------------------------------------------------- host interface
+    wire [15:0] fd_out;
+    wire        fd_oe;
+
+    assign fx2_fd_io = fd_oe ? fd_out : 16'bz;   // IOBUF per bit
+
+    wire        rx_valid, rx_ready;
+    wire [15:0] rx_data;
+    wire        tx_valid, tx_ready;
+    wire [15:0] tx_data;
+
+    fx2_phy #(
+        .RX_DEPTH    (16),
+        .TX_DEPTH    (32),
+        .PKT_WORDS   (FX2_PKT_WORDS),
+        .PKTEND_IDLE (250),
+        .BURST       (32)
+    ) u_fx2 (
+        .clk_i         (clk),
+        .rst_i         (rst),
+        .ep2_empty_n_i (fx2_flaga_i),
+        .ep6_full_n_i  (fx2_flagb_i),
+        .fd_i          (fx2_fd_io),
+        .fd_o          (fd_out),
+        .fd_oe_o       (fd_oe),
+        .slrd_n_o      (fx2_slrd_n_o),
+        .slwr_n_o      (fx2_slwr_n_o),
+        .sloe_n_o      (fx2_sloe_n_o),
+        .fifoadr_o     (fx2_fifoadr_o),
+        .pktend_n_o    (fx2_pktend_n_o),
+        .rx_valid_o    (rx_valid),
+        .rx_ready_i    (rx_ready),
+        .rx_data_o     (rx_data),
+        .tx_valid_i    (tx_valid),
+        .tx_ready_o    (tx_ready),
+        .tx_data_i     (tx_data)
+    );
+
+    wire        task_valid, task_ready;
+    wire [27:0] task_x, task_y, task_dx, task_dy;
+    wire [14:0] task_n;
+    wire [3:0]  task_avg;
+    wire [15:0] task_settle;
+    wire [13:0] task_thresh;
+    wire [7:0]  task_id;
+    wire [1:0]  task_mode;
+    wire        task_cont;
+    wire        reg_we;
+    wire [3:0]  reg_addr;
+    wire [31:0] reg_wdata;
+    wire        status_req, status_ack;
+    wire [15:0] rx_err;
+
+    host_rx u_host_rx (
+        .clk_i         (clk),
+        .rst_i         (rst),
+        .rx_valid_i    (rx_valid),
+        .rx_ready_o    (rx_ready),
+        .rx_data_i     (rx_data),
+        .task_valid_o  (task_valid),
+        .task_ready_i  (task_ready),
+        .task_x_o      (task_x),
+        .task_y_o      (task_y),
+        .task_dx_o     (task_dx),
+        .task_dy_o     (task_dy),
+        .task_n_o      (task_n),
+        .task_avg_o    (task_avg),
+        .task_settle_o (task_settle),
+        .task_thresh_o (task_thresh),
+        .task_id_o     (task_id),
+        .task_mode_o   (task_mode),
+        .task_cont_o   (task_cont),
+        .reg_we_o      (reg_we),
+        .reg_addr_o    (reg_addr),
+        .reg_wdata_o   (reg_wdata),
+        .status_req_o  (status_req),
+        .status_ack_i  (status_ack),
+        .err_cnt_o     (rx_err)
+    );
+
+    // ---------------------------------------------------------------- scan core
+    wire        res_valid, res_ready;
+    wire [7:0]  res_id;
+    wire [47:0] res_sw;
+    wire [31:0] res_sv;
+    wire [13:0] res_pmin, res_pmax;
+    wire [14:0] res_count, res_nabove;
+    wire [2:0]  res_flags;
+    wire        pix_valid, pix_ready;
+    wire [13:0] pix_value, pix_index;
+    wire [7:0]  pix_id;
+    wire        pix_last;
+    wire        busy;
+    wire [3:0]  err;
+    wire [15:0] cnt_sat, cnt_pixdrop, cnt_badtask, cnt_cfgerr;
+    wire [5:0]  delay;
+
+    scan_core #(
+        .TASK_DEPTH (TASK_DEPTH),
+        .RES_DEPTH  (RES_DEPTH),
+        .PIX_DEPTH  (PIX_DEPTH)
+    ) u_core (
+        .clk_i         (clk),
+        .rst_i         (rst),
+        .task_valid_i  (task_valid),
+        .task_ready_o  (task_ready),
+        .task_x_i      (task_x),
+        .task_y_i      (task_y),
+        .task_dx_i     (task_dx),
+        .task_dy_i     (task_dy),
+        .task_n_i      (task_n),
+        .task_avg_i    (task_avg),
+        .task_settle_i (task_settle),
+        .task_thresh_i (task_thresh),
+        .task_id_i     (task_id),
+        .task_mode_i   (task_mode),
+        .task_cont_i   (task_cont),
+        .reg_we_i      (reg_we),
+        .reg_addr_i    (reg_addr),
+        .reg_wdata_i   (reg_wdata),
+        .adc_i         (adc_q),
+        .dac_x_o       (core_dac_x),
+        .dac_y_o       (core_dac_y),
+        .res_valid_o   (res_valid),
+        .res_ready_i   (res_ready),
+        .res_id_o      (res_id),
+        .res_sw_o      (res_sw),
+        .res_sv_o      (res_sv),
+        .res_pmin_o    (res_pmin),
+        .res_pmax_o    (res_pmax),
+        .res_count_o   (res_count),
+        .res_nabove_o  (res_nabove),
+        .res_flags_o   (res_flags),
+        .pix_valid_o   (pix_valid),
+        .pix_ready_i   (pix_ready),
+        .pix_value_o   (pix_value),
+        .pix_index_o   (pix_index),
+        .pix_id_o      (pix_id),
+        .pix_last_o    (pix_last),
+        .busy_o        (busy),
+        .err_o         (err),
+        .cnt_sat_o     (cnt_sat),
+        .cnt_pixdrop_o (cnt_pixdrop),
+        .cnt_badtask_o (cnt_badtask),
+        .cnt_cfgerr_o  (cnt_cfgerr),
+        .delay_o       (delay)
+    );
+
+    host_tx #(
+        .PIN_LATENCY (PIN_LATENCY)
+    ) u_host_tx (
+        .clk_i         (clk),
+        .rst_i         (rst),
+        .res_valid_i   (res_valid),
+        .res_ready_o   (res_ready),
+        .res_id_i      (res_id),
+        .res_sw_i      (res_sw),
+        .res_sv_i      (res_sv),
+        .res_pmin_i    (res_pmin),
+        .res_pmax_i    (res_pmax),
+        .res_count_i   (res_count),
+        .res_nabove_i  (res_nabove),
+        .res_flags_i   (res_flags),
+        .pix_valid_i   (pix_valid),
+        .pix_ready_o   (pix_ready),
+        .pix_value_i   (pix_value),
+        .pix_index_i   (pix_index),
+        .pix_id_i      (pix_id),
+        .pix_last_i    (pix_last),
+        .status_req_i  (status_req),
+        .status_ack_o  (status_ack),
+        .busy_i        (busy),
+        .err_i         (err),
+        .cnt_sat_i     (cnt_sat),
+        .cnt_pixdrop_i (cnt_pixdrop),
+        .cnt_badtask_i (cnt_badtask),
+        .cnt_cfgerr_i  (cnt_cfgerr),
+        .delay_i       (delay),
+        .rx_err_i      (rx_err),
+        .tx_valid_o    (tx_valid),
+        .tx_ready_i    (tx_ready),
+        .tx_data_o     (tx_data)
+    );
+
+    // ---------------------------------------------------------------- LEDs
+    reg  [23:0] beat_q;    // heartbeat divider: bit 23 toggles at 25 MHz / 2^24 = 1.49 Hz
+    wire [23:0] beat_d = beat_q + 24'd1;
+    reg  [7:0]  led_q;     // LED drive, 1 = lit (registered: no combinational path to the pins)
+
+    always @(posedge clk) begin
+        if (rst) begin
+            beat_q <= 24'd0;
+        end else begin
+            beat_q <= beat_d;
+        end
+        led_q <= {err, rst, busy, locked, beat_q[23]};
+    end
+
+    assign led_n_o     = ~led_q;
+    assign hi_muxsel_o = 1'b0;
+
+endmodule
+
+`default_nettype wire
