@@ -57,6 +57,7 @@ def run(name):
     open(path, "w").write(src.replace(old, new))
     env = dict(os.environ)
     env["SCAN_RTL_DIR"] = rtl
+    env["PROPTEST_DISABLE_FAILURE_PERSISTENCE"] = "1"  # mutant failures are not regressions of the real RTL
     env["CARGO_TARGET_DIR"] = os.path.join(ROOT, "target", "mutants")
     cmd = ["cargo", "test", "--release", "-p", "scan-testbench", "--test", "directed", "--test", "random",
            "--test", "props", "--no-fail-fast"]

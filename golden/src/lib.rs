@@ -308,6 +308,7 @@ impl Golden {
             cnt_pixdrop: self.cnt[1],
             cnt_badtask: self.cnt[2],
             cnt_cfgerr: self.cnt[3],
+            cnt_xfsat: 0, // the beam transform (SPEC section 12) is not modelled yet
             task_ready: (self.tasks.len() < self.task_depth) as u8,
             res_valid: (self.res.len() != 0) as u8,
             res_id: r.id,
@@ -318,7 +319,6 @@ impl Golden {
             busy: self.busy() as u8,
             err: self.err,
             delay: self.delay,
-            _pad: [0; 2],
         }
     }
 

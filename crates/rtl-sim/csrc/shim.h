@@ -16,9 +16,8 @@ struct ScOutputs {
     uint64_t res_sw;
     uint32_t res_sv;
     uint16_t dac_x, dac_y, res_pmin, res_pmax, res_count, res_nabove, pix_value, pix_index;
-    uint16_t cnt_sat, cnt_pixdrop, cnt_badtask, cnt_cfgerr;
+    uint16_t cnt_sat, cnt_pixdrop, cnt_badtask, cnt_cfgerr, cnt_xfsat;
     uint8_t task_ready, res_valid, res_id, res_flags, pix_valid, pix_id, pix_last, busy, err, delay;
-    uint8_t pad[2];
 };
 
 struct ScCore;

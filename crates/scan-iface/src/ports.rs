@@ -29,16 +29,33 @@ pub const MODE_IMAGE: u8 = 0b10;
 pub const RFLAG_SAT: u8 = 1 << 0;
 pub const RFLAG_PIXDROP: u8 = 1 << 1;
 pub const RFLAG_RAIL: u8 = 1 << 2;
+pub const RFLAG_XFSAT: u8 = 1 << 3;
 
 /// Sticky error flag bits (`err_o`), also the bit positions of an `ERR_CLEAR` write.
 pub const ERR_SAT: u8 = 1 << 0;
 pub const ERR_PIXDROP: u8 = 1 << 1;
 pub const ERR_BADTASK: u8 = 1 << 2;
 pub const ERR_CFGERR: u8 = 1 << 3;
+pub const ERR_XFSAT: u8 = 1 << 4;
 
 /// Register addresses (`reg_addr_i`).
 pub const REG_DELAY: u8 = 0x0;
 pub const REG_ERR_CLEAR: u8 = 0x1;
+/// Beam transform shadow registers (SPEC section 12) and the commit that applies them atomically.
+pub const REG_XF_M00: u8 = 0x2;
+pub const REG_XF_M01: u8 = 0x3;
+pub const REG_XF_M10: u8 = 0x4;
+pub const REG_XF_M11: u8 = 0x5;
+pub const REG_XF_CX: u8 = 0x6;
+pub const REG_XF_CY: u8 = 0x7;
+pub const REG_XF_OX: u8 = 0x8;
+pub const REG_XF_OY: u8 = 0x9;
+pub const REG_XF_COMMIT: u8 = 0xA;
+/// Pipeline latency of the beam transform in edges: a position is on the DAC this many edges after the
+/// position register holds it (SPEC section 12).
+pub const XF_LATENCY: u64 = 3;
+/// Transform coefficient 1.0 in signed 2.16.
+pub const XF_ONE: i32 = 1 << 16;
 
 /// Inputs of one clock edge.
 #[repr(C)]
@@ -86,6 +103,7 @@ pub struct Outputs {
     pub cnt_pixdrop: u16,
     pub cnt_badtask: u16,
     pub cnt_cfgerr: u16,
+    pub cnt_xfsat: u16,
     pub task_ready: u8,
     pub res_valid: u8,
     pub res_id: u8,
@@ -96,7 +114,6 @@ pub struct Outputs {
     pub busy: u8,
     pub err: u8,
     pub delay: u8,
-    pub _pad: [u8; 2],
 }
 
 /// One output port: its name, its width, and how to read it from [`Outputs`]. Used to compare and to trace.
@@ -125,9 +142,9 @@ macro_rules! ports {
 ports! {
     task_ready: 1, dac_x: 14, dac_y: 14,
     res_valid: 1, res_id: 8, res_sw: 48, res_sv: 32, res_pmin: 14, res_pmax: 14, res_count: 15, res_nabove: 15,
-    res_flags: 3,
+    res_flags: 4,
     pix_valid: 1, pix_value: 14, pix_index: 14, pix_id: 8, pix_last: 1,
-    busy: 1, err: 4, cnt_sat: 16, cnt_pixdrop: 16, cnt_badtask: 16, cnt_cfgerr: 16, delay: 6,
+    busy: 1, err: 5, cnt_sat: 16, cnt_pixdrop: 16, cnt_badtask: 16, cnt_cfgerr: 16, cnt_xfsat: 16, delay: 6,
 }
 
 macro_rules! in_ports {
