@@ -55,7 +55,7 @@ pub struct SemConfig {
     /// cathode at tens of pA, coarser than the LEO 1450's 3.5 nm resolution specification (which holds at a few
     /// pA). Range [0.1, 1000].
     pub spot_sigma_nm: f64,
-    /// Probe current (pA); primary electrons per sample n = I / e * 40 ns = 6.24 * I[pA] * 0.04 us. Default 50 pA
+    /// Probe current (pA); primary electrons per sample `n = I / e * 40 ns = 6.24 * I[pA] * 0.04 us`. Default 50 pA
     /// (n = 12.5): a typical tungsten-SEM imaging current (tens of pA). Range [0, 1e6].
     pub probe_current_pa: f64,
     /// Detected SE per primary electron on the plain specimen surface. Default 0.30 (assumption: SE yield of a
@@ -78,7 +78,7 @@ pub struct SemConfig {
     /// stays clear of code 0. Settable at run time ([`crate::Sem::set_brightness`]).
     pub brightness: f64,
     /// Contrast c of law (4), 0..1. Default 0.22: gain e^(28 c) = 473 LSB per detected electron, so the default
-    /// ring spans about 1.4 k (trench) .. 8.5 k (bright wall) LSB mean with noise peaks below 16383 (see the crate
+    /// ring spans about 1.9 k (trench) .. 8.5 k (bright wall) LSB mean with noise peaks below 16383 (see the crate
     /// documentation). Settable at run time ([`crate::Sem::set_contrast`]).
     pub contrast: f64,
     /// The patterns on the specimen with their initial poses. Default: one [`RingPattern::default`] at (0, 0).
@@ -116,7 +116,9 @@ impl SemConfig {
 
     /// Poor imaging conditions: 10 pA (2.5 primaries per sample), sigma 8 nm, amplifier noise 60 LSB; contrast
     /// raised by ln(5)/28 so the mean levels equal the tungsten preset's (as an operator would), which makes the
-    /// shot noise 5 times larger relative to the signal. Dynamics as tungsten.
+    /// shot noise 5 times larger relative to the signal. Dynamics as tungsten. Single-electron bursts on the
+    /// bright walls occasionally reach the top rail: about 5 in 10^6 samples of the bench's tracking sweep clip
+    /// (counted, as on a real SEM at this setting).
     pub fn noisy() -> Self {
         Self {
             spot_sigma_nm: 8.0,

@@ -21,7 +21,7 @@
 //! # The model, per sample (T = 40 ns)
 //! 1. **Beam.** DAC code k (14 bit) maps to field position x = (k - 8192) * F / 16384 nm (F the field of view;
 //!    field centre at code 8192, x and y along increasing codes). The scan coils are a first-order low-pass,
-//!    exact for the piecewise-constant DAC output: b[n] = b[n-1] + (1 - e^(-T/tau_coil)) (x[n] - b[n-1]).
+//!    exact for the piecewise-constant DAC output: `b[n] = b[n-1] + (1 - e^(-T/tau_coil)) (x[n] - b[n-1])`.
 //!    Specimen drift shifts every pattern by (v_x, v_y) * n T.
 //! 2. **Specimen.** Background yield plus, for each pattern, a yield profile over the signed distance to its
 //!    outline, convolved at construction with the Gaussian spot's line-spread function (kernel summing to one),
@@ -30,8 +30,8 @@
 //!    secant-law bright rim, shape deviation at negative y) and the rotation-detecting cross ([`CrossPattern`],
 //!    with how a square scan yields x, y and angle). Each pattern's position (nm) and angle (rad) is settable.
 //! 3. **Shot noise.** Detected electrons N ~ Poisson(lambda), lambda = n_p * yield(beam), with
-//!    n_p = I / e * T = 6.24 * I[pA] * 0.04 primaries per sample (exact sampler, [`poisson`]).
-//! 4. **Detector bandwidth.** s[n] = s[n-1] + (1 - e^(-T/tau_det)) (g N[n] - s[n-1]), g the detector gain.
+//!    `n_p = I / e * T = 6.24 * I[pA] * 0.04` primaries per sample (exact sampler, [`poisson`]).
+//! 4. **Detector bandwidth.** `s[n] = s[n-1] + (1 - e^(-T/tau_det)) (g N[n] - s[n-1])`, g the detector gain.
 //! 5. **Law (4)** ([`law4`]): p = s e^(28 c) + (b - 0.496) 26000, plus amplifier noise ~ N(0, sigma_amp^2) LSB.
 //! 6. **ADC.** Round to nearest; below 0 or above 16383 clips to the rail and counts
 //!    ([`Sem::clipped_samples`], [`Sem::clipped_low`], [`Sem::clipped_high`], sticky [`Sem::clip_flag`]).
@@ -75,7 +75,8 @@
 //! # Reproducibility and speed
 //! The random stream is the crate's own Xoshiro256++ ([`rng`]) seeded from the `u64` passed to [`Sem::new`];
 //! the same seed, configuration and call sequence give the same codes bit for bit (on the same platform and
-//! math library: table construction uses `exp`/`ln`). The per-sample path has no allocation, no square root for
+//! math library, since table construction uses `exp`/`ln`, and with the `rand_distr` version of `Cargo.lock`,
+//! whose ziggurat draws the amplifier noise and the exponential variates). The per-sample path has no allocation, no square root for
 //! the ring, two or three random draws, and runs at well over 25 M samples/s on one core for the default
 //! specimen; `cargo bench -p sem-sim --bench throughput` measures it.
 //!

@@ -360,7 +360,7 @@ impl Sem {
         }
     }
 
-    /// Mean primary electrons per sample (6.24 * I[pA] * 0.04).
+    /// Mean primary electrons per sample (`6.24 * I[pA] * 0.04`).
     pub fn primaries_per_sample(&self) -> f64 {
         self.primaries
     }
