@@ -6,7 +6,7 @@ use scan_iface::{AdcSource, Outputs, ScanCoreModel};
 use rtl_sim::RtlCore;
 
 use crate::driver::Driver;
-use crate::lockstep::{Lockstep, Report, RunInfo};
+use crate::lockstep::{Lockstep, Report, RunInfo, Unchecked};
 use crate::source::SyntheticSource;
 use crate::stimulus::{RandomStream, StreamConfig};
 
@@ -22,6 +22,14 @@ impl<S: AdcSource> Cosim<S, RtlCore, Golden> {
     pub fn rtl_vs_golden(source: S, info: RunInfo) -> Self {
         let rtl = RtlCore::new().expect("rtl-sim layout");
         Cosim::new(rtl, Golden::new(), source, info)
+    }
+}
+
+impl<S: AdcSource> Cosim<S, Golden, Unchecked> {
+    /// The golden model alone (no RTL, nothing compared): for fast parameter sweeps. Every figure meant to be
+    /// the hardware's should use [`Cosim::rtl_vs_golden`].
+    pub fn golden_only(source: S, info: RunInfo) -> Self {
+        Cosim::new(Golden::new(), Unchecked, source, info)
     }
 }
 

@@ -18,7 +18,7 @@ pub mod source;
 pub mod stimulus;
 
 pub use cosim::{drive_random, run_random, Cosim, RandomRunStats};
-pub use lockstep::{Lockstep, Mismatch, Report, RunInfo};
+pub use lockstep::{Lockstep, Mismatch, Report, RunInfo, Unchecked};
 
 /// The seed of a test: `SCAN_SEED` from the environment if set (to replay a failure), else `default`.
 pub fn seed_or(default: u64) -> u64 {

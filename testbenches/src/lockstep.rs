@@ -47,10 +47,26 @@ struct Snap {
     reference: Outputs,
 }
 
+/// A stand-in reference for runs without a second model (e.g. the golden model alone, for speed): it is never
+/// stepped and nothing is compared.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Unchecked;
+
+impl ScanCoreModel for Unchecked {
+    fn step(&mut self, _inputs: &Inputs) -> Outputs {
+        Outputs::default()
+    }
+    fn outputs(&self) -> Outputs {
+        Outputs::default()
+    }
+}
+
 /// Drives a device under test and a reference model in lockstep.
 pub struct Lockstep<D: ScanCoreModel, R: ScanCoreModel> {
     pub dut: D,
     pub reference: R,
+    /// Compare every cycle (false only for [`Unchecked`] runs).
+    compare: bool,
     info: RunInfo,
     cycle: u64,
     listed: Vec<Mismatch>,
@@ -67,6 +83,7 @@ impl<D: ScanCoreModel, R: ScanCoreModel> Lockstep<D, R> {
         Lockstep {
             dut,
             reference,
+            compare: std::any::type_name::<R>() != std::any::type_name::<Unchecked>(),
             info,
             cycle: 0,
             listed: Vec::new(),
@@ -92,6 +109,10 @@ impl<D: ScanCoreModel, R: ScanCoreModel> Lockstep<D, R> {
     #[inline]
     pub fn step(&mut self, inputs: &Inputs) -> Outputs {
         let d = self.dut.step(inputs);
+        if !self.compare {
+            self.cycle += 1;
+            return d;
+        }
         let r = self.reference.step(inputs);
         if d != r {
             self.record(inputs, &d, &r);
@@ -141,6 +162,11 @@ impl<D: ScanCoreModel, R: ScanCoreModel> Lockstep<D, R> {
     /// Number of cycles in which at least one port differed.
     pub fn mismatching_cycles(&self) -> u64 {
         self.mismatching_cycles
+    }
+
+    /// Whether a reference model is compared at all.
+    pub fn compares(&self) -> bool {
+        self.compare
     }
 
     /// The outputs of both models are equal so far.

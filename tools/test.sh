@@ -1,0 +1,42 @@
+#!/bin/sh
+# The whole test suite, as CI runs it (`make test`): tools, RTL lint, every Rust test (lockstep directed,
+# random and property tests, Icarus cross-check, golden model, SEM, firmware), the mutation check that proves
+# the lockstep suite fails on broken RTL, synthesis with the resource report, and the bitstream flow's stop
+# without ISE.
+set -eu
+cd "$(dirname "$0")/.."
+
+step() { printf '\n==== %s ====\n' "$*"; }
+
+step "tools"
+sh tools/deps.sh
+
+step "RTL lint (verilator --lint-only -Wall)"
+make lint
+
+step "cargo test --release --workspace"
+cargo test --release --workspace
+
+step "mutation check: the suite must fail on each broken RTL"
+python3 tools/mutants.py
+
+step "synthesis (Yosys synth_xilinx -family xc3s) and resource report"
+make synth
+
+step "bitstream flow without ISE must stop cleanly after synthesis"
+set +e
+make bitstream >build/hw/bitstream.log 2>&1
+rc=$?
+set -e
+if [ "$rc" -eq 0 ]; then
+    echo "bitstream: ISE found, bitstream built"
+elif grep -q "ISE not found" build/hw/bitstream.log; then
+    grep "ISE" build/hw/bitstream.log | head -5
+    echo "bitstream: stopped after synthesis as expected (no ISE on this machine)"
+else
+    cat build/hw/bitstream.log
+    echo "bitstream: failed unexpectedly" >&2
+    exit 1
+fi
+
+step "all tests passed"
