@@ -95,7 +95,7 @@ module scan_core #(
     localparam CW     = $clog2(RES_DEPTH) + 1;   // width of the credit counter, 0 .. RES_DEPTH
 
     localparam [CW-1:0] CREDIT_ONE = 1;
-    localparam [CW-1:0] CREDIT_MAX = RES_DEPTH;
+    localparam [CW-1:0] CREDIT_MAX = {1'b1, {(CW - 1){1'b0}}};   // RES_DEPTH (a power of two), width-exact
 
     // ---------------------------------------------------------------- task FIFO
     wire              task_head_valid;

@@ -30,7 +30,7 @@ module sync_fifo #(
     localparam AW = (DEPTH > 1) ? $clog2(DEPTH) : 1;   // pointer width
     localparam [AW-1:0] PTR_ONE  = 1;
     localparam [AW:0]   CNT_ONE  = 1;
-    localparam [AW:0]   CNT_FULL = DEPTH;
+    localparam [AW:0]   CNT_FULL = {1'b1, {AW{1'b0}}};   // DEPTH (a power of two), width-exact
 
 `ifndef SYNTHESIS
     initial begin
