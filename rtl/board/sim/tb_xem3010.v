@@ -6,7 +6,9 @@
 // Checked: STATUS packet fields, bad-header counting, register write, one TRACK|IMAGE line (every result field
 // and every pixel against hand-computed values), and NBP = 20 TRACK lines sent while the host does not read EP6
 // (backpressure through the result credits, the task FIFO, host_rx and EP2): all records must arrive,
-// in order and exact, with no FX2 protocol violation, no word lost and PKTEND used for the short packets.
+// in order and exact; then NMX = 10 TRACK|IMAGE lines while the host reads EP6 on random cycles: every pixel and
+// result exact and in order, no PIXDROP. Throughout: no FX2 protocol violation, no word lost, PKTEND used for
+// the short packets.
 `timescale 1ns/1ps
 
 module tb_xem3010;
@@ -111,9 +113,9 @@ module tb_xem3010;
     reg  [13:0] r_pmin [0:63], r_pmax [0:63];
     reg  [14:0] r_count [0:63], r_nabove [0:63];
     reg  [2:0]  r_flags [0:63];
-    reg  [7:0]  p_id [0:255];
-    reg  [13:0] p_index [0:255], p_value [0:255];
-    reg         p_last [0:255];
+    reg  [7:0]  p_id [0:1023];
+    reg  [13:0] p_index [0:1023], p_value [0:1023];
+    reg         p_last [0:1023];
     reg  [15:0] s_word [0:7];            // last STATUS packet, header included
 
     task take_word(input [15:0] w);
@@ -175,8 +177,9 @@ module tb_xem3010;
     endtask
 
     reg [15:0] hw;
+    reg        drain_rand = 1'b0;   // the host reads EP6 on a random half of the cycles only
     always @(posedge clk1) begin
-        if (drain && fx.ep6_can_read(1'b0)) begin
+        if (drain && (!drain_rand || ($random & 1)) && fx.ep6_can_read(1'b0)) begin
             fx.ep6_read(hw);
             take_word(hw);
         end
@@ -200,6 +203,7 @@ module tb_xem3010;
 
     // ---------------------------------------------------------------------------------------------- sequence
     localparam NBP = 20;   // lines of the backpressure test
+    localparam NMX = 10;   // lines of the mixed-traffic test
     integer i, k, x0, ep2_before;
     initial begin
         if ($test$plusargs("vcd")) begin
@@ -256,7 +260,30 @@ module tb_xem3010;
                   r_nabove[1 + k] == 15'd16, "backpressure result sv / sw / nabove");
         end
 
-        // 5. Final STATUS: one bad header, no error flags, D = 2, sequence 1.
+        // 5. Mixed traffic, host reading at random: NMX TRACK|IMAGE lines (A = 16, N = 32, dx = 1.0, T = 0)
+        //    sent while results and pixels stream out; no pixel may be dropped (4.7 Mwords/s needed).
+        drain_rand = 1'b1;
+        for (k = 0; k < NMX; k = k + 1) begin
+            send_task((28'd3000 + 28'd600 * k) << 14, 28'd0, 28'd1 << 14, 28'd0, 15'd32, 4'd4, 16'd5, 14'd0,
+                      8'h80 + k, M_TRACK | M_IMAGE, 1'b0);
+        end
+        wait_for(0, NBP + 1 + NMX, 40000);
+        wait_for(1, 8 + 32 * NMX, 40000);
+        for (k = 0; k < NMX; k = k + 1) begin
+            x0 = 3000 + 600 * k;
+            check(r_id[NBP + 1 + k] == 8'h80 + k && r_flags[NBP + 1 + k] == 3'd0,
+                  "mixed traffic: result id in order, no PIXDROP");
+            check(r_pmin[NBP + 1 + k] == x0 + 7 && r_pmax[NBP + 1 + k] == x0 + 503, "mixed: pmin / pmax");
+        end
+        for (i = 0; i < 32 * NMX; i = i + 1) begin
+            k = i / 32;
+            check(p_id[8 + i] == 8'h80 + k && p_index[8 + i] == i % 32 &&
+                  p_value[8 + i] == 3000 + 600 * k + 16 * (i % 32) + 7 && p_last[8 + i] == (i % 32 == 31),
+                  "mixed traffic: pixel id / index / value / last, in order");
+        end
+        drain_rand = 1'b0;
+
+        // 6. Final STATUS: one bad header, no error flags, D = 2, sequence 1.
         send_status_req;
         wait_for(2, 2, 2000);
         check(s_word[0] == 16'hA301, "STATUS sequence 1");
@@ -271,7 +298,7 @@ module tb_xem3010;
         check(fx.ep6_rd == fx.ep6_wr && fx.ep6_commit == fx.ep6_wr && plen == 0,
               "every FPGA word committed and read, no partial packet");
         check(fx.commits > 0, "short packets committed with PKTEND");
-        check(n_bad == 0 && n_pix == 8 && n_res == NBP + 1 && n_stat == 2, "packet counts");
+        check(n_bad == 0 && n_pix == 8 + 32 * NMX && n_res == NBP + 1 + NMX && n_stat == 2, "packet counts");
         $display("tb_xem3010: %0d host words, %0d FPGA words, %0d PKTEND, %0d results, %0d pixels, %0d status",
                  fx.reads, fx.writes, fx.commits, n_res, n_pix, n_stat);
         if (fails == 0) begin
