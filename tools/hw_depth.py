@@ -17,6 +17,13 @@ are not copied from it. The only authority is ISE's trce on a routed design (mak
   MULT18X18 (combinational)        5.00       LUT RAM read = LUT;   write clock -> out        1.90
   block RAM clock -> out           2.80       routing per connection (not carry / F5..F8)     1.00
 
+Fanout is not modelled (1 ns per connection whatever the load): high-fanout nets such as the synchronous reset
+(~1300 loads) will be slower after routing; they are short paths with ample slack here.
+
+Why not Yosys's own passes: in Yosys 0.23 `ltp -noff` does not know the Xilinx flip-flop primitives (FDRE ...)
+as registers and reports loops through them, and `sta` has timing arcs only for some 7-series cells (none for
+MUXCY, XORCY, MUXF5/F6, RAM16X1D, MULT18X18), so neither gives a usable figure for this netlist.
+
 A path between a rising-edge and a falling-edge register (the FX2 pin stage) gets half the period. Paths from or
 to pins are listed separately: they are constrained by the OFFSET IN/OUT constraints of the UCF, not by the
 period. Exit status is always 0 unless the netlist cannot be read: this is an estimate, it fails nothing.
