@@ -16,7 +16,7 @@ YOSYS_TESTED="0.23"
 cd "$ROOT"
 
 # --- tools -------------------------------------------------------------------------------------------------
-if ! command -v "$YOSYS" >/dev/null 2>&1; then
+if ! command -v "$YOSYS" >/dev/null 2>&1 && [ "$YOSYS" = "yosys" ]; then
     if [ "$(id -u)" = "0" ] && command -v apt-get >/dev/null 2>&1; then
         echo "synth: yosys not found; installing Debian's package (apt-get install -y yosys)"
         DEBIAN_FRONTEND=noninteractive apt-get install -y yosys >/dev/null || {
