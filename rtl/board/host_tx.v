@@ -8,7 +8,7 @@
 // the core's own rule (a counted, flagged PIXDROP event, SPEC.md section 6).
 //
 // Header word: [15:12] 4'hA, [11:8] type, [7:0] tag. RESULT (type 1, tag = task id, 10 payload words),
-// PIXEL (type 2, tag = task id, 2 words), STATUS (type 3, tag = reply sequence number, 7 words).
+// PIXEL (type 2, tag = task id, 2 words), STATUS (type 3, tag = reply sequence number, 8 words).
 `default_nettype none
 `timescale 1ns/1ps
 
@@ -30,7 +30,7 @@ module host_tx #(
     input  wire [13:0] res_pmax_i,
     input  wire [14:0] res_count_i,
     input  wire [14:0] res_nabove_i,
-    input  wire [2:0]  res_flags_i,
+    input  wire [3:0]  res_flags_i,      // SPEC.md section 6 flags, bit 3 XFSAT (section 12)
 
     // Pixels (scan_core FWFT pixel FIFO head).
     input  wire        pix_valid_i,
@@ -44,11 +44,12 @@ module host_tx #(
     input  wire        status_req_i,     // host_rx asks for a STATUS packet (held until status_ack_o)
     output wire        status_ack_o,     // the request is taken at this edge
     input  wire        busy_i,
-    input  wire [3:0]  err_i,
+    input  wire [4:0]  err_i,            // sticky flags, bit 4 XFSAT (SPEC.md section 12)
     input  wire [15:0] cnt_sat_i,
     input  wire [15:0] cnt_pixdrop_i,
     input  wire [15:0] cnt_badtask_i,
     input  wire [15:0] cnt_cfgerr_i,
+    input  wire [15:0] cnt_xfsat_i,
     input  wire [5:0]  delay_i,
     input  wire [15:0] rx_err_i,         // host_rx bad-header counter
 
@@ -73,7 +74,7 @@ module host_tx #(
     localparam [3:0] TY_STATUS  = 4'h3;
     localparam [3:0] WORDS_RES  = 4'd11;   // header + 10
     localparam [3:0] WORDS_PIX  = 4'd3;    // header + 2
-    localparam [3:0] WORDS_STAT = 4'd8;    // header + 7
+    localparam [3:0] WORDS_STAT = 4'd9;    // header + 8
     localparam [7:0] PROTO_VERSION = 8'd1;
     localparam [7:0] PIN_LAT    = PIN_LATENCY;
 
@@ -112,16 +113,16 @@ module host_tx #(
             left_d = WORDS_STAT;
             seq_d  = seq_q + SEQ_ONE;
             sr_d   = {MAGIC, TY_STATUS, seq_q,
-                      busy_i, 3'b000, err_i, 2'b00, delay_i,
-                      cnt_sat_i, cnt_pixdrop_i, cnt_badtask_i, cnt_cfgerr_i,
+                      busy_i, 2'b00, err_i, 2'b00, delay_i,
+                      cnt_sat_i, cnt_pixdrop_i, cnt_badtask_i, cnt_cfgerr_i, cnt_xfsat_i,
                       rx_err_i,
                       PIN_LAT, PROTO_VERSION,
-                      48'h0};
+                      32'h0};
         end else if (pick_res) begin
             send_d = 1'b1;
             left_d = WORDS_RES;
             sr_d   = {MAGIC, TY_RESULT, res_id_i,
-                      13'h0000, res_flags_i,
+                      12'h000, res_flags_i,
                       res_sw_i,
                       res_sv_i,
                       2'b00, res_pmin_i,

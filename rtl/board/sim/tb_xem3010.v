@@ -103,7 +103,7 @@ module tb_xem3010;
 
     // ------------------------------------------------------------------------------------------ FPGA -> host
     reg         drain = 1'b0;           // the host reads EP6
-    reg  [15:0] pkt [0:10];
+    reg  [15:0] pkt [0:10];   // longest packet: RESULT, 11 words
     integer     plen = 0, pneed = 0;
     integer     n_res = 0, n_pix = 0, n_stat = 0, n_bad = 0;
     // decoded records
@@ -112,11 +112,11 @@ module tb_xem3010;
     reg  [31:0] r_sv [0:63];
     reg  [13:0] r_pmin [0:63], r_pmax [0:63];
     reg  [14:0] r_count [0:63], r_nabove [0:63];
-    reg  [2:0]  r_flags [0:63];
+    reg  [3:0]  r_flags [0:63];
     reg  [7:0]  p_id [0:1023];
     reg  [13:0] p_index [0:1023], p_value [0:1023];
     reg         p_last [0:1023];
-    reg  [15:0] s_word [0:7];            // last STATUS packet, header included
+    reg  [15:0] s_word [0:8];            // last STATUS packet, header included
 
     task take_word(input [15:0] w);
         integer k;
@@ -130,7 +130,7 @@ module tb_xem3010;
                     case (w[11:8])
                         4'h1: pneed = 11;
                         4'h2: pneed = 3;
-                        4'h3: pneed = 8;
+                        4'h3: pneed = 9;
                         default: begin
                             pneed = 0;
                             fails = fails + 1;
@@ -151,7 +151,7 @@ module tb_xem3010;
                 case (pkt[0][11:8])
                     4'h1: begin
                         r_id[n_res]     = pkt[0][7:0];
-                        r_flags[n_res]  = pkt[1][2:0];
+                        r_flags[n_res]  = pkt[1][3:0];
                         r_sw[n_res]     = {pkt[2], pkt[3], pkt[4]};
                         r_sv[n_res]     = {pkt[5], pkt[6]};
                         r_pmin[n_res]   = pkt[7][13:0];
@@ -168,7 +168,7 @@ module tb_xem3010;
                         n_pix = n_pix + 1;
                     end
                     default: begin
-                        for (k = 0; k < 8; k = k + 1) s_word[k] = pkt[k];
+                        for (k = 0; k < 9; k = k + 1) s_word[k] = pkt[k];
                         n_stat = n_stat + 1;
                     end
                 endcase
@@ -218,8 +218,8 @@ module tb_xem3010;
         wait_for(2, 1, 2000);
         check(s_word[0] == 16'hA300, "STATUS header / sequence 0");
         check(s_word[1] == 16'h0000, "STATUS idle, no errors, D = 0");
-        check(s_word[7] == {8'd2, 8'd1}, "STATUS pin latency 2, protocol version 1");
-        check(s_word[6] == 16'd0, "STATUS no bad headers yet");
+        check(s_word[8] == {8'd2, 8'd1}, "STATUS pin latency 2, protocol version 1");
+        check(s_word[7] == 16'd0, "STATUS no bad headers yet");
 
         // 2. A bad header word is discarded and counted; D = 2 (= PIN_LATENCY: the analog chain adds nothing).
         fx.ep2_push(16'h1234);
@@ -233,7 +233,7 @@ module tb_xem3010;
         check(r_id[0] == 8'h42 && r_count[0] == 15'd8, "result id / count");
         check(r_pmin[0] == 14'd100 && r_pmax[0] == 14'd107, "result pmin / pmax (pixels = DAC codes, D = 2)");
         check(r_sv[0] == 32'd10 && r_sw[0] == 48'd60, "result sv = 10, sw = 60");
-        check(r_nabove[0] == 15'd4 && r_flags[0] == 3'd0, "result nabove = 4, flags = 0");
+        check(r_nabove[0] == 15'd4 && r_flags[0] == 4'd0, "result nabove = 4, flags = 0");
         for (i = 0; i < 8; i = i + 1) begin
             check(p_id[i] == 8'h42 && p_index[i] == i && p_value[i] == 100 + i && p_last[i] == (i == 7),
                   "pixel id / index / value / last");
@@ -253,7 +253,7 @@ module tb_xem3010;
         wait_for(0, NBP + 1, 30000);
         for (k = 0; k < NBP; k = k + 1) begin
             x0 = 1000 + 100 * k;
-            check(r_id[1 + k] == 8'h10 + k && r_count[1 + k] == 15'd16 && r_flags[1 + k] == 3'd0,
+            check(r_id[1 + k] == 8'h10 + k && r_count[1 + k] == 15'd16 && r_flags[1 + k] == 4'd0,
                   "backpressure result id / count / flags, in order");
             check(r_pmin[1 + k] == x0 + 3 && r_pmax[1 + k] == x0 + 123, "backpressure result pmin / pmax");
             check(r_sv[1 + k] == 16 * x0 + 1008 && r_sw[1 + k] == 120 * x0 + 10280 &&
@@ -271,7 +271,7 @@ module tb_xem3010;
         wait_for(1, 8 + 32 * NMX, 40000);
         for (k = 0; k < NMX; k = k + 1) begin
             x0 = 3000 + 600 * k;
-            check(r_id[NBP + 1 + k] == 8'h80 + k && r_flags[NBP + 1 + k] == 3'd0,
+            check(r_id[NBP + 1 + k] == 8'h80 + k && r_flags[NBP + 1 + k] == 4'd0,
                   "mixed traffic: result id in order, no PIXDROP");
             check(r_pmin[NBP + 1 + k] == x0 + 7 && r_pmax[NBP + 1 + k] == x0 + 503, "mixed: pmin / pmax");
         end
@@ -288,9 +288,9 @@ module tb_xem3010;
         wait_for(2, 2, 2000);
         check(s_word[0] == 16'hA301, "STATUS sequence 1");
         check(s_word[1] == 16'h0002, "STATUS idle, no error flags, D = 2");
-        check(s_word[2] == 16'd0 && s_word[3] == 16'd0 && s_word[4] == 16'd0 && s_word[5] == 16'd0,
-              "STATUS error counters 0");
-        check(s_word[6] == 16'd1, "STATUS one bad header counted");
+        check(s_word[2] == 16'd0 && s_word[3] == 16'd0 && s_word[4] == 16'd0 && s_word[5] == 16'd0 &&
+              s_word[6] == 16'd0, "STATUS error counters 0");
+        check(s_word[7] == 16'd1, "STATUS one bad header counted");
 
         repeat (400) @(posedge clk1);   // let the PHY commit the last short packet
         check(fx.errors == 0, "no FX2 protocol violation");
