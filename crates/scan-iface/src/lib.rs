@@ -10,9 +10,11 @@
 
 mod ports;
 mod task;
+mod xform;
 
 pub use ports::*;
 pub use task::*;
+pub use xform::*;
 
 /// Something that produces the ADC code of each clock cycle from the DAC codes the core drives.
 ///

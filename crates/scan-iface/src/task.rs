@@ -91,6 +91,11 @@ pub enum TaskError {
         "scan task path leaves the DAC range on axis {axis}: {what} at {value:.5} LSB, allowed 0 ..= 16383.99993896"
     )]
     PathLeavesRange { axis: char, what: &'static str, value: f64 },
+    #[error(
+        "scan task path leaves the DAC range through the beam transform on axis {axis}: {what} maps to {value:.4} LSB, \
+         allowed 0 ..= 16383.99993896 minus the transform's truncation margin"
+    )]
+    TransformLeavesRange { axis: char, what: &'static str, value: f64 },
 }
 
 fn oor(field: &'static str, value: impl std::fmt::Display, allowed: &'static str) -> TaskError {
@@ -248,6 +253,8 @@ impl ScanTask {
 pub struct BeamPlanner {
     /// Raw 14.14 position where the beam rests after the last planned task.
     beam: (u32, u32),
+    /// The beam transform the hardware applies (identity after reset).
+    xf: crate::XfRegs,
 }
 
 impl BeamPlanner {
@@ -261,9 +268,20 @@ impl BeamPlanner {
         self.beam
     }
 
-    /// Check `task`'s path from the current beam position; on success return its port fields and advance.
+    /// The transform tasks are checked through from now on (program the same registers into the hardware).
+    pub fn set_transform(&mut self, xf: crate::XfRegs) {
+        self.xf = xf;
+    }
+
+    pub fn transform(&self) -> &crate::XfRegs {
+        &self.xf
+    }
+
+    /// Check `task`'s path from the current beam position, in position space and through the beam transform;
+    /// on success return its port fields and advance.
     pub fn plan(&mut self, task: &ScanTask) -> Result<HwTask, TaskError> {
         let end = task.end_from(self.beam)?;
+        self.xf.check_line(task.start_from(self.beam), end, "path")?;
         self.beam = end;
         Ok(task.to_hw())
     }
