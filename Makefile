@@ -12,6 +12,8 @@ SHELL := /bin/sh
 
 # FPGA part: xc3s1000-4fg320 (XEM3010-1000) or xc3s1500-4fg320 (XEM3010-1500).
 PART      ?= xc3s1000-4fg320
+# The main job `make run` runs (scangen subcommand and its options).
+MAIN_JOB  ?= cosim
 VERILATOR ?= verilator
 IVERILOG  ?= iverilog
 VVP       ?= vvp
@@ -73,3 +75,34 @@ sim-board: | $(HW_BUILD)
 
 clean-hw:
 	rm -rf $(HW_BUILD)
+
+# ------------------------------------------------------------------------------------------------------------
+# Software: tools, tests, the main job, the benchmark (tools/deps.sh, tools/test.sh, crates/scangen-cli)
+# ------------------------------------------------------------------------------------------------------------
+
+.PHONY: deps test run bench mutants help-sw
+
+help: help-sw
+help-sw:
+	@echo "Software targets:"
+	@echo "  make deps       install Verilator/Icarus/Yosys from apt when root and missing (else say what to install)"
+	@echo "  make run        the main job: scangen's default scenario through RTL + golden model in lockstep"
+	@echo "  make test       everything CI runs: deps, lint, cargo test --release --workspace, mutation check,"
+	@echo "                  synthesis report, bitstream flow stop without ISE"
+	@echo "  make bench      lockstep cycles/s and the ratio to a plain C++ Verilator loop"
+	@echo "  make mutants    the test-suite must fail on each deliberately broken RTL (tools/mutants.py)"
+
+deps:
+	sh tools/deps.sh
+
+run: deps
+	cargo run --release -p scangen -- $(MAIN_JOB)
+
+test:
+	sh tools/test.sh
+
+bench: deps
+	cargo run --release -p scangen -- bench
+
+mutants: deps
+	python3 tools/mutants.py

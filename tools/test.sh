@@ -23,6 +23,9 @@ python3 tools/mutants.py
 step "synthesis (Yosys synth_xilinx -family xc3s) and resource report"
 make synth
 
+step "board top under Icarus (host packets in, results and pixels out)"
+make sim-board
+
 step "bitstream flow without ISE must stop cleanly after synthesis"
 set +e
 make bitstream >build/hw/bitstream.log 2>&1

@@ -130,7 +130,7 @@ pub fn drive_random<S: AdcSource, D: ScanCoreModel, R: ScanCoreModel>(
             let t = stream.next_task();
             c.drv.push_task(t);
         }
-        if let Some(w) = stream.maybe_reg(e) {
+        for w in stream.maybe_regs(e) {
             c.drv.push_reg(w);
         }
         if stream.maybe_reset() {

@@ -3,7 +3,7 @@
 //! consumer backpressure and resets, to reach every branch of the spec.
 
 use scan_iface::{
-    enc28, BeamPlanner, HwTask, Incr, Pos, ScanTask, Start, TaskSpec, MODE_IMAGE, MODE_TRACK, REG_DELAY,
+    enc28, BeamPlanner, HwTask, Incr, Pos, ScanTask, Start, TaskSpec, XfRegs, MODE_IMAGE, MODE_TRACK, REG_DELAY,
     REG_ERR_CLEAR,
 };
 
@@ -26,6 +26,8 @@ pub struct StreamConfig {
     pub overflow_per_mille: u32,
     /// Register writes per cycle, per mille.
     pub regwrite_per_mille: u32,
+    /// Share of register-write events that program and commit a random rotation/scaling transform, per mille.
+    pub transform_per_mille: u32,
     /// Resets per million cycles.
     pub resets_per_million: u32,
     pub policy: ReadyPolicy,
@@ -42,6 +44,7 @@ impl Default for StreamConfig {
             invalid_per_mille: 20,
             overflow_per_mille: 20,
             regwrite_per_mille: 2,
+            transform_per_mille: 200,
             resets_per_million: 5,
             policy: ReadyPolicy { res_ready_per_mille: 700, pix_ready_per_mille: 900 },
         }
@@ -79,7 +82,7 @@ impl RandomStream {
 
     /// Forget the planned beam position (the core was reset).
     pub fn on_reset(&mut self) {
-        self.planner = BeamPlanner::new();
+        self.planner = BeamPlanner::new(); // the reset restores the identity transform too
         self.must_jump = true;
     }
 
@@ -167,18 +170,28 @@ impl RandomStream {
         ScanTask::new(spec).expect("legal").to_hw()
     }
 
-    /// A random register write at `cycle`, or none.
-    pub fn maybe_reg(&mut self, cycle: u64) -> Option<RegWrite> {
+    /// Random register writes starting at `cycle` (usually none): a single write, or with probability
+    /// `transform_per_mille` a whole transform program (eight shadow writes and the commit). Programmed
+    /// transforms keep the central region inside the DAC range (scale 0.4 .. 0.9 about the centre), and the
+    /// planner checks later tasks through them.
+    pub fn maybe_regs(&mut self, cycle: u64) -> Vec<RegWrite> {
         if !self.chance(self.cfg.regwrite_per_mille) {
-            return None;
+            return Vec::new();
+        }
+        if self.chance(self.cfg.transform_per_mille) {
+            let scale = 0.4 + 0.5 * self.rng.below(1 << 16) as f64 / 65536.0;
+            let theta = self.rng.below(1 << 16) as f64 / 65536.0 * std::f64::consts::TAU;
+            let xf = XfRegs::similarity(scale, theta, (8192.0, 8192.0), (8192, 8192)).expect("legal transform");
+            self.planner.set_transform(xf);
+            return xf.writes().iter().map(|&(addr, data)| RegWrite { at_cycle: cycle, addr, data }).collect();
         }
         let (addr, data) = match self.rng.below(10) {
             0..=5 => (REG_DELAY, self.rng.below(64)),
             6 => (REG_DELAY, 64 + self.rng.below(1000)),
-            7 | 8 => (REG_ERR_CLEAR, self.rng.below(16)),
+            7 | 8 => (REG_ERR_CLEAR, self.rng.below(32)),
             _ => (2 + self.rng.below(14) as u8, self.rng.next_u64() as u32),
         };
-        Some(RegWrite { at_cycle: cycle, addr, data })
+        vec![RegWrite { at_cycle: cycle, addr, data }]
     }
 
     /// Whether to reset at this cycle.

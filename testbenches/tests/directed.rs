@@ -18,7 +18,7 @@ fn n1_a1_single_pixel_and_result_timing() {
     tb.task(raw_task(100.0, 200.0, 0.25, 0.0, 1, 0, 0, 10));
     tb.run(20);
     let a = tb.accepted(0);
-    let j = a + 1; // popped the edge after it reaches the FIFO head
+    let j = a + 1 + XF_LATENCY; // popped the edge after it reaches the FIFO head, on the DAC 3 edges later
     assert_eq!(dac(tb.out(j)), (100, 200), "sample 0 shown after the pop edge (settle 0)");
     assert_eq!(tb.out(j + 1).dac_x, 100, "final step to 100.25 keeps code 100");
     // D = 0: the only sample pairs with adc at j+1; pixel complete f = j+1, record pushed at f+4.
@@ -37,7 +37,7 @@ fn jump_settle_stepping_final_step() {
     let mut tb = Tb::new("jump_settle_stepping_final_step", constant(500));
     tb.task(raw_task(1000.0, 3000.0, 1.0, -1.0, 3, 0, 2, 0));
     tb.run(20);
-    let j = tb.accepted(0) + 1;
+    let j = tb.accepted(0) + 1 + XF_LATENCY; // first sample on the DAC (SPEC 5, 12)
     let xs: Vec<u16> = (j..j + 7).map(|e| tb.out(e).dac_x).collect();
     let ys: Vec<u16> = (j..j + 7).map(|e| tb.out(e).dac_y).collect();
     // After j, j+1: settle at S; samples S, S+d, S+2d after j+2..j+4; final step S+3d after j+5; rest.
@@ -51,7 +51,7 @@ fn zero_settle_first_sample_at_pop_edge() {
     let mut tb = Tb::new("zero_settle_first_sample_at_pop_edge", constant(500));
     tb.task(raw_task(20.0, 30.0, 2.0, 0.0, 2, 0, 0, 0));
     tb.run(12);
-    let j = tb.accepted(0) + 1;
+    let j = tb.accepted(0) + 1 + XF_LATENCY; // first sample on the DAC (SPEC 5, 12)
     assert_eq!(tb.out(j - 1).dac_x, 0, "beam still at the reset position before the pop");
     assert_eq!(tb.out(j).dac_x, 20);
     assert_eq!(tb.out(j + 1).dac_x, 22);
@@ -74,7 +74,7 @@ fn beam_delay_pairs_sample_with_adc_of_e_plus_1_plus_d() {
         assert_eq!(tb.out(tb.edge() - 1).delay as u64, d);
         tb.task(raw_task(500.0, 500.0, 1.0, 0.0, 4, 0, 0, 150));
         tb.run(90);
-        let j = tb.accepted(0) + 1;
+        let j = tb.accepted(0) + 1 + XF_LATENCY; // first sample on the DAC (SPEC 5, 12)
         // Sample k is shown after j+k and pairs with the ADC code set before edge j+k+1+d, which the FnSource
         // produced for that edge.
         let p: Vec<u64> = (0..4).map(|k| by_edge(j + k + 1 + d) as u64).collect();
@@ -98,7 +98,7 @@ fn averaging_floors_the_mean() {
     let mut tb = Tb::new("averaging_floors_the_mean", FnSource::new(move |e| 1000 + (e % 12) as u16));
     tb.task(raw_task(10.0, 10.0, 0.25, 0.0, 3, 2, 0, 0));
     tb.run(40);
-    let j = tb.accepted(0) + 1;
+    let j = tb.accepted(0) + 1 + XF_LATENCY; // first sample on the DAC (SPEC 5, 12)
     let adc = |e: u64| 1000 + (e % 12) as u64;
     let p: Vec<u64> = (0..3).map(|i| (1..=4).map(|k| adc(j + 4 * i + k)).sum::<u64>() / 4).collect();
     let f = j + 12;
@@ -111,7 +111,7 @@ fn averaging_floors_the_mean() {
     tb2.run(11); // edges 1..=11; the task reaches the FIFO at edge 12 and is popped at 13 ...
     tb2.task(raw_task(10.0, 10.0, 0.0, 0.0, 3, 2, 0, 0));
     tb2.run(40);
-    let j2 = tb2.accepted(0) + 1;
+    let j2 = tb2.accepted(0) + 1 + XF_LATENCY;
     let q: Vec<u64> = (0..3).map(|i| (1..=4).map(|k| vals[((j2 + 4 * i + k) % 12) as usize] as u64).sum::<u64>() / 4).collect();
     let r2 = ResultRecord::from_outputs(tb2.out(j2 + 12 + 4)).expect("record");
     assert_eq!((r2.pmin as u64, r2.pmax as u64), (*q.iter().min().unwrap(), *q.iter().max().unwrap()));
@@ -132,7 +132,7 @@ fn maximum_n_full_scale_sums_do_not_overflow() {
     assert_eq!(r.sw, 16383 * n * (n - 1) / 2);
     assert_eq!(r.count as u64, n);
     assert_eq!(r.flags, RFLAG_RAIL, "16383 is the top rail");
-    let j = tb.accepted(0) + 1;
+    let j = tb.accepted(0) + 1 + XF_LATENCY; // first sample on the DAC (SPEC 5, 12)
     assert_eq!(tb.out(j + 16384).dac_x, 4096 + 8192, "final step at start + N*A*d");
     tb.assert_lockstep();
 }
@@ -145,7 +145,7 @@ fn maximum_avg_single_pixel() {
     tb.run(16384 + 40);
     let r = tb.c.drv.log.results.first().map(|r| r.1).expect("record");
     assert_eq!((r.pmin, r.pmax, r.sv, r.sw, r.count), (1001, 1001, 1, 0, 1));
-    let j = tb.accepted(0) + 1;
+    let j = tb.accepted(0) + 1 + XF_LATENCY; // first sample on the DAC (SPEC 5, 12)
     assert_eq!(tb.out(j + 16384).dac_y, 8001, "16384 steps of 2^-14 LSB = exactly 1 LSB");
     tb.assert_lockstep();
 }
@@ -156,7 +156,7 @@ fn back_to_back_jump_replaces_final_step() {
     tb.task(raw_task(100.0, 100.0, 1.0, 0.0, 3, 0, 0, 0));
     tb.task(raw_task(900.0, 50.0, 1.0, 0.0, 2, 0, 1, 0));
     tb.run(30);
-    let j = tb.accepted(0) + 1;
+    let j = tb.accepted(0) + 1 + XF_LATENCY; // first sample on the DAC (SPEC 5, 12)
     let xs: Vec<u16> = (j..j + 8).map(|e| tb.out(e).dac_x).collect();
     // A: 100 101 102, B popped at L+1 = j+3: jump to 900 (settle 1), samples 900 901, final 902.
     assert_eq!(xs, vec![100, 101, 102, 900, 900, 901, 902, 902]);
@@ -173,7 +173,7 @@ fn continue_flag_connects_paths_without_repeat() {
     c.x = 5000 << 14;
     tb.task(c);
     tb.run(30);
-    let j = tb.accepted(0) + 1;
+    let j = tb.accepted(0) + 1 + XF_LATENCY; // first sample on the DAC (SPEC 5, 12)
     let xs: Vec<(u16, u16)> = (j..j + 7).map(|e| dac(tb.out(e))).collect();
     // A: 100 101 102; C at L+1: s0 = A's final step 103, then 105, final step 107.
     assert_eq!(xs, vec![(100, 100), (101, 100), (102, 100), (103, 100), (105, 101), (107, 102), (107, 102)]);
@@ -189,7 +189,7 @@ fn continue_from_idle_starts_at_rest_position() {
     c.cont = true;
     tb.task(c);
     tb.run(20);
-    let j = tb.accepted(1) + 1;
+    let j = tb.accepted(1) + 1 + XF_LATENCY;
     assert_eq!(tb.out(j - 1).dac_x, 103, "resting at A's end");
     assert_eq!(tb.out(j).dac_x, 103, "continue from idle: sample 0 is the current position, no step");
     assert_eq!(tb.out(j + 1).dac_x, 104);
@@ -218,8 +218,8 @@ fn result_backpressure_holds_tasks_and_fills_the_task_fifo() {
     tb.c.drv.policy.res_ready_per_mille = 0;
     tb.run(5);
     assert_eq!(tb.c.drv.log.results.len(), 1);
-    assert_eq!(tb.out(e).dac_x, 130);
-    assert_eq!(tb.out(e + 1).dac_x, 140, "fifth task popped the edge after the credit returned");
+    assert_eq!(tb.out(e + XF_LATENCY).dac_x, 130);
+    assert_eq!(tb.out(e + 1 + XF_LATENCY).dac_x, 140, "fifth task popped the edge after the credit returned");
     tb.c.drv.policy.res_ready_per_mille = 1000;
     tb.run_until_idle(200);
     assert_eq!(tb.c.drv.log.results.len(), 10, "no result lost under backpressure");
@@ -247,7 +247,7 @@ fn saturation_high_flags_counts_and_never_wraps() {
     // x from 16383.0 by +0.5: P1 = 16383.5, then P2, P3, P4 and the final step saturate: 4 saturating steps.
     tb.task(raw_task(16383.0, 10.0, 0.5, 0.0, 5, 0, 0, 0));
     tb.run(30);
-    let j = tb.accepted(0) + 1;
+    let j = tb.accepted(0) + 1 + XF_LATENCY; // first sample on the DAC (SPEC 5, 12)
     for e in j..j + 8 {
         assert_eq!(tb.out(e).dac_x, 16383, "edge {e}: saturated, never wrapped");
     }

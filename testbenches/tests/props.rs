@@ -38,7 +38,7 @@ proptest! {
         tb.task(hw);
         let m = task.samples();
         tb.run(m + settle as u64 + 20);
-        let j = tb.accepted(0) + 1 + settle as u64;
+        let j = tb.accepted(0) + 1 + XF_LATENCY + settle as u64;
         let (sx, sy) = (hw.x as i64, hw.y as i64);
         for k in 0..=m {
             let ex = sx + k as i64 * hw.dx_raw();
@@ -68,7 +68,7 @@ proptest! {
         let mut tb = Tb::new("prop_forced_overflow", SequenceSource::new(vec![1000]));
         tb.task(hw);
         tb.run(n as u64 + 20);
-        let j = tb.accepted(0) + 1;
+        let j = tb.accepted(0) + 1 + XF_LATENCY;
         let mut prev = tb.out(j).dac_x as i64;
         for e in j + 1..=j + n as u64 {
             let v = tb.out(e).dac_x as i64;

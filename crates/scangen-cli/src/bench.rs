@@ -45,7 +45,7 @@ fn record_trace(len: u64, seed: u64) -> Vec<Inputs> {
         if drv.queued() < 2 {
             drv.push_task(stream.next_task());
         }
-        if let Some(w) = stream.maybe_reg(e) {
+        for w in stream.maybe_regs(e) {
             drv.push_reg(w);
         }
         let i = drv.inputs(&prev);
