@@ -5,10 +5,13 @@
 // wrap). After the last sample it takes the final step unless a non-continue task is popped at that edge; a
 // continue task popped there starts at the final step's position (connected paths).
 //
-// For every sample shown it presents a sample tag (which pixel of which line, the line's parameters, whether the
-// position saturated) that the sample delay line pairs with the ADC code D+1 edges later.
+// For every sample held in the position registers it presents a sample tag (which pixel of which line, the
+// line's parameters, whether the position saturated). The beam transform (beam_xform) puts the position on the
+// DAC 3 edges later and carries the tag along; the sample delay line then pairs it with the ADC code D+1 edges
+// after that. "Shown" in this file means "held in the position registers" (SPEC.md section 12: the engine's
+// own timing, pops, steps and credits, is that of sections 4 and 5 without the transform latency).
 //
-// States: IDLE (no task), SETTLE (after a jump, before sample 0), SCAN (a sample is shown). Every output is a
+// States: IDLE (no task), SETTLE (after a jump, before sample 0), SCAN (a sample is held). Every output is a
 // function of the registers only (Moore), except the pop / event strobes, which are next-state information for
 // the FIFO and the counters of the same edge.
 `default_nettype none
@@ -42,11 +45,11 @@ module beam_engine (
 
     // State.
     output wire        idle_o,          // the engine is IDLE
-    output wire [13:0] dac_x_o,         // floor(position x)
-    output wire [13:0] dac_y_o,         // floor(position y)
+    output wire [27:0] pos_x_o,         // position x, 14.14 unsigned
+    output wire [27:0] pos_y_o,         // position y, 14.14 unsigned
 
-    // Tag of the sample shown now (meaningful while tag_valid_o).
-    output wire        tag_valid_o,     // a sample is shown (SCAN)
+    // Tag of the sample held now (meaningful while tag_valid_o).
+    output wire        tag_valid_o,     // the position is a sample (SCAN)
     output wire        tag_pfirst_o,    // first sample of its pixel
     output wire        tag_plast_o,     // last sample of its pixel
     output wire        tag_llast_o,     // the pixel is the last one (N-1) of its line
@@ -232,8 +235,8 @@ module beam_engine (
     end
 
     assign idle_o       = (state_q == ST_IDLE);
-    assign dac_x_o      = pos_x_q[27:14];
-    assign dac_y_o      = pos_y_q[27:14];
+    assign pos_x_o      = pos_x_q;
+    assign pos_y_o      = pos_y_q;
 
     assign tag_valid_o  = in_scan;
     assign tag_pfirst_o = (sub_q == 14'd0);

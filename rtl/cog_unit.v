@@ -2,7 +2,8 @@
 //
 // Input: the delayed sample tag and the ADC code paired with it at this edge. Pipeline, for a pixel whose last
 // sample is captured at edge f (the pixel's completion edge):
-//   edge f   : sample stage  - the ADC code is added to the pixel sum (acc_q); RAIL / SAT flags collected.
+//   edge f   : sample stage  - the ADC code is added to the pixel sum (acc_q); RAIL / SAT / XFSAT flags
+//                              collected.
 //   edge f+1 : stage 1       - p = sum >> log2(A); pixel pushed into the pixel FIFO (IMAGE) or dropped if the
 //                              FIFO is full; t(p) = p - T if p >= T else 0; p > T.
 //   edge f+2 : stage 2       - registered product i * t(p) (14 x 14 bits, one MULT18X18).
@@ -23,6 +24,7 @@ module cog_unit (
     input  wire        plast_i,        // last sample of its pixel: the pixel completes at this edge
     input  wire        llast_i,        // the pixel is the last one of its line
     input  wire        sat_i,          // the sample's position saturated
+    input  wire        xfsat_i,        // the sample's DAC code was clamped by the beam transform
     input  wire [13:0] idx_i,          // pixel index i
     input  wire [3:0]  avg_i,          // log2 A, 0 .. 14
     input  wire [13:0] thresh_i,       // threshold T
@@ -48,7 +50,7 @@ module cog_unit (
     output wire [13:0] rec_pmax_o,
     output wire [14:0] rec_count_o,    // N
     output wire [14:0] rec_nabove_o,   // number of p_i > T
-    output wire [2:0]  rec_flags_o,    // bit 0 SAT, bit 1 PIXDROP, bit 2 RAIL
+    output wire [3:0]  rec_flags_o,    // bit 0 SAT, bit 1 PIXDROP, bit 2 RAIL, bit 3 XFSAT
     output wire        line_done_o     // a line (any mode) is complete at the next edge
 );
 
@@ -56,7 +58,7 @@ module cog_unit (
 
     // ---- sample stage ----
     reg [27:0] acc_q, acc_d;       // sum of the pixel's ADC codes, 28-bit unsigned integer (up to 2^14 codes)
-    reg [1:0]  pfl_q, pfl_d;       // pixel flags so far: {RAIL, SAT}
+    reg [2:0]  pfl_q, pfl_d;       // pixel flags so far: {XFSAT, RAIL, SAT}
     reg        pdone_q, pdone_d;   // a pixel completed at the last edge
     reg [13:0] s_idx_q, s_idx_d;   // its index
     reg        s_last_q, s_last_d; // it is the line's last pixel
@@ -74,7 +76,7 @@ module cog_unit (
     reg        last1_q, last1_d;
     reg [7:0]  id1_q, id1_d;
     reg        trk1_q, trk1_d;     // TRACK
-    reg [2:0]  fl1_q, fl1_d;       // {RAIL, PIXDROP, SAT}
+    reg [3:0]  fl1_q, fl1_d;       // {XFSAT, RAIL, PIXDROP, SAT}
 
     // ---- stage 2 ----
     reg        v2_q, v2_d;
@@ -86,7 +88,7 @@ module cog_unit (
     reg        last2_q, last2_d;
     reg [7:0]  id2_q, id2_d;
     reg        trk2_q, trk2_d;
-    reg [2:0]  fl2_q, fl2_d;
+    reg [3:0]  fl2_q, fl2_d;
 
     // ---- stage 3: line accumulators ----
     reg [40:0] sw_q, sw_d;         // s_w, 41-bit unsigned integer (< 2^41, section 6)
@@ -94,7 +96,7 @@ module cog_unit (
     reg [13:0] pmin_q, pmin_d;
     reg [13:0] pmax_q, pmax_d;
     reg [14:0] nab_q, nab_d;       // n_above, 0 .. 16384
-    reg [2:0]  lfl_q, lfl_d;       // line flags {RAIL, PIXDROP, SAT}
+    reg [3:0]  lfl_q, lfl_d;       // line flags {XFSAT, RAIL, PIXDROP, SAT}
     reg [7:0]  rid_q, rid_d;       // line id
     reg [14:0] cnt_q, cnt_d;       // index + 1 of the latest pixel: N after the last one
     reg        rpush_q, rpush_d;   // a TRACK line's record is final
@@ -126,7 +128,7 @@ module cog_unit (
         s_mode_d = s_mode_q;
         if (valid_i) begin
             acc_d   = (pfirst_i ? 28'd0 : acc_q) + {14'd0, adc_i};
-            pfl_d   = (pfirst_i ? 2'b00 : pfl_q) | {rail, sat_i};
+            pfl_d   = (pfirst_i ? 3'b000 : pfl_q) | {xfsat_i, rail, sat_i};
             pdone_d = plast_i;
             if (plast_i) begin
                 s_idx_d  = idx_i;
@@ -156,7 +158,7 @@ module cog_unit (
             last1_d = s_last_q;
             id1_d   = s_id_q;
             trk1_d  = s_mode_q[0];
-            fl1_d   = {pfl_q[1], pixdrop_o, pfl_q[0]};
+            fl1_d   = {pfl_q[2], pfl_q[1], pixdrop_o, pfl_q[0]};
         end
 
         // stage 2
@@ -199,7 +201,7 @@ module cog_unit (
             pmin_d = (first2 || p2_q < pmin_q) ? p2_q : pmin_q;
             pmax_d = (first2 || p2_q > pmax_q) ? p2_q : pmax_q;
             nab_d  = (first2 ? 15'd0 : nab_q) + {14'd0, ab2_q};
-            lfl_d  = (first2 ? 3'b000 : lfl_q) | fl2_q;
+            lfl_d  = (first2 ? 4'b0000 : lfl_q) | fl2_q;
             rid_d  = id2_q;
             cnt_d  = {1'b0, idx2_q} + 15'd1;
         end

@@ -1,11 +1,13 @@
 // scan_core: the scan engine of the SEM scan generator; rtl/SPEC.md is its bit-exact, cycle-level contract.
 //
 // Structure (one clock domain, every output a function of registers only):
-//   task FIFO (sync_fifo) -> beam_engine (jump / settle / stepping, DAC codes, sample tags)
-//   -> sample_delay (tag of the sample shown after edge e reaches the collector at edge e+1+D)
+//   task FIFO (sync_fifo) -> beam_engine (jump / settle / stepping, position registers, sample tags)
+//   -> beam_xform (rotation / scaling / offset, 3 edges: the position after edge e is on the DAC after edge
+//      e+3; the sample tags travel along and pick up the XFSAT bit of their DAC code)
+//   -> sample_delay (tag of the sample shown on the DAC after edge e reaches the collector at edge e+1+D)
 //   -> cog_unit (pixel sum at edge f, pixel push at f+1, product at f+2, line accumulators at f+3)
 //   -> pixel FIFO (pushed at f+1) and result FIFO (pushed at f+4)
-//   status_regs: DELAY / ERR_CLEAR registers, sticky flags and counters.
+//   status_regs: DELAY / ERR_CLEAR registers, sticky flags and counters; beam_xform: registers 0x2 .. 0xA.
 // Bookkeeping here: the result credit (pending + result occupancy) and the number of popped valid lines not yet
 // complete, which together with the engine state and the task FIFO make busy_o.
 `default_nettype none
@@ -53,7 +55,7 @@ module scan_core #(
     output wire [13:0] res_pmax_o,
     output wire [14:0] res_count_o,
     output wire [14:0] res_nabove_o,
-    output wire [2:0]  res_flags_o,
+    output wire [3:0]  res_flags_o,
 
     output wire        pix_valid_o,
     input  wire        pix_ready_i,
@@ -63,11 +65,12 @@ module scan_core #(
     output wire        pix_last_o,
 
     output wire        busy_o,
-    output wire [3:0]  err_o,
+    output wire [4:0]  err_o,
     output wire [15:0] cnt_sat_o,
     output wire [15:0] cnt_pixdrop_o,
     output wire [15:0] cnt_badtask_o,
     output wire [15:0] cnt_cfgerr_o,
+    output wire [15:0] cnt_xfsat_o,
     output wire [5:0]  delay_o
 );
 
@@ -90,8 +93,9 @@ module scan_core #(
 
     localparam TASK_W = 172;   // {cont, mode, id, thresh, settle, avg, n, dy, dx, y, x}
     localparam PIX_W  = 37;    // {last, id, index, value}
-    localparam RES_W  = 138;   // {flags, nabove, count, pmax, pmin, sv[27:0], sw[40:0], id}
-    localparam TAG_W  = 46;    // {pfirst, plast, llast, sat, idx, avg, thresh, id, mode}
+    localparam RES_W  = 139;   // {flags, nabove, count, pmax, pmin, sv[27:0], sw[40:0], id}
+    localparam ETAG_W = 46;    // beam engine tag {pfirst, plast, llast, sat, idx, avg, thresh, id, mode}
+    localparam TAG_W  = 47;    // tag of a sample on the DAC: {engine tag, xfsat}
     localparam CW     = $clog2(RES_DEPTH) + 1;   // width of the credit counter, 0 .. RES_DEPTH
 
     localparam [CW-1:0] CREDIT_ONE = 1;
@@ -119,7 +123,7 @@ module scan_core #(
 
     // ---------------------------------------------------------------- bookkeeping registers
     reg [CW-1:0] credit_q, credit_d;       // pending TRACK lines + result FIFO occupancy, 0 .. RES_DEPTH
-    reg [7:0]    inflight_q, inflight_d;   // popped valid lines not yet complete (at most D+5 <= 68)
+    reg [7:0]    inflight_q, inflight_d;   // popped valid lines not yet complete (at most D+8 <= 71)
 
     wire credit_ok = (credit_q < CREDIT_MAX);
 
@@ -130,6 +134,7 @@ module scan_core #(
     wire [3:0]  tag_avg;
     wire [7:0]  tag_id;
     wire [1:0]  tag_mode;
+    wire [27:0] pos_x, pos_y;
 
     beam_engine u_beam (
         .clk_i         (clk_i),
@@ -153,8 +158,8 @@ module scan_core #(
         .badtask_o     (badtask_ev),
         .sat_o         (sat_ev),
         .idle_o        (eng_idle),
-        .dac_x_o       (dac_x_o),
-        .dac_y_o       (dac_y_o),
+        .pos_x_o       (pos_x),
+        .pos_y_o       (pos_y),
         .tag_valid_o   (tag_valid),
         .tag_pfirst_o  (tag_pfirst),
         .tag_plast_o   (tag_plast),
@@ -165,6 +170,29 @@ module scan_core #(
         .tag_thresh_o  (tag_thresh),
         .tag_id_o      (tag_id),
         .tag_mode_o    (tag_mode)
+    );
+
+    // ---------------------------------------------------------------- beam transform
+    wire              xf_ok, xfsat_ev, xf_xfsat, xf_valid;
+    wire [ETAG_W-1:0] xf_tag;
+
+    beam_xform #(.TAG_W(ETAG_W)) u_xform (
+        .clk_i       (clk_i),
+        .rst_i       (rst_i),
+        .reg_we_i    (reg_we_i),
+        .reg_addr_i  (reg_addr_i),
+        .reg_wdata_i (reg_wdata_i),
+        .reg_ok_o    (xf_ok),
+        .pos_x_i     (pos_x),
+        .pos_y_i     (pos_y),
+        .tag_valid_i (tag_valid),
+        .tag_i       ({tag_pfirst, tag_plast, tag_llast, tag_sat, tag_idx, tag_avg, tag_thresh, tag_id, tag_mode}),
+        .dac_x_o     (dac_x_o),
+        .dac_y_o     (dac_y_o),
+        .xfsat_o     (xf_xfsat),
+        .xfsat_ev_o  (xfsat_ev),
+        .tag_valid_o (xf_valid),
+        .tag_o       (xf_tag)
     );
 
     // ---------------------------------------------------------------- beam delay
@@ -178,8 +206,8 @@ module scan_core #(
         .rst_i      (rst_i),
         .delay_i    (delay),
         .delay_wr_i (delay_wr),
-        .valid_i    (tag_valid),
-        .data_i     ({tag_pfirst, tag_plast, tag_llast, tag_sat, tag_idx, tag_avg, tag_thresh, tag_id, tag_mode}),
+        .valid_i    (xf_valid),
+        .data_i     ({xf_tag, xf_xfsat}),
         .valid_o    (dly_valid),
         .data_o     (dly_tag)
     );
@@ -194,21 +222,22 @@ module scan_core #(
     wire [27:0] rec_sv;
     wire [13:0] rec_pmin, rec_pmax;
     wire [14:0] rec_count, rec_nabove;
-    wire [2:0]  rec_flags;
+    wire [3:0]  rec_flags;
 
     cog_unit u_cog (
         .clk_i        (clk_i),
         .rst_i        (rst_i),
         .valid_i      (dly_valid),
-        .pfirst_i     (dly_tag[45]),
-        .plast_i      (dly_tag[44]),
-        .llast_i      (dly_tag[43]),
-        .sat_i        (dly_tag[42]),
-        .idx_i        (dly_tag[41:28]),
-        .avg_i        (dly_tag[27:24]),
-        .thresh_i     (dly_tag[23:10]),
-        .id_i         (dly_tag[9:2]),
-        .mode_i       (dly_tag[1:0]),
+        .pfirst_i     (dly_tag[46]),
+        .plast_i      (dly_tag[45]),
+        .llast_i      (dly_tag[44]),
+        .sat_i        (dly_tag[43]),
+        .xfsat_i      (dly_tag[0]),
+        .idx_i        (dly_tag[42:29]),
+        .avg_i        (dly_tag[28:25]),
+        .thresh_i     (dly_tag[24:11]),
+        .id_i         (dly_tag[10:3]),
+        .mode_i       (dly_tag[2:1]),
         .adc_i        (adc_i),
         .pix_full_i   (pix_full),
         .pix_push_o   (pix_push),
@@ -270,7 +299,7 @@ module scan_core #(
     assign res_pmax_o   = res_head[104:91];
     assign res_count_o  = res_head[119:105];
     assign res_nabove_o = res_head[134:120];
-    assign res_flags_o  = res_head[137:135];
+    assign res_flags_o  = res_head[138:135];
 
 `ifndef SYNTHESIS
     // The credit scheme guarantees that a record never finds the result FIFO full.
@@ -320,11 +349,14 @@ module scan_core #(
         .sat_ev_i      (sat_ev),
         .pixdrop_ev_i  (pixdrop_ev),
         .badtask_ev_i  (badtask_ev),
+        .xfsat_ev_i    (xfsat_ev),
+        .xf_ok_i       (xf_ok),
         .err_o         (err_o),
         .cnt_sat_o     (cnt_sat_o),
         .cnt_pixdrop_o (cnt_pixdrop_o),
         .cnt_badtask_o (cnt_badtask_o),
         .cnt_cfgerr_o  (cnt_cfgerr_o),
+        .cnt_xfsat_o   (cnt_xfsat_o),
         .delay_o       (delay),
         .delay_wr_o    (delay_wr)
     );

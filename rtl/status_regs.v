@@ -2,10 +2,13 @@
 //
 // Registers (written with reg_we_i at an edge):
 //   0x0 DELAY     wdata[5:0]: beam delay D; accepted iff busy_i (busy_o before the edge) is 0 and wdata < 64.
-//   0x1 ERR_CLEAR wdata[3:0]: clear each flag whose bit is set and its counter; wdata[31:4] must be 0.
-//   0x2..0xF      reserved.
-// A refused write changes nothing and is a CFGERR event. Flags: bit 0 SAT, 1 PIXDROP, 2 BADTASK, 3 CFGERR. A
-// clear and an event of the same kind at the same edge: the clear applies first (flag 1, counter 1 after it).
+//   0x1 ERR_CLEAR wdata[3:0]: clear each flag whose bit is set and its counter; wdata[31:4] must be 0 (as
+//                 SPEC.md section 8 has it: XFSAT, flag bit 4, is cleared by reset only).
+//   0x2..0xA      beam transform registers: taken by beam_xform, which says so on xf_ok_i.
+//   0xB..0xF      reserved.
+// A refused write changes nothing and is a CFGERR event. Flags: bit 0 SAT, 1 PIXDROP, 2 BADTASK, 3 CFGERR,
+// 4 XFSAT. A clear and an event of the same kind at the same edge: the clear applies first (flag 1, counter 1
+// after it).
 `default_nettype none
 `timescale 1ns/1ps
 
@@ -19,11 +22,14 @@ module status_regs (
     input  wire        sat_ev_i,        // SAT event at this edge
     input  wire        pixdrop_ev_i,    // PIXDROP event at this edge
     input  wire        badtask_ev_i,    // BADTASK event at this edge
-    output wire [3:0]  err_o,
+    input  wire        xfsat_ev_i,      // XFSAT event at this edge
+    input  wire        xf_ok_i,         // the write at this edge is accepted by a beam transform register
+    output wire [4:0]  err_o,
     output wire [15:0] cnt_sat_o,
     output wire [15:0] cnt_pixdrop_o,
     output wire [15:0] cnt_badtask_o,
     output wire [15:0] cnt_cfgerr_o,
+    output wire [15:0] cnt_xfsat_o,
     output wire [5:0]  delay_o,         // beam delay D, 0 .. 63
     output wire        delay_wr_o       // a DELAY write is accepted at this edge
 );
@@ -32,11 +38,12 @@ module status_regs (
     localparam [3:0] ADDR_ERR_CLEAR = 4'h1;
 
     reg [5:0]  delay_q, delay_d;
-    reg [3:0]  err_q, err_d;
+    reg [4:0]  err_q, err_d;
     reg [15:0] csat_q, csat_d;
     reg [15:0] cdrop_q, cdrop_d;
     reg [15:0] cbad_q, cbad_d;
     reg [15:0] ccfg_q, ccfg_d;
+    reg [15:0] cxf_q, cxf_d;
 
     // Counter after an optional clear and an optional event, saturating at 65535.
     function [15:0] cnt_next;
@@ -55,9 +62,9 @@ module status_regs (
 
     wire       delay_ok = reg_we_i & (reg_addr_i == ADDR_DELAY) & ~busy_i & (reg_wdata_i[31:6] == 26'd0);
     wire       clr_ok   = reg_we_i & (reg_addr_i == ADDR_ERR_CLEAR) & (reg_wdata_i[31:4] == 28'd0);
-    wire       cfg_ev   = reg_we_i & ~delay_ok & ~clr_ok;
-    wire [3:0] clr      = clr_ok ? reg_wdata_i[3:0] : 4'd0;
-    wire [3:0] ev       = {cfg_ev, badtask_ev_i, pixdrop_ev_i, sat_ev_i};
+    wire       cfg_ev   = reg_we_i & ~delay_ok & ~clr_ok & ~xf_ok_i;
+    wire [4:0] clr      = {1'b0, clr_ok ? reg_wdata_i[3:0] : 4'd0};
+    wire [4:0] ev       = {xfsat_ev_i, cfg_ev, badtask_ev_i, pixdrop_ev_i, sat_ev_i};
 
     always @* begin
         delay_d = delay_ok ? reg_wdata_i[5:0] : delay_q;
@@ -66,16 +73,18 @@ module status_regs (
         cdrop_d = cnt_next(cdrop_q, clr[1], ev[1]);
         cbad_d  = cnt_next(cbad_q,  clr[2], ev[2]);
         ccfg_d  = cnt_next(ccfg_q,  clr[3], ev[3]);
+        cxf_d   = cnt_next(cxf_q,   clr[4], ev[4]);
     end
 
     always @(posedge clk_i) begin
         if (rst_i) begin
             delay_q <= 6'd0;
-            err_q   <= 4'd0;
+            err_q   <= 5'd0;
             csat_q  <= 16'd0;
             cdrop_q <= 16'd0;
             cbad_q  <= 16'd0;
             ccfg_q  <= 16'd0;
+            cxf_q   <= 16'd0;
         end else begin
             delay_q <= delay_d;
             err_q   <= err_d;
@@ -83,6 +92,7 @@ module status_regs (
             cdrop_q <= cdrop_d;
             cbad_q  <= cbad_d;
             ccfg_q  <= ccfg_d;
+            cxf_q   <= cxf_d;
         end
     end
 
@@ -91,6 +101,7 @@ module status_regs (
     assign cnt_pixdrop_o = cdrop_q;
     assign cnt_badtask_o = cbad_q;
     assign cnt_cfgerr_o  = ccfg_q;
+    assign cnt_xfsat_o   = cxf_q;
     assign delay_o       = delay_q;
     assign delay_wr_o    = delay_ok;
 

@@ -204,21 +204,14 @@ module xem3010_top #(
     wire [31:0] res_sv;
     wire [13:0] res_pmin, res_pmax;
     wire [14:0] res_count, res_nabove;
-    wire [2:0]  core_res_flags;
+    wire [3:0]  res_flags;
     wire        pix_valid, pix_ready;
     wire [13:0] pix_value, pix_index;
     wire [7:0]  pix_id;
     wire        pix_last;
     wire        busy;
-    wire [3:0]  core_err;
-    wire [15:0] cnt_sat, cnt_pixdrop, cnt_badtask, cnt_cfgerr;
-
-    // The host protocol carries SPEC.md section 12's XFSAT flag (err bit 4, record flag bit 3) and counter.
-    // scan_core without the beam transform has neither: zero-extended here. When scan_core gains the section
-    // 12 ports, connect err_o / res_flags_o / cnt_xfsat_o straight to err / res_flags / cnt_xfsat.
-    wire [4:0]  err       = {1'b0, core_err};
-    wire [3:0]  res_flags = {1'b0, core_res_flags};
-    wire [15:0] cnt_xfsat = 16'd0;
+    wire [4:0]  err;         // err[4]: XFSAT (SPEC.md section 12)
+    wire [15:0] cnt_sat, cnt_pixdrop, cnt_badtask, cnt_cfgerr, cnt_xfsat;
     wire [5:0]  delay;
 
     scan_core #(
@@ -256,7 +249,7 @@ module xem3010_top #(
         .res_pmax_o    (res_pmax),
         .res_count_o   (res_count),
         .res_nabove_o  (res_nabove),
-        .res_flags_o   (core_res_flags),
+        .res_flags_o   (res_flags),
         .pix_valid_o   (pix_valid),
         .pix_ready_i   (pix_ready),
         .pix_value_o   (pix_value),
@@ -264,11 +257,12 @@ module xem3010_top #(
         .pix_id_o      (pix_id),
         .pix_last_o    (pix_last),
         .busy_o        (busy),
-        .err_o         (core_err),
+        .err_o         (err),
         .cnt_sat_o     (cnt_sat),
         .cnt_pixdrop_o (cnt_pixdrop),
         .cnt_badtask_o (cnt_badtask),
         .cnt_cfgerr_o  (cnt_cfgerr),
+        .cnt_xfsat_o   (cnt_xfsat),
         .delay_o       (delay)
     );
 

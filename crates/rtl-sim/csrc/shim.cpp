@@ -63,7 +63,7 @@ static inline void collect(const Vscan_core* t, ScOutputs* o) {
     o->cnt_pixdrop = t->cnt_pixdrop_o;
     o->cnt_badtask = t->cnt_badtask_o;
     o->cnt_cfgerr = t->cnt_cfgerr_o;
-    o->cnt_xfsat = 0;  // TODO(issue 4): t->cnt_xfsat_o once the transform lands in the RTL
+    o->cnt_xfsat = t->cnt_xfsat_o;
     o->delay = t->delay_o;
 }
 
