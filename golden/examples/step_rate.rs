@@ -1,12 +1,16 @@
 //! Steps per second of the golden model on a representative line-scan stream: back-to-back tasks with N = 256,
 //! A = 1..4 (random), TRACK|IMAGE, random settle 0..8, one in four a continue task, random ADC codes, both
 //! consumers always ready, D = 3. The loop reads the returned outputs the way a lockstep comparison would.
+//! With `xf` as the second argument the beam transform is programmed to a rotation by 0.3 rad with scale 0.9
+//! about the centre of the field (the datapath costs the same for any coefficients; this shows it is not the
+//! identity that is measured).
 //!
-//! `cargo run --release -p scan-golden --example step_rate [-- <cycles>]`
+//! `cargo run --release -p scan-golden --example step_rate [-- <cycles> [xf]]`
 
 use std::hint::black_box;
 use std::time::Instant;
 
+use scan_golden::xf_reference::XfParams;
 use scan_golden::Golden;
 use scan_iface::{enc28, HwTask, Inputs, ScanCoreModel, MODE_IMAGE, MODE_TRACK, REG_DELAY};
 
@@ -53,6 +57,13 @@ fn main() {
     let mut g = Golden::new();
     let mut inp = Inputs { reg_we: 1, reg_addr: REG_DELAY, reg_wdata: 3, ..Inputs::default() };
     g.step(&inp);
+    let xf = std::env::args().nth(2).is_some_and(|a| a == "xf");
+    if xf {
+        let params = XfParams { scale: 0.9, theta: 0.3, centre: (8192.0, 8192.0), offset: (8192, 8192) };
+        for (addr, data) in params.register_writes().expect("legal parameters") {
+            g.step(&Inputs { reg_we: 1, reg_addr: addr, reg_wdata: data, ..Inputs::default() });
+        }
+    }
     inp.reg_we = 0;
     inp.res_ready = 1;
     inp.pix_ready = 1;
@@ -79,9 +90,10 @@ fn main() {
     let dt = t0.elapsed().as_secs_f64();
     let out = g.outputs();
     println!(
-        "{cycles} steps in {dt:.3} s: {:.1} Msteps/s ({:.2} ns/step); {results} results, {pixels} pixels, {} errors",
+        "{cycles} steps in {dt:.3} s: {:.1} Msteps/s ({:.2} ns/step); {results} results, {pixels} pixels, {} errors{}",
         cycles as f64 / dt / 1e6,
         dt * 1e9 / cycles as f64,
-        out.err
+        out.err,
+        if xf { " (transform: rotation 0.3 rad, scale 0.9)" } else { "" }
     );
 }

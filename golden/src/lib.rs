@@ -14,7 +14,7 @@
 //! (a beam engine that emits one sample per cycle into a delay line keyed by the edge at which its ADC code is
 //! captured, a collector that completes pixels and lines, and small event queues for the pushes at f+1 and f+4).
 //! Nothing that is not observable at the ports (pipelining, encodings, FIFO implementation) is meant to match the
-//! RTL. It models only `scan_core`, not the board top, the beam transform or any interface.
+//! RTL. It models only `scan_core` (including its beam transform, section 12), not the board top or any interface.
 //!
 //! # Invariants
 //!
@@ -43,40 +43,108 @@
 //! 4. A mode-0 task is a "popped valid task", so it keeps `busy_o` high until its line is complete at f+4.
 //! 5. `RAIL` looks at every captured ADC code of the line (all N*A samples, not the averaged pixels).
 //! 6. `pmin`/`pmax` are over the averaged pixel values p_i.
-//! 7. A register write at a reset edge is ignored (reset wins over everything).
+//! 7. A register write at a reset edge is ignored (reset wins over everything), transform writes and commits
+//!    included.
+//!
+//! Section 12 (beam transform):
+//!
+//! 8. `ERR_CLEAR` is as section 8 states it, unchanged by section 12: `wdata[3:0]` clear SAT, PIXDROP, BADTASK,
+//!    CFGERR; `wdata[31:4]` must be 0, so a write with bit 4 (`XFSAT`) set is refused with a CFGERR, and XFSAT
+//!    and `cnt_xfsat_o` are cleared only by reset.
+//! 9. An XFSAT event happens at the edge after which the clamped code is *on the DAC* (three edges after the
+//!    position entered the register), once per such edge, whatever the beam engine is doing: a resting position
+//!    (or a settle position, or a final step) that maps outside the range counts on every edge it is shown.
+//! 10. The record flag XFSAT is set iff one of the line's *samples* (the positions paired with ADC codes) was
+//!     clamped on the DAC; settle positions and the final step are not samples and flag nothing (as for SAT).
+//!     Sample 0 of a continue task popped at L+1 is its predecessor's final step and flags the continue line.
+//! 11. `u = m00*qx + m01*qy` is exact. The spec widths give 36 bits per product; the sum needs 37 bits in one
+//!     corner only (m00 = m01 = -2.0 and qx = qy = -16384, i.e. c at the top and p = 0: u = 2^35, +65536 LSB),
+//!     which the model saturates high (16383). A 36-bit adder would wrap it to -65536 and show 0.
+//! 12. "The set is used from the position after this edge on": the register value after the commit edge c is
+//!     transformed with the new set and is on the DAC after c+3; the DAC after c+2 is the old set's transform of
+//!     the register after c-1. The commit copies the shadow registers as they were before edge c.
+//! 13. "Ready for a task" (section 4) keeps the beam engine's own timing (register, not DAC): section 12 leaves
+//!     pops, steps and credits unchanged, and redefines "shown" only for sections 5 and 6.
+//! 14. The write rules look at the whole 32-bit `reg_wdata` (sign extension of 18 or 16 bits; `wdata < 2^28`);
+//!     the stored field is the low 18/28/16 bits. `XF_*` writes and commits never make the core busy.
+//!
+//! # Beam transform (section 12)
+//!
+//! Between the position registers and the DAC sits `dac = sat14(o + floor(M trunc_3(p - c) / 2^19))` with signed
+//! 2.16 coefficients M, a 14.14 centre c and a 16-bit offset o ([`XfSet`], its datapath [`XfSet::apply`], in the
+//! fixed-point types [`XfCoef`] = `FixedI32<U16>`, [`XfQ`] = `FixedI32<U3>`, products [`XfAcc`] = `FixedI64<U19>`
+//! from exact `wide_mul`; both roundings are arithmetic shifts). The model keeps the shadow and the active set,
+//! and a four-entry ring holding the codes of the last positions: the code of the register after edge e is
+//! computed with the set active after edge e and is on the DAC after edge e+3 (`XF_LATENCY`); the ADC pairing
+//! (delay line) is keyed by the register edge and captures at e+3+1+D, so pixels and records follow the DAC.
+//! Reset fills the ring with the identity's code of position 0 (DAC 0, no clamp).
+//!
+//! [`xf_reference`] is the floating-point reference (`nalgebra`): physical parameters [`xf_reference::XfParams`]
+//! (scale s, angle theta, centre, offset) -> rounded register values -> the register writes that program them, and
+//! the real-valued `r = o + s R(theta) (p - c)`.
+//!
+//! **Error bound** (as SPEC section 12 derives it; [`xf_reference::pre_floor_error_bound`]): for a 14.14 p and
+//! c and coefficients rounded to the nearest 2^-16, the value the hardware floors, `w = o + m_q q`, satisfies
+//! `w - r = M (q - (p - c)) + (m_q - M) q`. Each component of `q - (p - c)` lies in `(-2^-3, 0]`, so the first
+//! term is below `|s| (|cos| + |sin|) 2^-3 <= 2 sqrt(2) / 8 = 0.354` per axis; `|m_q - M| <= 2^-17` per entry and
+//! `|q| <= 16384`, so the second is at most `2 * 2^-17 * 16384 = 0.25`. So `|w - r| < 0.604`, and before
+//! saturation the code `floor(w)` differs from `floor(r)` by at most one LSB (and lies in
+//! `[floor(r - B), floor(r + B)]` for the case's own `B`, which the property tests check, tighter).
+//!
+//! **Round trip** ([`xf_reference::round_trip_bound`]): transform p with `(s, theta, c1, o1)`, take the DAC code
+//! as a position, transform it with `(1/s, -theta, o1, c1)` (integer c1, o1: the real composition is the
+//! identity). The first code is `r1 + e1 - f1` (`|e1| <= E1 = |s| (|cos| + |sin|) / 8 + 0.25`, floor remainder
+//! `f1` in `[0, 1)`); the second stage sees integer inputs and an integer centre, so q is exact and only its
+//! coefficient rounding `E2 = 0.25` remains. The second code is `floor(p + delta)` with
+//! `|delta| < B = (|cos| + |sin|) / |s| * (1 + E1) + E2`; for s = 1, `B <= sqrt(2) (1 + sqrt(2)/8 + 0.25) + 0.25 =
+//! 2.268`, so the second code is within 3 LSB of `floor(p)` at any angle (in 4 million random trials it stayed
+//! within 2). Points mapped outside `0 ..= 16383` are clamped to the rail on their side, never wrapped.
 //!
 //! # Cost
 //!
-//! One `step` is a few dozen branches on fixed-size state (rings of 64/128 entries, no allocation): about 16 ns
-//! on a typical server core for a stream of back-to-back N = 256 lines (`cargo run --release -p scan-golden
-//! --example step_rate`).
+//! One `step` is a few dozen branches on fixed-size state (rings of 4/64/128 entries, no allocation) plus the
+//! transform's four multiplies: about 20 ns on a typical server core for a stream of back-to-back N = 256 lines
+//! (about 16 ns before the transform; `cargo run --release -p scan-golden --example step_rate [-- cycles xf]`).
 
 #![forbid(unsafe_code)]
 
 mod ring;
 #[cfg(test)]
 mod tests;
+mod xf;
+pub mod xf_reference;
 
 pub use fixed::types::{I18F14, U18F14};
 pub use scan_iface::{Inputs, Outputs, ScanCoreModel};
+pub use xf::{XfAcc, XfCode, XfCoef, XfQ, XfSet, XfSetError, XF_COEF_MAX_RAW, XF_COEF_MIN_RAW};
 
 use ring::Ring;
 use scan_iface::{
     sext28, HwTask, Pixel, ResultRecord, AVG_LOG2_MAX, CODE_MAX, ERR_BADTASK, ERR_CFGERR, ERR_PIXDROP, ERR_SAT,
-    MODE_IMAGE, MODE_TRACK, N_MAX, PIX_DEPTH, POS_MAX_RAW, REG_DELAY, REG_ERR_CLEAR, RES_DEPTH, RFLAG_PIXDROP,
-    RFLAG_RAIL, RFLAG_SAT, TASK_DEPTH,
+    ERR_XFSAT, MODE_IMAGE, MODE_TRACK, N_MAX, PIX_DEPTH, POS_MAX_RAW, REG_DELAY, REG_ERR_CLEAR, REG_XF_COMMIT,
+    RES_DEPTH, RFLAG_PIXDROP, RFLAG_RAIL, RFLAG_SAT, RFLAG_XFSAT, TASK_DEPTH, XF_LATENCY,
 };
+
+/// Number of flags an `ERR_CLEAR` write may clear: `wdata[3:0]` (SPEC READING 8).
+const ERR_CLEAR_BITS: u32 = 4;
 
 /// Capacity of every FIFO ring: the largest legal depth parameter (section 3: a power of two in 2..=64).
 const FIFO_CAP: usize = 64;
 
-/// Slots of the delay line, keyed by the edge number (mod 128) at which a sample was shown. A sample shown after
-/// edge e is captured at edge e+1+D <= e+64, so 128 slots never alias.
+/// Slots of the delay line, keyed by the edge number (mod 128) at which a sample entered the position register.
+/// A sample in the register after edge e is on the DAC after e+3 and captured at edge e+3+1+D <= e+67, so 128
+/// slots never alias.
 const HIST_SLOTS: usize = 128;
 
-/// Slots of the line table, keyed by a per-valid-pop sequence number. A line popped at edge j is complete at the
-/// latest 5+D edges after its successor is popped, so at most 4+D+2 <= 69 lines are in flight at once.
+/// Slots of the line table, keyed by a per-valid-pop sequence number. A line's last sample is in the position
+/// register at the latest at the edge its successor is popped, on the DAC 3 edges later, captured 1+D after that,
+/// and the line is complete 4 edges later; valid pops are at least one edge apart, so at most 8+D+1 <= 72 lines
+/// are in flight at once.
 const LINE_SLOTS: usize = 128;
+
+/// Stages of the DAC pipeline ring: `XF_LATENCY` + 1 (the entry on the DAC and the three behind it).
+const PIPE_SLOTS: usize = 4;
+const _: () = assert!(PIPE_SLOTS as u64 == XF_LATENCY + 1);
 
 /// Slots of the line-completion queue, keyed by the edge (mod 8) at which the line completes (f+4).
 const DONE_SLOTS: usize = 8;
@@ -149,17 +217,12 @@ fn sat_step(p: U18F14, d: I18F14) -> (U18F14, bool) {
     }
 }
 
-/// The DAC code of a position: its integer part, bits [27:14].
-#[inline]
-fn dac_code(p: U18F14) -> u16 {
-    (p.to_bits() >> 14) as u16
-}
-
-/// A sample in the delay line: which line, which sample number of it.
+/// A sample in the delay line: which line, which sample number of it, and whether its DAC code is clamped.
 #[derive(Clone, Copy, Debug, Default)]
 struct Tag {
     valid: bool,
     slot: u8,
+    xfsat: bool,
     k: u32,
 }
 
@@ -192,8 +255,15 @@ pub struct Golden {
     // Registers and status.
     delay: u8,
     err: u8,
-    /// Counters in `err_o` bit order: SAT, PIXDROP, BADTASK, CFGERR.
-    cnt: [u16; 4],
+    /// Counters in `err_o` bit order: SAT, PIXDROP, BADTASK, CFGERR, XFSAT.
+    cnt: [u16; 5],
+
+    /// Beam transform (section 12): the shadow registers and the active set.
+    xf_shadow: XfSet,
+    xf_active: XfSet,
+    /// DAC pipeline: `pipe[e % 4]` is the transform of the position register after edge e with the set active
+    /// after edge e; it is on the DAC after edge e+3, i.e. the outputs after edge e show `pipe[(e+1) % 4]`.
+    pipe: [XfCode; PIPE_SLOTS],
 
     tasks: Ring<HwTask, FIFO_CAP>,
     beam: Beam,
@@ -248,7 +318,11 @@ impl Golden {
             edge: 0,
             delay: 0,
             err: 0,
-            cnt: [0; 4],
+            cnt: [0; 5],
+            xf_shadow: XfSet::IDENTITY,
+            xf_active: XfSet::IDENTITY,
+            // After reset the pipeline holds position 0 transformed by the identity: the DAC shows 0.
+            pipe: [XfCode { x: 0, y: 0, clamped: false }; PIPE_SLOTS],
             tasks: Ring::new(),
             beam: Beam::RESET,
             lines: [Line::default(); LINE_SLOTS],
@@ -269,10 +343,21 @@ impl Golden {
         (self.task_depth, self.res_depth, self.pix_depth)
     }
 
-    /// The exact beam position after the last edge (x, y), 14.14; the DAC codes are its integer parts. Not a port:
-    /// for tests that check the fractional bits of the accumulators.
+    /// The exact beam position register after the last edge (x, y), 14.14. Not a port: for tests that check the
+    /// fractional bits of the accumulators. The DAC shows its transform three edges later (with the identity
+    /// transform, its integer parts).
     pub fn position(&self) -> (U18F14, U18F14) {
         (self.beam.x, self.beam.y)
+    }
+
+    /// The active transform set after the last edge (the one applied to [`Golden::position`]). Not a port.
+    pub fn xf_active(&self) -> XfSet {
+        self.xf_active
+    }
+
+    /// The shadow transform registers after the last edge (what the next `XF_COMMIT` makes active). Not a port.
+    pub fn xf_shadow(&self) -> XfSet {
+        self.xf_shadow
     }
 
     /// Synchronous reset (section 9): everything but the depth parameters back to the reset state.
@@ -293,11 +378,13 @@ impl Golden {
     fn compute_outputs(&self) -> Outputs {
         let r = self.res.front().copied().unwrap_or_default();
         let p = self.pix.front().copied().unwrap_or_default();
+        // The entry written three edges ago (`edge` is already the number of the next edge).
+        let dac = self.pipe[(self.edge as usize) & (PIPE_SLOTS - 1)];
         Outputs {
             res_sw: r.sw,
             res_sv: r.sv,
-            dac_x: dac_code(self.beam.x),
-            dac_y: dac_code(self.beam.y),
+            dac_x: dac.x,
+            dac_y: dac.y,
             res_pmin: r.pmin,
             res_pmax: r.pmax,
             res_count: r.count,
@@ -308,7 +395,7 @@ impl Golden {
             cnt_pixdrop: self.cnt[1],
             cnt_badtask: self.cnt[2],
             cnt_cfgerr: self.cnt[3],
-            cnt_xfsat: 0, // the beam transform (SPEC section 12) is not modelled yet
+            cnt_xfsat: self.cnt[4],
             task_ready: (self.tasks.len() < self.task_depth) as u8,
             res_valid: (self.res.len() != 0) as u8,
             res_id: r.id,
@@ -348,6 +435,10 @@ impl Golden {
         let l = &mut self.lines[slot as usize];
         if adc == 0 || adc == CODE_MAX {
             l.flags |= RFLAG_RAIL;
+        }
+        if tag.xfsat {
+            // The sample was on the DAC clamped (four or more edges ago; the record is pushed later still).
+            l.flags |= RFLAG_XFSAT;
         }
         let amask = (1u32 << l.avg) - 1;
         if tag.k & amask == 0 {
@@ -441,13 +532,28 @@ impl ScanCoreModel for Golden {
                     }
                 }
                 REG_ERR_CLEAR => {
-                    if i.reg_wdata >> 4 == 0 {
-                        clear = (i.reg_wdata & 0xf) as u8;
+                    // SPEC READING 8: section 8 is unchanged by section 12: wdata[3:0] clear SAT..CFGERR,
+                    // wdata[31:4] must be 0, so XFSAT (bit 4) is cleared only by reset.
+                    if i.reg_wdata >> ERR_CLEAR_BITS == 0 {
+                        clear = i.reg_wdata as u8;
                     } else {
                         ev |= ERR_CFGERR;
                     }
                 }
-                _ => ev |= ERR_CFGERR,
+                REG_XF_COMMIT => {
+                    if i.reg_wdata == 1 {
+                        // All eight at once, as they were before this edge; used from the position after this
+                        // edge on (SPEC READING 12: the transform below already uses it).
+                        self.xf_active = self.xf_shadow;
+                    } else {
+                        ev |= ERR_CFGERR;
+                    }
+                }
+                // XF_M00 ..= XF_OY: shadow registers, accepted busy or not; 0xB..0xF: reserved.
+                a => match self.xf_shadow.write(a, i.reg_wdata) {
+                    Ok(true) => {}
+                    Ok(false) | Err(()) => ev |= ERR_CFGERR,
+                },
             }
         }
 
@@ -489,14 +595,16 @@ impl ScanCoreModel for Golden {
             self.open_lines -= 1;
         }
 
-        // Capture: the sample shown after edge e-1-D takes the ADC code presented before this edge.
-        let hslot = (e.wrapping_sub(1 + delay_pre) as usize) & (HIST_SLOTS - 1);
+        // Capture: the sample on the DAC after edge e-1-D (in the position register after edge e-4-D) takes the
+        // ADC code presented before this edge.
+        let hslot = (e.wrapping_sub(XF_LATENCY as u32 + 1 + delay_pre) as usize) & (HIST_SLOTS - 1);
         let tag = std::mem::take(&mut self.hist[hslot]);
         if tag.valid {
             self.collect(tag, i.adc, e);
         }
 
-        // Task FIFO pop (section 4), decided on the state before the edge.
+        // Task FIFO pop (section 4), decided on the state before the edge (SPEC READING 13: "the sample shown"
+        // there is the register's, not the DAC's).
         let ready = match self.beam.state {
             BeamState::Idle => true,
             BeamState::Scan => self.beam.k + 1 == self.beam.m,
@@ -581,13 +689,23 @@ impl ScanCoreModel for Golden {
                 }
             }
         }
+
+        // Beam transform (section 12): the new position with the set active after this edge enters the DAC
+        // pipeline; the entry written three edges ago goes onto the DAC, and a clamped code there is an event
+        // (SPEC READING 9: at the DAC edge, on every edge it is shown; SPEC READING 10: only a sample's clamp
+        // reaches its line's record, through its delay-line tag).
+        let code = self.xf_active.apply((self.beam.x, self.beam.y));
+        self.pipe[(e as usize) & (PIPE_SLOTS - 1)] = code;
+        if self.pipe[(e.wrapping_add(1) as usize) & (PIPE_SLOTS - 1)].clamped {
+            ev |= ERR_XFSAT;
+        }
         self.hist[(e as usize) & (HIST_SLOTS - 1)] =
-            Tag { valid: shown, slot: self.beam.slot, k: if shown { self.beam.k } else { 0 } };
+            Tag { valid: shown, slot: self.beam.slot, xfsat: code.clamped, k: if shown { self.beam.k } else { 0 } };
 
         // Sticky flags and saturating counters: the clear first, then this edge's events.
         if clear | ev != 0 {
             self.err = (self.err & !clear) | ev;
-            for b in 0..4 {
+            for b in 0..5 {
                 if clear & (1 << b) != 0 {
                     self.cnt[b] = 0;
                 }
