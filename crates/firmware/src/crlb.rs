@@ -115,6 +115,8 @@ pub struct LineCrlb {
     pub pixel_nm: f64,
     /// Largest sample lag summed.
     pub lags: u32,
+    /// Whether `cov` includes the 1/12 LSB^2 of the pixel floor.
+    pub pixel_quantisation: bool,
 }
 
 impl LineCrlb {
@@ -214,6 +216,7 @@ pub fn line_crlb(
         crlb_diag_nm: fisher_diag.powf(-0.5),
         pixel_nm: g.pixel_length_nm(cal),
         lags,
+        pixel_quantisation: opt.pixel_quantisation,
     })
 }
 
@@ -338,6 +341,7 @@ mod tests {
             crlb_diag_nm: 1.0,
             pixel_nm: 10.0,
             lags: 0,
+            pixel_quantisation: false,
         };
         let s = cog_sigma_linearised(&b, t).unwrap();
         let want = (s2 * 110.0 / (121.0 * h * h)).sqrt() * 10.0;

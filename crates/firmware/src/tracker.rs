@@ -231,6 +231,15 @@ impl Tracker {
         Ok(())
     }
 
+    /// Move a pattern's last known position to `position_nm` (an external correction, e.g. from the robot
+    /// controller or an image), keeping its thresholds and status: the next pair is centred there.
+    pub fn place(&mut self, p: PatternId, position_nm: Point2<f64>) -> Result<(), FirmwareError> {
+        self.check_pattern(p)?;
+        self.check_inside(position_nm)?;
+        self.patterns[p.0].position_nm = position_nm;
+        Ok(())
+    }
+
     /// Last known (measured or given) position.
     pub fn position(&self, p: PatternId) -> Option<Point2<f64>> {
         self.patterns.get(p.0).map(|s| s.position_nm)
@@ -596,6 +605,21 @@ mod tests {
         t.reacquire(p, Point2::new(100.0, 0.0)).unwrap();
         assert_eq!(t.status(p), Some(&PatternStatus::Priming));
         assert_eq!(t.poll(t.next_issue_cycle().unwrap()).len(), 2);
+    }
+
+    #[test]
+    fn place_recentres_without_repriming() {
+        let mut t = tracker();
+        let p = t.add_pattern(Point2::new(0.0, 0.0)).unwrap();
+        let mut now = 0;
+        cycle(&mut t, &mut now, 0, 0);
+        t.place(p, Point2::new(500.0, -200.0)).unwrap();
+        assert_eq!(t.status(p), Some(&PatternStatus::Tracking));
+        assert_eq!(t.thresholds(p), Some([5000, 5000]));
+        let ev = cycle(&mut t, &mut now, 1275, 1275);
+        let Event::Position(u) = &ev[0] else { panic!("{ev:?}") };
+        assert!((u.position_nm - Point2::new(500.0, -200.0)).norm() < 0.01, "{}", u.position_nm);
+        assert!(t.place(p, Point2::new(1e6, 0.0)).is_err());
     }
 
     #[test]

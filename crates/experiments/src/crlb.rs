@@ -1,0 +1,425 @@
+//! The estimator against the physical limit: for a sweep of probe currents, the Cramer-Rao lower bound of one
+//! line scan's position estimate (from the SEM's own noise-free model, [`scan_firmware::crlb`]) next to the
+//! measured noise of the thresholded CoG over many tracked updates of a stationary ring through the
+//! co-simulation, and the efficiency CRLB / measured variance.
+//!
+//! Per current I the SEM is the chosen preset with `probe_current_pa = I` and, if `keep_levels` (default), the
+//! contrast raised by ln(I0 / I) / 28 (I0 the preset's current), so the mean pixel levels stay where the preset
+//! puts them (as an operator would readjust; the presets themselves are related this way) and only the shot
+//! noise changes. The measured noise is the sample standard deviation of the x and y positions (each from one
+//! line) over `updates` pairs at the default 1 kHz, first with every pair centred on the true position (repeated
+//! scans of the stationary pattern: the estimator's noise, compared with the bound), then tracking in closed
+//! loop (each pair centred on the previous measurement: the tracking noise, larger because the line jitter moves
+//! the pixel grid over the pattern and the thresholded CoG has a pixel-phase error; for the default ring with
+//! 14 nm pixels it swings by about +-12 nm over one pixel, since the threshold cuts the two wall peaks at
+//! different phases and any weight imbalance is multiplied by the lever arm of half the column). Beside the bound, the
+//! linearised (delta-method) standard deviation of the thresholded CoG under the same model, with the mean
+//! threshold the run used, says how much of the gap is the estimator's (intensity weights with a lever arm of
+//! half the pattern) rather than the simulation's.
+//!
+//! Two more columns check the two halves of that comparison independently:
+//! * **oracle** (checks the bound): the same lines, run with the pixel stream on (`MODE_TRACK | MODE_IMAGE`,
+//!   open loop, centred on the truth), each line's pixels fed to the one-step linearised maximum-likelihood
+//!   estimate `theta = J^T Sigma^-1 (p - mu + 1/2) / I` (mu, J, Sigma from the model at the true position, +1/2
+//!   for the hardware's floor of the pixel mean). Under the model its variance is exactly 1/I, so
+//!   oracle / CRLB ~ 1 says the bound describes the co-simulated data (lag, coils, detector, 14.14 geometry).
+//!   It is an oracle: it is linearised at the truth, which a real estimator does not know.
+//! * **CoG Monte Carlo** (checks the estimator's model): pixel vectors drawn from N(mu, Sigma) (Cholesky of the
+//!   model covariance), floored like the hardware, thresholded with the rule from the previous draw's
+//!   pmin/pmax and reduced by the same CoG as the firmware, for lines fixed at the truth: the noise the
+//!   thresholded CoG has under the model, threshold noise and threshold crossings included.
+
+use nalgebra::{DVector, Point2};
+use rand_distr::{Distribution, StandardNormal};
+use scan_firmware::{
+    checked_cog, cog_sigma_linearised, line_crlb, next_threshold, record_of_pixels, Axis, CrlbOptions, Event, LineCrlb,
+    LineGeometry, RecordLimits, Tracker, TrackerConfig,
+};
+use scan_iface::{BeamPlanner, ScanTask, TaskSpec, MODE_IMAGE, MODE_TRACK};
+use sem_sim::rng::Xoshiro256pp;
+use scan_testbench::RunInfo;
+use sem_sim::{law4, PatternSpec, PlacedPattern, Pose, RingPattern, Sem, SemConfig};
+
+use crate::rig::{calibration_of, mean_std, setting, with_core, ExpError, Flow, Loop, Preset, RunStats, SemModel};
+
+/// Settings of the CRLB experiment.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CrlbConfig {
+    /// SEM parameters (base for every current); patterns are replaced by the ring.
+    pub sem: SemConfig,
+    pub seed: u64,
+    pub golden_only: bool,
+    pub tracker: TrackerConfig,
+    pub ring: RingPattern,
+    pub position_nm: (f64, f64),
+    /// Probe currents (pA). Default 5, 10, 20, 50, 100, 200, 500.
+    pub currents_pa: Vec<f64>,
+    /// Position updates per current (2 ..= 100000). Default 200.
+    pub updates: usize,
+    /// Readjust the contrast to keep the mean levels (default true).
+    pub keep_levels: bool,
+    pub options: CrlbOptions,
+    /// Line pairs with the pixel stream for the oracle estimate per current (0 ..= 100000; 0: skip). Default 100.
+    pub oracle_pairs: usize,
+    /// Draws of the CoG Monte Carlo per current and axis (0 ..= 1000000; 0: skip). Default 4000.
+    pub mc_draws: usize,
+}
+
+impl CrlbConfig {
+    pub fn new(preset: Preset, seed: u64) -> CrlbConfig {
+        CrlbConfig {
+            sem: preset.config(),
+            seed,
+            golden_only: false,
+            tracker: TrackerConfig::default(),
+            ring: RingPattern::default(),
+            position_nm: (0.0, 0.0),
+            currents_pa: vec![5.0, 10.0, 20.0, 50.0, 100.0, 200.0, 500.0],
+            updates: 200,
+            keep_levels: true,
+            options: CrlbOptions::default(),
+            oracle_pairs: 100,
+            mc_draws: 4000,
+        }
+    }
+
+    fn validate(&self) -> Result<(), ExpError> {
+        if self.currents_pa.is_empty() || self.currents_pa.iter().any(|i| !(i.is_finite() && *i > 0.0 && *i <= 1e5)) {
+            return Err(setting("currents_pa", format!("{:?}", self.currents_pa), "one or more currents in (0, 1e5] pA"));
+        }
+        if !(2..=100_000).contains(&self.updates) {
+            return Err(setting("updates", self.updates, "2 ..= 100000"));
+        }
+        if self.oracle_pairs > 100_000 {
+            return Err(setting("oracle_pairs", self.oracle_pairs, "0 ..= 100000"));
+        }
+        if self.mc_draws > 1_000_000 {
+            return Err(setting("mc_draws", self.mc_draws, "0 ..= 1000000"));
+        }
+        Ok(())
+    }
+
+    /// The SEM configuration for current `i_pa`.
+    pub fn sem_for(&self, i_pa: f64) -> Result<SemConfig, ExpError> {
+        let mut sc = self.sem.clone();
+        if self.keep_levels && sc.probe_current_pa > 0.0 {
+            sc.contrast += (sc.probe_current_pa / i_pa).ln() / law4::K1;
+            if !(0.0..=1.0).contains(&sc.contrast) {
+                return Err(setting(
+                    "currents_pa",
+                    i_pa,
+                    format!("a current whose level-keeping contrast stays in 0..1 (got {:.3})", sc.contrast),
+                ));
+            }
+        }
+        sc.probe_current_pa = i_pa;
+        sc.patterns = vec![PlacedPattern {
+            spec: PatternSpec::Ring(self.ring),
+            pose: Pose::new(self.position_nm.0, self.position_nm.1, 0.0),
+        }];
+        Ok(sc)
+    }
+}
+
+/// One current.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CrlbPoint {
+    pub current_pa: f64,
+    pub primaries_per_sample: f64,
+    pub contrast: f64,
+    /// Bound on the standard deviation of one line's position (x line, y line; nm).
+    pub crlb_nm: [f64; 2],
+    /// The same with the pixel covariance reduced to its diagonal (nm).
+    pub crlb_diag_nm: [f64; 2],
+    /// Linearised standard deviation of the thresholded CoG (nm), at the mean threshold used.
+    pub cog_linearised_nm: [f64; 2],
+    /// Monte Carlo standard deviation of the thresholded CoG under the model (nm; NaN if skipped).
+    pub cog_mc_nm: [f64; 2],
+    /// Standard deviation of the oracle one-step ML estimate from the co-simulated pixel stream (nm; NaN if
+    /// skipped).
+    pub oracle_nm: [f64; 2],
+    /// Measured standard deviation (nm, 1 sigma) of repeated scans of the stationary pattern: every pair
+    /// centred on the true position ([`Tracker::place`]), thresholds from the previous pair, through the
+    /// co-simulation.
+    pub measured_nm: [f64; 2],
+    /// Mean measured minus true (nm), same scans.
+    pub bias_nm: [f64; 2],
+    /// CRLB / measured variance (bound over `measured_nm` squared).
+    pub efficiency: [f64; 2],
+    /// Standard deviation when tracking in closed loop (each pair centred on the previous measurement): the
+    /// line jitter moves the pixel grid over the pattern and adds the CoG's pixel-phase error.
+    pub closed_loop_nm: [f64; 2],
+    pub efficiency_closed_loop: [f64; 2],
+    /// Mean threshold T of the measured scans (LSB).
+    pub mean_threshold: [f64; 2],
+    /// Position updates measured (open loop; as many in closed loop).
+    pub updates: usize,
+    /// Times the pattern was lost (and reacquired at the truth).
+    pub lost: usize,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct CrlbResult {
+    pub points: Vec<CrlbPoint>,
+    pub pixel_nm: f64,
+    pub samples_per_pixel: u32,
+    pub stats: RunStats,
+}
+
+#[derive(Default)]
+struct Series {
+    xs: Vec<f64>,
+    ys: Vec<f64>,
+    thr: [f64; 2],
+    lost: usize,
+}
+
+/// Run the sweep.
+pub fn run(cfg: &CrlbConfig) -> Result<CrlbResult, ExpError> {
+    cfg.validate()?;
+    let mut stats = RunStats::default();
+    let mut points = Vec::new();
+    let truth = Point2::new(cfg.position_nm.0, cfg.position_nm.1);
+    let mut pixel_nm = f64::NAN;
+    for (k, &i_pa) in cfg.currents_pa.iter().enumerate() {
+        let seed = cfg.seed.wrapping_add(k as u64);
+        let sem = Sem::new(cfg.sem_for(i_pa)?, seed)?;
+        let cal = calibration_of(&sem);
+        let fw = Tracker::new(cfg.tracker.clone(), cal.clone(), sem.total_lag_samples())?;
+        // The bound for lines centred on the truth, as the tracker plans them.
+        let mut crlb = [0.0; 2];
+        let mut crlb_diag = [0.0; 2];
+        let mut bounds = Vec::new();
+        let mut bounds_geom = Vec::new();
+        for axis in Axis::BOTH {
+            let task = fw.line_task(truth, axis, 0, 0).map_err(|r| setting("position_nm", format!("{truth}"), r.to_string()))?;
+            let g = LineGeometry::of_task(&task, (0, 0));
+            let b = line_crlb(&SemModel(&sem), &g, &cal, axis.unit(), &cfg.options)?;
+            pixel_nm = b.pixel_nm;
+            crlb[axis.index()] = b.crlb_nm;
+            crlb_diag[axis.index()] = b.crlb_diag_nm;
+            bounds.push(b);
+            bounds_geom.push(g);
+        }
+        let (pps, contrast) = (sem.primaries_per_sample(), sem.contrast());
+        let info = RunInfo {
+            name: format!("crlb-{i_pa}pA"),
+            seed,
+            replay: format!("cargo run --release -p scangen -- crlb --seed {} (same options; current {i_pa} pA)", cfg.seed),
+        };
+        let mc = [0, 1].map(|a| cog_monte_carlo(&bounds[a], &bounds_geom[a], &cal, &cfg.tracker, Axis::BOTH[a], cfg.mc_draws, seed ^ (0x5eed + a as u64)));
+        let oracle_info = RunInfo { name: format!("crlb-oracle-{i_pa}pA"), ..info.clone() };
+        let oracle = if cfg.oracle_pairs > 0 {
+            let sem2 = Sem::new(cfg.sem_for(i_pa)?, seed ^ 0x0AC1E)?;
+            oracle_run(sem2, cfg, &bounds, &bounds_geom, truth, oracle_info, &mut stats)?
+        } else {
+            [f64::NAN; 2]
+        };
+        let (open, closed) = with_core(sem, cfg.golden_only, info, |c| {
+            let mut lp = Loop::new(fw, c);
+            let p = lp.fw.add_pattern(truth)?;
+            let guard = (cfg.updates as u64 + 10) * cfg.tracker.update_period_cycles.max(cfg.tracker.min_update_cycles()) * 4;
+            let mut phases = Vec::new();
+            for open_loop in [true, false] {
+                let mut s = Series::default();
+                let until = c.cycle() + guard;
+                let mut reacquire = false;
+                lp.fw.place(p, truth)?;
+                while s.xs.len() < cfg.updates && c.cycle() < until {
+                    if reacquire {
+                        lp.fw.reacquire(p, truth)?;
+                        reacquire = false;
+                    }
+                    if open_loop {
+                        lp.fw.place(p, truth)?;
+                    }
+                    lp.run(c, until, &mut |_, _| {}, &mut |_, ev, _| match ev {
+                        Event::Position(u) => {
+                            s.xs.push(u.position_nm.x);
+                            s.ys.push(u.position_nm.y);
+                            s.thr[0] += u.lines[0].line.threshold as f64;
+                            s.thr[1] += u.lines[1].line.threshold as f64;
+                            if s.xs.len() >= cfg.updates || open_loop { Flow::Stop } else { Flow::Continue }
+                        }
+                        Event::Lost { .. } => {
+                            s.lost += 1;
+                            reacquire = true;
+                            Flow::Stop
+                        }
+                        Event::Primed { .. } => Flow::Continue,
+                    })?;
+                }
+                let n = s.xs.len().max(1) as f64;
+                s.thr = [s.thr[0] / n, s.thr[1] / n];
+                phases.push(s);
+            }
+            let wall = lp.wall_s();
+            let report = c.finish();
+            stats.add(c, wall, &report);
+            let closed = phases.pop().unwrap();
+            Ok((phases.pop().unwrap(), closed))
+        })?;
+        let (xs, ys, thr, lost) = (&open.xs, &open.ys, open.thr, open.lost + closed.lost);
+        let closed_sd = [mean_std(&closed.xs).1, mean_std(&closed.ys).1];
+        let (mx, sx) = mean_std(xs);
+        let (my, sy) = mean_std(ys);
+        let measured = [sx, sy];
+        let lin = [cog_sigma_linearised(&bounds[0], thr[0]).unwrap_or(f64::NAN), cog_sigma_linearised(&bounds[1], thr[1]).unwrap_or(f64::NAN)];
+        points.push(CrlbPoint {
+            current_pa: i_pa,
+            primaries_per_sample: pps,
+            contrast,
+            crlb_nm: crlb,
+            crlb_diag_nm: crlb_diag,
+            cog_linearised_nm: lin,
+            cog_mc_nm: mc,
+            oracle_nm: oracle,
+            measured_nm: measured,
+            bias_nm: [mx - truth.x, my - truth.y],
+            efficiency: [(crlb[0] / sx).powi(2), (crlb[1] / sy).powi(2)],
+            closed_loop_nm: closed_sd,
+            efficiency_closed_loop: [(crlb[0] / closed_sd[0]).powi(2), (crlb[1] / closed_sd[1]).powi(2)],
+            mean_threshold: thr,
+            updates: xs.len().min(closed.xs.len()),
+            lost,
+        });
+    }
+    Ok(CrlbResult { points, pixel_nm, samples_per_pixel: cfg.tracker.avg, stats })
+}
+
+/// The thresholded CoG under the model: `draws` pixel vectors from N(mu, Sigma) (Sigma without the 1/12 of the
+/// pixel floor, which the floor itself adds), floored and clamped like the hardware, each thresholded with the
+/// rule applied to the previous draw's pmin/pmax (the first draw primes), reduced with the firmware's record
+/// arithmetic and CoG, mapped to nm through the line's geometry. Returns the standard deviation (nm), NaN if
+/// skipped or if more than half the draws were lost.
+pub fn cog_monte_carlo(
+    b: &LineCrlb,
+    g: &LineGeometry,
+    cal: &scan_firmware::Calibration,
+    tracker: &TrackerConfig,
+    axis: Axis,
+    draws: usize,
+    seed: u64,
+) -> f64 {
+    if draws == 0 {
+        return f64::NAN;
+    }
+    let n = b.mu.len();
+    let mut cov = b.cov.clone();
+    if b.pixel_quantisation {
+        for i in 0..n {
+            cov[(i, i)] -= 1.0 / 12.0;
+        }
+    }
+    let Some(ch) = cov.cholesky() else { return f64::NAN };
+    let l = ch.l();
+    // Lower bandwidth of L (= that of Sigma).
+    let mut band = 0;
+    for i in 0..n {
+        for j in 0..i {
+            if l[(i, j)] != 0.0 {
+                band = band.max(i - j);
+                break;
+            }
+        }
+    }
+    let mut rng = Xoshiro256pp::seed_from_u64(seed);
+    let lim = RecordLimits { min_contrast: tracker.min_contrast_lsb, min_above: tracker.min_above };
+    let mut z = vec![0.0; n];
+    let mut px = vec![0u16; n];
+    let mut thr: Option<u16> = None;
+    let mut out = Vec::with_capacity(draws);
+    let mut lost = 0usize;
+    for _ in 0..=draws {
+        for v in z.iter_mut() {
+            *v = StandardNormal.sample(&mut rng);
+        }
+        for i in 0..n {
+            let mut e = 0.0;
+            for j in i.saturating_sub(band)..=i {
+                e += l[(i, j)] * z[j];
+            }
+            px[i] = (b.mu[i] + e).floor().clamp(0.0, 16383.0) as u16;
+        }
+        let t = thr.unwrap_or(0);
+        let rec = record_of_pixels(&px, t, 0);
+        if thr.is_some() {
+            match checked_cog(&rec, t, axis, lim) {
+                Ok(c) => out.push(g.pixel_to_nm(c, cal)[axis.index()]),
+                Err(_) => lost += 1,
+            }
+        }
+        thr = Some(next_threshold(rec.pmin, rec.pmax, tracker.alpha));
+    }
+    if lost * 2 > draws {
+        return f64::NAN;
+    }
+    mean_std(&out).1
+}
+
+/// Open-loop pairs at the truth with the pixel stream; the oracle one-step ML estimate per line.
+fn oracle_run(
+    sem: Sem,
+    cfg: &CrlbConfig,
+    bounds: &[LineCrlb],
+    geoms: &[LineGeometry],
+    truth: Point2<f64>,
+    info: RunInfo,
+    stats: &mut RunStats,
+) -> Result<[f64; 2], ExpError> {
+    let cal = calibration_of(&sem);
+    let fw = Tracker::new(cfg.tracker.clone(), cal, sem.total_lag_samples())?;
+    // w = Sigma^-1 J / I per axis.
+    let mut weights = Vec::new();
+    for b in bounds {
+        let ch = b.cov.clone().cholesky().ok_or(scan_firmware::CrlbError::NotPositiveDefinite)?;
+        let j = DVector::from_vec(b.dmu.clone());
+        let w = ch.solve(&j) / b.fisher;
+        weights.push(w);
+    }
+    let mut tasks = Vec::new();
+    for axis in Axis::BOTH {
+        let t = fw.line_task(truth, axis, 0, axis.index() as u8).map_err(|r| setting("position_nm", format!("{truth}"), r.to_string()))?;
+        let spec = TaskSpec { mode: MODE_TRACK | MODE_IMAGE, ..*t.spec() };
+        let t = ScanTask::new(spec).map_err(|e| setting("oracle task", "", e.to_string()))?;
+        debug_assert_eq!(LineGeometry::of_task(&t, (0, 0)), geoms[axis.index()]);
+        tasks.push(t);
+    }
+    let per_pair = 2 * (cfg.tracker.samples_per_line() + cfg.tracker.settle_cycles as u64) + 200;
+    with_core(sem, cfg.golden_only, info, |c| {
+        let t0 = std::time::Instant::now();
+        let mut planner = BeamPlanner::new();
+        let mut est: [Vec<f64>; 2] = [Vec::new(), Vec::new()];
+        let mut seen = c.pixels().len();
+        let mut line: [Vec<u16>; 2] = [Vec::new(), Vec::new()];
+        for _ in 0..cfg.oracle_pairs {
+            for t in &tasks {
+                let hw = planner.plan(t).map_err(|e| setting("oracle task", "", e.to_string()))?;
+                c.push_task(hw);
+            }
+            for _ in 0..per_pair {
+                c.step();
+            }
+            let px = c.pixels();
+            while seen < px.len() {
+                let p = px[seen].1;
+                seen += 1;
+                let a = p.id as usize;
+                line[a].push(p.value);
+                if p.last {
+                    let b = &bounds[a];
+                    if line[a].len() == b.mu.len() {
+                        let r: f64 =
+                            (0..b.mu.len()).map(|i| weights[a][i] * (line[a][i] as f64 - b.mu[i] + 0.5)).sum();
+                        est[a].push(r);
+                    }
+                    line[a].clear();
+                }
+            }
+        }
+        let wall = t0.elapsed().as_secs_f64();
+        let report = c.finish();
+        stats.add(c, wall, &report);
+        Ok([mean_std(&est[0]).1, mean_std(&est[1]).1])
+    })
+}
