@@ -65,11 +65,7 @@ impl ActuationCommand {
         }
         let f = self.frequency_hz;
         if !(f.is_finite() && (0.0..=max_frequency_hz).contains(&f)) {
-            return Err(out_of_range(
-                "frequency_hz",
-                f,
-                format!("0 ..= {max_frequency_hz} Hz (max_frequency_hz)"),
-            ));
+            return Err(out_of_range("frequency_hz", f, format!("0 ..= {max_frequency_hz} Hz (max_frequency_hz)")));
         }
         Ok(())
     }

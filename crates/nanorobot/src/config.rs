@@ -93,12 +93,7 @@ impl RobotConfig {
         let c = self;
         check("step_length_nm", c.step_length_nm, c.step_length_nm > 0.0, "> 0 nm (finite)")?;
         check("max_frequency_hz", c.max_frequency_hz, c.max_frequency_hz > 0.0, "> 0 Hz (finite)")?;
-        check(
-            "flyback_fraction",
-            c.flyback_fraction,
-            (0.0..1.0).contains(&c.flyback_fraction),
-            "0 ..< 1",
-        )?;
+        check("flyback_fraction", c.flyback_fraction, (0.0..1.0).contains(&c.flyback_fraction), "0 ..< 1")?;
         check("latency_s", c.latency_s, c.latency_s >= 0.0, ">= 0 s (finite)")?;
         check("step_noise_rel", c.step_noise_rel, (0.0..=1.0).contains(&c.step_noise_rel), "0 ..= 1")?;
         check("cable_bias_nm_per_step[0]", c.cable_bias_nm_per_step[0], true, "finite")?;
