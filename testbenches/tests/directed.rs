@@ -298,7 +298,7 @@ fn config_errors_and_err_clear() {
     tb.run(2);
     tb.reg(REG_DELAY, 64); // out of range
     tb.run(1);
-    tb.reg(0x5, 1); // reserved
+    tb.reg(0xC, 1); // reserved
     tb.run(1);
     tb.reg(REG_ERR_CLEAR, 0x10); // bits above 3
     tb.run(1);

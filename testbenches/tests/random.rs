@@ -51,3 +51,10 @@ fn random_heavy_backpressure_and_errors() {
     };
     run("random_heavy_backpressure_and_errors", cfg, 4, 300_000, 1000);
 }
+
+#[test]
+fn random_transform_updates_and_positions() {
+    // Frequent transform programs (rotation, scaling) between and during tasks.
+    let cfg = StreamConfig { regwrite_per_mille: 40, transform_per_mille: 800, ..StreamConfig::default() };
+    run("random_transform_updates_and_positions", cfg, 5, 200_000, 1000);
+}
