@@ -2,8 +2,8 @@
 //
 // Registers (written with reg_we_i at an edge):
 //   0x0 DELAY     wdata[5:0]: beam delay D; accepted iff busy_i (busy_o before the edge) is 0 and wdata < 64.
-//   0x1 ERR_CLEAR wdata[3:0]: clear each flag whose bit is set and its counter; wdata[31:4] must be 0 (as
-//                 SPEC.md section 8 has it: XFSAT, flag bit 4, is cleared by reset only).
+//   0x1 ERR_CLEAR wdata[4:0]: clear each flag whose bit is set (SAT, PIXDROP, BADTASK, CFGERR, XFSAT) and its
+//                 counter; wdata[31:5] must be 0.
 //   0x2..0xA      beam transform registers: taken by beam_xform, which says so on xf_ok_i.
 //   0xB..0xF      reserved.
 // A refused write changes nothing and is a CFGERR event. Flags: bit 0 SAT, 1 PIXDROP, 2 BADTASK, 3 CFGERR,
@@ -61,9 +61,9 @@ module status_regs (
     endfunction
 
     wire       delay_ok = reg_we_i & (reg_addr_i == ADDR_DELAY) & ~busy_i & (reg_wdata_i[31:6] == 26'd0);
-    wire       clr_ok   = reg_we_i & (reg_addr_i == ADDR_ERR_CLEAR) & (reg_wdata_i[31:4] == 28'd0);
+    wire       clr_ok   = reg_we_i & (reg_addr_i == ADDR_ERR_CLEAR) & (reg_wdata_i[31:5] == 27'd0);
     wire       cfg_ev   = reg_we_i & ~delay_ok & ~clr_ok & ~xf_ok_i;
-    wire [4:0] clr      = {1'b0, clr_ok ? reg_wdata_i[3:0] : 4'd0};
+    wire [4:0] clr      = clr_ok ? reg_wdata_i[4:0] : 5'd0;
     wire [4:0] ev       = {xfsat_ev_i, cfg_ev, badtask_ev_i, pixdrop_ev_i, sat_ev_i};
 
     always @* begin

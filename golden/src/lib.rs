@@ -125,8 +125,8 @@ use scan_iface::{
     RES_DEPTH, RFLAG_PIXDROP, RFLAG_RAIL, RFLAG_SAT, RFLAG_XFSAT, TASK_DEPTH, XF_LATENCY,
 };
 
-/// Number of flags an `ERR_CLEAR` write may clear: `wdata[3:0]` (SPEC READING 8).
-const ERR_CLEAR_BITS: u32 = 4;
+/// Number of flags an `ERR_CLEAR` write may clear: `wdata[4:0]`, XFSAT included (SPEC section 8).
+const ERR_CLEAR_BITS: u32 = 5;
 
 /// Capacity of every FIFO ring: the largest legal depth parameter (section 3: a power of two in 2..=64).
 const FIFO_CAP: usize = 64;
@@ -532,8 +532,7 @@ impl ScanCoreModel for Golden {
                     }
                 }
                 REG_ERR_CLEAR => {
-                    // SPEC READING 8: section 8 is unchanged by section 12: wdata[3:0] clear SAT..CFGERR,
-                    // wdata[31:4] must be 0, so XFSAT (bit 4) is cleared only by reset.
+                    // Section 8: wdata[4:0] clear SAT..XFSAT, wdata[31:5] must be 0.
                     if i.reg_wdata >> ERR_CLEAR_BITS == 0 {
                         clear = i.reg_wdata as u8;
                     } else {

@@ -690,12 +690,12 @@ fn delay_register_write_rules() {
     let r = ResultRecord::from_outputs(&s.o(18)).unwrap();
     assert_eq!(r.pmin, 777, "D = 5 pairs the sample on the DAC after 8 with adc before 14");
 
-    // Reserved addresses (0xB..0xF; 0x2..0xA are the transform registers now) and a bad ERR_CLEAR (bit 4 set:
-    // SPEC READING 8): CFGERR, nothing else changes.
+    // Reserved addresses (0xB..0xF; 0x2..0xA are the transform registers now) and a bad ERR_CLEAR (bit 5 set:
+    // only wdata[4:0] is a field): CFGERR, nothing else changes.
     let before = s.o(19);
     s.step(write(0xb, 1));
     s.step(write(0xf, 0));
-    s.step(write(REG_ERR_CLEAR, 0x10 | ERR_CFGERR as u32));
+    s.step(write(REG_ERR_CLEAR, 0x20 | ERR_CFGERR as u32));
     let after = s.o(22);
     assert_eq!(after, Outputs { cnt_cfgerr: 7, ..before });
 }

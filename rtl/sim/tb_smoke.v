@@ -432,7 +432,7 @@ module tb_smoke;
         check("cfg cnt", cnt_cfgerr, 1);
         write_reg(4'hB, 32'd0);
         check("cfg reserved", cnt_cfgerr, 2);
-        write_reg(R_ERRCLR, 32'h10);   // bit 4 (XFSAT) is not an ERR_CLEAR field (SPEC section 8: [31:4] == 0)
+        write_reg(R_ERRCLR, 32'h20);   // bit 5 is outside the ERR_CLEAR field (SPEC section 8: [31:5] == 0)
         check("cfg clear bad data", cnt_cfgerr, 3);
         check("cfg clear bad data err", err, 5'b01101);
         // clear SAT and CFGERR together with a CFGERR-free edge
@@ -597,13 +597,15 @@ module tb_smoke;
         check("xfsat k+4: once per edge", cnt_xfsat, 2);
         for (i = 0; i < 5; i = i + 1) edge_;
         check("xfsat k+9", cnt_xfsat, 7);
-        // ERR_CLEAR cannot clear XFSAT (bit 4 is outside its field: CFGERR); a good clear leaves it alone
-        write_bad(R_ERRCLR, 32'h1F);
-        check("xfsat survives a refused clear", cnt_xfsat, 8);
+        // ERR_CLEAR bit 4 clears XFSAT, but the code is still clamped at that edge: clear first, then the
+        // event (flag 1, counter 1); a clear without bit 4 leaves XFSAT alone
+        write_reg(R_ERRCLR, 32'h1F);
+        check("xfsat cleared, then set by the same edge's event", err, 5'b10000);
+        check("xfsat counter restarts at 1", cnt_xfsat, 1);
+        check("ERR_CLEAR 0x1F cleared CFGERR", cnt_cfgerr, 0);
         write_reg(R_ERRCLR, 32'h0F);
         check("xfsat survives ERR_CLEAR 0xF", err, 5'b10000);
-        check("ERR_CLEAR 0xF cleared CFGERR", cnt_cfgerr, 0);
-        check("xfsat counter survives ERR_CLEAR 0xF", cnt_xfsat, 9);
+        check("xfsat counter survives ERR_CLEAR 0xF", cnt_xfsat, 2);
         // offsets back to 0: codes in range again 3 edges after the commit, counting stops
         write_good(R_OX, 32'd0);
         write_good(R_OY, 32'd0);

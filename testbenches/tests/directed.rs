@@ -300,7 +300,7 @@ fn config_errors_and_err_clear() {
     tb.run(1);
     tb.reg(0xC, 1); // reserved
     tb.run(1);
-    tb.reg(REG_ERR_CLEAR, 0x10); // bits above 3
+    tb.reg(REG_ERR_CLEAR, 0x20); // bits above 4
     tb.run(1);
     tb.task(raw_task(100.0, 100.0, 0.0, 0.0, 50, 0, 0, 0));
     tb.run(5);

@@ -242,7 +242,7 @@ fn saturation_clamps_counts_per_edge_and_flags_only_lines_with_clamped_samples()
         24 => push(&b), // popped at 25: samples after 25..27, final step at 28
         36 | 37 => Inputs { res_ready: 1, ..base() },
         40 => write(REG_ERR_CLEAR, ERR_XFSAT as u32),
-        41 => write(REG_ERR_CLEAR, 0xf),
+        41 => write(REG_ERR_CLEAR, 0x20),
         _ => base(),
     });
     // Resting at (0, 0) after the commit: (0, 15383), in range.
@@ -257,7 +257,9 @@ fn saturation_clamps_counts_per_edge_and_flags_only_lines_with_clamped_samples()
     assert!(s.col(28..=45, |o| o.dac_x).iter().all(|&x| x == 200), "the other axis is not affected");
     // XFSAT: one event per edge whose DAC code is clamped: 17..=22 (A's final step, the beam resting there) and
     // 28, 29 (B's first two samples). Counted at the edge the clamped code reaches the DAC, never before.
-    let want: Vec<u16> = (0..=45).map(|e: i64| ((e - 16).clamp(0, 6) + (e - 27).clamp(0, 2)) as u16).collect();
+    // The ERR_CLEAR of bit 4 at edge 40 restarts the counter at 0.
+    let want: Vec<u16> =
+        (0..=45).map(|e: i64| if e >= 40 { 0 } else { ((e - 16).clamp(0, 6) + (e - 27).clamp(0, 2)) as u16 }).collect();
     assert_eq!(s.col(0..=45, |o| o.cnt_xfsat), want);
     assert_eq!(s.col(16..=17, |o| o.err), [0, ERR_XFSAT]);
     assert!(s.col(0..=45, |o| o.cnt_sat).iter().all(|&c| c == 0), "the position registers never saturated");
@@ -271,9 +273,10 @@ fn saturation_clamps_counts_per_edge_and_flags_only_lines_with_clamped_samples()
     assert_eq!((rc.id, rc.flags), (3, 0));
     let rb = ResultRecord::from_outputs(&s.o(37)).unwrap();
     assert_eq!((rb.id, rb.flags), (2, RFLAG_XFSAT));
-    // SPEC READING 8: an ERR_CLEAR with bit 4 is refused (CFGERR), and wdata[3:0] never clears XFSAT.
-    assert_eq!((s.o(40).err, s.o(40).cnt_cfgerr, s.o(40).cnt_xfsat), (ERR_XFSAT | ERR_CFGERR, 1, 8));
-    assert_eq!((s.o(41).err, s.o(41).cnt_cfgerr, s.o(41).cnt_xfsat), (ERR_XFSAT, 0, 8));
+    // ERR_CLEAR bit 4 clears XFSAT and its counter (no clamped code reaches the DAC at 40, so no new event);
+    // bit 5 is outside the field: CFGERR, XFSAT stays clear.
+    assert_eq!((s.o(40).err, s.o(40).cnt_cfgerr, s.o(40).cnt_xfsat), (0, 0, 0));
+    assert_eq!((s.o(41).err, s.o(41).cnt_cfgerr, s.o(41).cnt_xfsat), (ERR_CFGERR, 1, 0));
 }
 
 #[test]
