@@ -125,6 +125,7 @@ fn maximum_n_full_scale_sums_do_not_overflow() {
     let mut tb = Tb::new("maximum_n_full_scale_sums_do_not_overflow", constant(16383));
     tb.task(raw_task(4096.0, 100.0, 0.5, 0.0, 16384, 0, 0, 0));
     tb.run(16384 + 40);
+    tb.assert_lockstep(); // first, so that a divergence is reported as such before the closed-form checks
     let r = tb.c.drv.log.results.first().map(|r| r.1);
     let r = r.or_else(|| ResultRecord::from_outputs(tb.out(tb.edge() - 1))).expect("a record");
     let n: u64 = 16384;

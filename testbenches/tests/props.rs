@@ -93,6 +93,7 @@ proptest! {
         let task = ScanTask::line((100.0, 100.0), (100.0, 16000.0), n, 1, 0, t as u32, 9, MODE_TRACK).unwrap();
         tb.task(BeamPlanner::new().plan(&task).unwrap());
         tb.run(n as u64 + 30);
+        tb.assert_lockstep(); // a divergence is reported as such before the closed-form checks
         let r = tb.c.drv.log.results.first().map(|r| r.1);
         prop_assert!(r.is_some());
         let r = r.unwrap();
