@@ -23,7 +23,10 @@
 //!   estimate `theta = J^T Sigma^-1 (p - mu + 1/2) / I` (mu, J, Sigma from the model at the true position, +1/2
 //!   for the hardware's floor of the pixel mean). Under the model its variance is exactly 1/I, so
 //!   oracle / CRLB ~ 1 says the bound describes the co-simulated data (lag, coils, detector, 14.14 geometry).
-//!   It is an oracle: it is linearised at the truth, which a real estimator does not know.
+//!   It is an oracle: it is linearised at the truth, which a real estimator does not know. The variance alone
+//!   does not test the scale of J (scaling J scales the estimate and the bound alike), so the same number of
+//!   pairs is run again with the ring moved by `oracle_shift_nm` (default 2 nm) in x and y: the mean estimate
+//!   must move by that much (`oracle_gain` ~ 1).
 //! * **CoG Monte Carlo** (checks the estimator's model): pixel vectors drawn from N(mu, Sigma) (Cholesky of the
 //!   model covariance), floored like the hardware, thresholded with the rule from the previous draw's
 //!   pmin/pmax and reduced by the same CoG as the firmware, for lines fixed at the truth: the noise the
@@ -63,6 +66,8 @@ pub struct CrlbConfig {
     pub oracle_pairs: usize,
     /// Draws of the CoG Monte Carlo per current and axis (0 ..= 1000000; 0: skip). Default 4000.
     pub mc_draws: usize,
+    /// Displacement of the ring for the oracle's gain check (nm, > 0). Default 2.
+    pub oracle_shift_nm: f64,
 }
 
 impl CrlbConfig {
@@ -80,6 +85,7 @@ impl CrlbConfig {
             options: CrlbOptions::default(),
             oracle_pairs: 100,
             mc_draws: 4000,
+            oracle_shift_nm: 2.0,
         }
     }
 
@@ -92,6 +98,9 @@ impl CrlbConfig {
         }
         if self.oracle_pairs > 100_000 {
             return Err(setting("oracle_pairs", self.oracle_pairs, "0 ..= 100000"));
+        }
+        if !(self.oracle_shift_nm.is_finite() && self.oracle_shift_nm > 0.0 && self.oracle_shift_nm <= 100.0) {
+            return Err(setting("oracle_shift_nm", self.oracle_shift_nm, "> 0 ..= 100 nm"));
         }
         if self.mc_draws > 1_000_000 {
             return Err(setting("mc_draws", self.mc_draws, "0 ..= 1000000"));
@@ -138,6 +147,9 @@ pub struct CrlbPoint {
     /// Standard deviation of the oracle one-step ML estimate from the co-simulated pixel stream (nm; NaN if
     /// skipped).
     pub oracle_nm: [f64; 2],
+    /// (mean oracle estimate with the ring moved by `oracle_shift_nm`) - (mean at the truth), over the shift:
+    /// 1 if the model's derivative J has the co-simulation's scale (NaN if skipped).
+    pub oracle_gain: [f64; 2],
     /// Measured standard deviation (nm, 1 sigma) of repeated scans of the stationary pattern: every pair
     /// centred on the true position ([`Tracker::place`]), thresholds from the previous pair, through the
     /// co-simulation.
@@ -209,11 +221,11 @@ pub fn run(cfg: &CrlbConfig) -> Result<CrlbResult, ExpError> {
         };
         let mc = [0, 1].map(|a| cog_monte_carlo(&bounds[a], &bounds_geom[a], &cal, &cfg.tracker, Axis::BOTH[a], cfg.mc_draws, seed ^ (0x5eed + a as u64)));
         let oracle_info = RunInfo { name: format!("crlb-oracle-{i_pa}pA"), ..info.clone() };
-        let oracle = if cfg.oracle_pairs > 0 {
+        let (oracle, oracle_gain) = if cfg.oracle_pairs > 0 {
             let sem2 = Sem::new(cfg.sem_for(i_pa)?, seed ^ 0x0AC1E)?;
             oracle_run(sem2, cfg, &bounds, &bounds_geom, truth, oracle_info, &mut stats)?
         } else {
-            [f64::NAN; 2]
+            ([f64::NAN; 2], [f64::NAN; 2])
         };
         let (open, closed) = with_core(sem, cfg.golden_only, info, |c| {
             let mut lp = Loop::new(fw, c);
@@ -274,6 +286,7 @@ pub fn run(cfg: &CrlbConfig) -> Result<CrlbResult, ExpError> {
             cog_linearised_nm: lin,
             cog_mc_nm: mc,
             oracle_nm: oracle,
+            oracle_gain,
             measured_nm: measured,
             bias_nm: [mx - truth.x, my - truth.y],
             efficiency: [(crlb[0] / sx).powi(2), (crlb[1] / sy).powi(2)],
@@ -357,7 +370,8 @@ pub fn cog_monte_carlo(
     mean_std(&out).1
 }
 
-/// Open-loop pairs at the truth with the pixel stream; the oracle one-step ML estimate per line.
+/// Open-loop pairs at the truth with the pixel stream, the oracle one-step ML estimate per line; then as many
+/// with the ring moved by the shift. Returns the estimate's standard deviation at the truth and the gain.
 fn oracle_run(
     sem: Sem,
     cfg: &CrlbConfig,
@@ -366,7 +380,7 @@ fn oracle_run(
     truth: Point2<f64>,
     info: RunInfo,
     stats: &mut RunStats,
-) -> Result<[f64; 2], ExpError> {
+) -> Result<([f64; 2], [f64; 2]), ExpError> {
     let cal = calibration_of(&sem);
     let fw = Tracker::new(cfg.tracker.clone(), cal, sem.total_lag_samples())?;
     // w = Sigma^-1 J / I per axis.
@@ -389,37 +403,43 @@ fn oracle_run(
     with_core(sem, cfg.golden_only, info, |c| {
         let t0 = std::time::Instant::now();
         let mut planner = BeamPlanner::new();
-        let mut est: [Vec<f64>; 2] = [Vec::new(), Vec::new()];
+        let mut est: [[Vec<f64>; 2]; 2] = Default::default();
         let mut seen = c.pixels().len();
         let mut line: [Vec<u16>; 2] = [Vec::new(), Vec::new()];
-        for _ in 0..cfg.oracle_pairs {
-            for t in &tasks {
-                let hw = planner.plan(t).map_err(|e| setting("oracle task", "", e.to_string()))?;
-                c.push_task(hw);
-            }
-            for _ in 0..per_pair {
-                c.step();
-            }
-            let px = c.pixels();
-            while seen < px.len() {
-                let p = px[seen].1;
-                seen += 1;
-                let a = p.id as usize;
-                line[a].push(p.value);
-                if p.last {
-                    let b = &bounds[a];
-                    if line[a].len() == b.mu.len() {
-                        let r: f64 =
-                            (0..b.mu.len()).map(|i| weights[a][i] * (line[a][i] as f64 - b.mu[i] + 0.5)).sum();
-                        est[a].push(r);
+        for (phase, shift) in [0.0, cfg.oracle_shift_nm].into_iter().enumerate() {
+            let at = truth + nalgebra::Vector2::new(shift, shift);
+            c.sem().set_pattern_position(sem_sim::PatternId(0), at.x, at.y)?;
+            for _ in 0..cfg.oracle_pairs {
+                for t in &tasks {
+                    let hw = planner.plan(t).map_err(|e| setting("oracle task", "", e.to_string()))?;
+                    c.push_task(hw);
+                }
+                for _ in 0..per_pair {
+                    c.step();
+                }
+                let px = c.pixels();
+                while seen < px.len() {
+                    let p = px[seen].1;
+                    seen += 1;
+                    let a = p.id as usize;
+                    line[a].push(p.value);
+                    if p.last {
+                        let b = &bounds[a];
+                        if line[a].len() == b.mu.len() {
+                            let r: f64 =
+                                (0..b.mu.len()).map(|i| weights[a][i] * (line[a][i] as f64 - b.mu[i] + 0.5)).sum();
+                            est[phase][a].push(r);
+                        }
+                        line[a].clear();
                     }
-                    line[a].clear();
                 }
             }
         }
         let wall = t0.elapsed().as_secs_f64();
         let report = c.finish();
         stats.add(c, wall, &report);
-        Ok([mean_std(&est[0]).1, mean_std(&est[1]).1])
+        let sd = [mean_std(&est[0][0]).1, mean_std(&est[0][1]).1];
+        let gain = [0, 1].map(|a| (mean_std(&est[1][a]).0 - mean_std(&est[0][a]).0) / cfg.oracle_shift_nm);
+        Ok((sd, gain))
     })
 }

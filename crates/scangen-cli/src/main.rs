@@ -3,7 +3,11 @@
 
 mod bench;
 mod cmd_cosim;
+mod cmd_crlb;
+mod cmd_errmap;
+mod cmd_plot;
 mod cmd_scan;
+mod cmd_track;
 
 use clap::{Parser, Subcommand};
 
@@ -22,6 +26,12 @@ enum Cmd {
     Scan(cmd_scan::ScanArgs),
     /// Measure lockstep cycles/s against a plain C++ Verilator main loop over the same RTL and stimulus.
     Bench(bench::BenchArgs),
+    /// Paper Fig. 4: CoG error of line-scan pairs over scan offsets from an irregular particle (CSV + PNG).
+    Errmap(cmd_errmap::ErrmapArgs),
+    /// Track a stationary and a moving ring at 1 kHz; noise, bias, update rate, highest tracked velocity.
+    Track(cmd_track::TrackArgs),
+    /// Cramer-Rao bound of one line scan vs measured noise over probe currents, and the efficiency.
+    Crlb(cmd_crlb::CrlbArgs),
 }
 
 fn main() {
@@ -30,6 +40,9 @@ fn main() {
         Cmd::Cosim(a) => cmd_cosim::run(a),
         Cmd::Scan(a) => cmd_scan::run(a),
         Cmd::Bench(a) => bench::run(a),
+        Cmd::Errmap(a) => cmd_errmap::run(a),
+        Cmd::Track(a) => cmd_track::run(a),
+        Cmd::Crlb(a) => cmd_crlb::run(a),
     };
     match r {
         Ok(code) => std::process::exit(code),

@@ -1,0 +1,249 @@
+//! `scangen crlb`: the Cramer-Rao bound of one line scan against the measured noise, over probe currents.
+
+use std::error::Error;
+
+use clap::Args;
+use plotters::prelude::*;
+use scan_experiments::crlb::{self, CrlbConfig, CrlbResult};
+
+use crate::cmd_plot::{cell, NumList, init_fonts, lockstep_exit, num, positive_list, stats_json, stats_lines, write_csv, CommonArgs};
+
+#[derive(Args)]
+pub struct CrlbArgs {
+    #[command(flatten)]
+    pub common: CommonArgs,
+    /// Probe currents (pA, ascending, comma-separated).
+    #[arg(long, default_value = "5,10,20,50,100,200,500", value_parser = positive_list)]
+    pub currents: NumList,
+    /// Position updates per current, open loop and again in closed loop (2 ..= 100000).
+    #[arg(long, default_value_t = 200, value_parser = clap::value_parser!(u32).range(2..=100_000))]
+    pub updates: u32,
+    /// Line pairs with the pixel stream for the oracle ML estimate per current (0 ..= 100000; 0 skips).
+    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u32).range(0..=100_000))]
+    pub oracle_pairs: u32,
+    /// Draws of the CoG Monte Carlo per current and axis (0 ..= 1000000; 0 skips).
+    #[arg(long, default_value_t = 4000, value_parser = clap::value_parser!(u32).range(0..=1_000_000))]
+    pub mc_draws: u32,
+    /// Keep the preset's contrast at every current (default: readjust it so the mean levels stay).
+    #[arg(long)]
+    pub fixed_contrast: bool,
+}
+
+pub fn run(a: CrlbArgs) -> Result<i32, Box<dyn Error>> {
+    let c = &a.common;
+    if a.currents.0.is_empty() {
+        return Err("--currents: give at least one current".into());
+    }
+    let mut cfg = CrlbConfig::new(c.preset(), c.seed);
+    cfg.golden_only = c.golden_only;
+    cfg.tracker = c.tracker(cfg.tracker)?;
+    cfg.currents_pa = a.currents.0.clone();
+    cfg.updates = a.updates as usize;
+    cfg.oracle_pairs = a.oracle_pairs as usize;
+    cfg.mc_draws = a.mc_draws as usize;
+    cfg.keep_levels = !a.fixed_contrast;
+    let r = crlb::run(&cfg)?;
+    let dir = c.out_dir("crlb")?;
+    let csv = dir.join("crlb.csv");
+    let png = dir.join("crlb.png");
+    write_csv(
+        &csv,
+        &[
+            "current_pa", "primaries_per_sample", "contrast", "crlb_x_nm", "crlb_y_nm", "crlb_diag_x_nm", "oracle_x_nm", "oracle_y_nm",
+            "oracle_gain_x", "oracle_gain_y",
+            "cog_mc_x_nm", "cog_mc_y_nm", "cog_linearised_x_nm", "cog_linearised_y_nm", "measured_x_nm", "measured_y_nm",
+            "bias_x_nm", "bias_y_nm", "efficiency_x", "efficiency_y", "closed_loop_x_nm", "closed_loop_y_nm",
+            "efficiency_closed_x", "efficiency_closed_y", "threshold_x", "threshold_y", "updates", "lost",
+        ],
+        r.points.iter().map(|p| {
+            vec![
+                cell(p.current_pa),
+                cell(p.primaries_per_sample),
+                cell(p.contrast),
+                cell(p.crlb_nm[0]),
+                cell(p.crlb_nm[1]),
+                cell(p.crlb_diag_nm[0]),
+                cell(p.oracle_nm[0]),
+                cell(p.oracle_nm[1]),
+                cell(p.oracle_gain[0]),
+                cell(p.oracle_gain[1]),
+                cell(p.cog_mc_nm[0]),
+                cell(p.cog_mc_nm[1]),
+                cell(p.cog_linearised_nm[0]),
+                cell(p.cog_linearised_nm[1]),
+                cell(p.measured_nm[0]),
+                cell(p.measured_nm[1]),
+                cell(p.bias_nm[0]),
+                cell(p.bias_nm[1]),
+                format!("{:.4e}", p.efficiency[0]),
+                format!("{:.4e}", p.efficiency[1]),
+                cell(p.closed_loop_nm[0]),
+                cell(p.closed_loop_nm[1]),
+                format!("{:.4e}", p.efficiency_closed_loop[0]),
+                format!("{:.4e}", p.efficiency_closed_loop[1]),
+                cell(p.mean_threshold[0]),
+                cell(p.mean_threshold[1]),
+                p.updates.to_string(),
+                p.lost.to_string(),
+            ]
+        }),
+    )?;
+    plot(&png, &r, &cfg, &format!("Cramer-Rao bound vs measured noise of one line scan: {} preset, seed {}", c.preset().name(), c.seed))?;
+    if c.json {
+        let pts: Vec<_> = r
+            .points
+            .iter()
+            .map(|p| {
+                let v = |a: [f64; 2]| [num(a[0]), num(a[1])];
+                serde_json::json!({"current_pa": p.current_pa, "primaries_per_sample": p.primaries_per_sample,
+                    "contrast": p.contrast, "crlb_nm": v(p.crlb_nm), "crlb_diag_nm": v(p.crlb_diag_nm), "oracle_nm": v(p.oracle_nm), "oracle_gain": v(p.oracle_gain),
+                    "cog_mc_nm": v(p.cog_mc_nm), "cog_linearised_nm": v(p.cog_linearised_nm), "measured_nm": v(p.measured_nm),
+                    "bias_nm": v(p.bias_nm), "efficiency": v(p.efficiency), "closed_loop_nm": v(p.closed_loop_nm),
+                    "efficiency_closed_loop": v(p.efficiency_closed_loop), "mean_threshold": v(p.mean_threshold),
+                    "updates": p.updates, "lost": p.lost})
+            })
+            .collect();
+        let j = serde_json::json!({"command": "crlb", "seed": c.seed, "preset": c.preset().name(), "pixel_nm": r.pixel_nm,
+            "samples_per_pixel": r.samples_per_pixel, "points": pts, "csv": csv, "png": png, "stats": stats_json(&r.stats)});
+        println!("{}", serde_json::to_string_pretty(&j)?);
+    } else {
+        println!(
+            "scangen crlb: {} preset, seed {}, ring at the field centre, lines {} pixels of {:.2} nm x {} samples, {} updates per current",
+            c.preset().name(),
+            c.seed,
+            cfg.tracker.pixels,
+            r.pixel_nm,
+            r.samples_per_pixel,
+            cfg.updates
+        );
+        println!("  (x line; y in the CSV)  sigma in nm; efficiency = CRLB / measured variance");
+        println!(
+            "  {:>7} {:>6} {:>8} {:>8} {:>6} {:>8} {:>9} {:>9} {:>10} {:>9} {:>10} {:>5}",
+            "I (pA)", "e/smp", "CRLB", "oracle", "gain", "CoG MC", "measured", "bias", "efficiency", "closed", "eff closed", "lost"
+        );
+        for p in &r.points {
+            println!(
+                "  {:>7.1} {:>6.2} {:>8.3} {:>8.3} {:>6.3} {:>8.2} {:>9.2} {:>+9.2} {:>10.2e} {:>9.2} {:>10.2e} {:>5}",
+                p.current_pa,
+                p.primaries_per_sample,
+                p.crlb_nm[0],
+                p.oracle_nm[0],
+                p.oracle_gain[0],
+                p.cog_mc_nm[0],
+                p.measured_nm[0],
+                p.bias_nm[0],
+                p.efficiency[0],
+                p.closed_loop_nm[0],
+                p.efficiency_closed_loop[0],
+                p.lost
+            );
+        }
+        println!("  CRLB: bound from the SEM's noise-free model; oracle: linearised ML from the co-simulated pixel stream");
+        println!("  (attains the bound if the model describes the data; gain: its response to a 2 nm move, 1 if the model's");
+        println!("  slope is right); CoG MC: the thresholded CoG on the Gaussian model;");
+        println!("  measured: repeated scans centred on the truth; closed: tracking (lines follow the last measurement).");
+        println!("{}", stats_lines(&r.stats));
+        println!("  wrote {} and {}", csv.display(), png.display());
+    }
+    Ok(lockstep_exit(&r.stats))
+}
+
+fn plot(path: &std::path::Path, r: &CrlbResult, cfg: &CrlbConfig, title: &str) -> Result<(), Box<dyn Error>> {
+    init_fonts();
+    let root = BitMapBackend::new(path, (1100, 1100)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let (top, rest) = root.split_vertically(70);
+    top.draw(&Text::new(title.to_string(), (20, 10), ("sans-serif", 24).into_font()))?;
+    top.draw(&Text::new(
+        format!(
+            "ring at the field centre, x line of {} pixels ({:.1} nm) x {} samples, threshold alpha {}, {} updates per current{}",
+            cfg.tracker.pixels,
+            r.pixel_nm,
+            r.samples_per_pixel,
+            cfg.tracker.alpha,
+            cfg.updates,
+            if cfg.keep_levels { ", contrast readjusted per current" } else { "" }
+        ),
+        (20, 42),
+        ("sans-serif", 16).into_font(),
+    ))?;
+    let (upper, lower) = rest.split_vertically(680);
+    let font = ("sans-serif", 16);
+    let desc = ("sans-serif", 18);
+    let (imin, imax) = r.points.iter().fold((f64::INFINITY, 0.0f64), |(a, b), p| (a.min(p.current_pa), b.max(p.current_pa)));
+    let xr = (imin / 1.4)..(imax * 1.4);
+    let ys: Vec<f64> = r
+        .points
+        .iter()
+        .flat_map(|p| [p.crlb_nm[0], p.oracle_nm[0], p.cog_mc_nm[0], p.measured_nm[0], p.closed_loop_nm[0]])
+        .filter(|v| v.is_finite() && *v > 0.0)
+        .collect();
+    let ylo = ys.iter().cloned().fold(f64::INFINITY, f64::min) / 1.6;
+    let yhi = ys.iter().cloned().fold(0.0, f64::max) * 1.6;
+    let mut ch = ChartBuilder::on(&upper)
+        .caption("position noise of one line (x), 1 sigma", ("sans-serif", 19))
+        .margin(15)
+        .x_label_area_size(50)
+        .y_label_area_size(75)
+        .build_cartesian_2d(xr.clone().log_scale(), (ylo..yhi).log_scale())?;
+    ch.configure_mesh().x_desc("probe current (pA)").y_desc("sigma (nm)").label_style(font).axis_desc_style(desc).draw()?;
+    let x = |p: &crlb::CrlbPoint| p.current_pa;
+    let black = BLACK;
+    let blue = RGBColor(31, 119, 180);
+    let green = RGBColor(44, 160, 44);
+    let orange = RGBColor(230, 110, 20);
+    let purple = RGBColor(140, 60, 170);
+    ch.draw_series(LineSeries::new(r.points.iter().map(|p| (x(p), p.crlb_nm[0])), black.stroke_width(3)))?
+        .label("Cramer-Rao bound (model)")
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], black.stroke_width(3)));
+    ch.draw_series(r.points.iter().filter(|p| p.oracle_nm[0].is_finite()).map(|p| TriangleMarker::new((x(p), p.oracle_nm[0]), 7, blue.filled())))?
+        .label("oracle linearised ML on co-simulated pixels")
+        .legend(move |(x, y)| TriangleMarker::new((x + 11, y), 6, blue.filled()));
+    ch.draw_series(LineSeries::new(
+        r.points.iter().filter(|p| p.cog_mc_nm[0].is_finite()).map(|p| (x(p), p.cog_mc_nm[0])),
+        green.stroke_width(2),
+    ))?
+    .label("thresholded CoG, Monte Carlo on the model")
+    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], green.stroke_width(2)));
+    ch.draw_series(r.points.iter().map(|p| Circle::new((x(p), p.measured_nm[0]), 6, orange.filled())))?
+        .label("CoG measured: repeated scans at the truth")
+        .legend(move |(x, y)| Circle::new((x + 11, y), 5, orange.filled()));
+    ch.draw_series(r.points.iter().map(|p| Cross::new((x(p), p.closed_loop_nm[0]), 6, purple.stroke_width(2))))?
+        .label("CoG measured: closed-loop tracking")
+        .legend(move |(x, y)| Cross::new((x + 11, y), 5, purple.stroke_width(2)));
+    ch.configure_series_labels().position(SeriesLabelPosition::UpperRight).background_style(WHITE.mix(0.85)).border_style(BLACK).label_font(font).draw()?;
+
+    let es: Vec<f64> = r
+        .points
+        .iter()
+        .flat_map(|p| [p.efficiency[0], p.efficiency_closed_loop[0], (p.crlb_nm[0] / p.oracle_nm[0]).powi(2)])
+        .filter(|v| v.is_finite() && *v > 0.0)
+        .collect();
+    let elo = es.iter().cloned().fold(f64::INFINITY, f64::min).min(1.0) / 2.0;
+    let ehi = es.iter().cloned().fold(0.0, f64::max).max(1.0) * 2.0;
+    let mut ch = ChartBuilder::on(&lower)
+        .caption("efficiency = CRLB / variance", ("sans-serif", 19))
+        .margin(15)
+        .x_label_area_size(50)
+        .y_label_area_size(75)
+        .build_cartesian_2d(xr.log_scale(), (elo..ehi).log_scale())?;
+    ch.configure_mesh().x_desc("probe current (pA)").y_desc("efficiency").label_style(font).axis_desc_style(desc).draw()?;
+    ch.draw_series(LineSeries::new([(imin / 1.4, 1.0), (imax * 1.4, 1.0)], black.stroke_width(1)))?;
+    ch.draw_series(
+        r.points
+            .iter()
+            .filter(|p| p.oracle_nm[0].is_finite())
+            .map(|p| TriangleMarker::new((x(p), (p.crlb_nm[0] / p.oracle_nm[0]).powi(2)), 7, blue.filled())),
+    )?
+    .label("oracle ML")
+    .legend(move |(x, y)| TriangleMarker::new((x + 11, y), 6, blue.filled()));
+    ch.draw_series(r.points.iter().map(|p| Circle::new((x(p), p.efficiency[0]), 6, orange.filled())))?
+        .label("CoG, repeated scans")
+        .legend(move |(x, y)| Circle::new((x + 11, y), 5, orange.filled()));
+    ch.draw_series(r.points.iter().map(|p| Cross::new((x(p), p.efficiency_closed_loop[0]), 6, purple.stroke_width(2))))?
+        .label("CoG, closed loop")
+        .legend(move |(x, y)| Cross::new((x + 11, y), 5, purple.stroke_width(2)));
+    ch.configure_series_labels().position(SeriesLabelPosition::MiddleRight).background_style(WHITE.mix(0.85)).border_style(BLACK).label_font(font).draw()?;
+    root.present()?;
+    Ok(())
+}

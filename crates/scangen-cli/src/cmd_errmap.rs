@@ -1,0 +1,228 @@
+//! `scangen errmap`: the paper's Fig. 4, CoG measurement error over scan offsets from an irregular particle.
+
+use std::error::Error;
+
+use clap::Args;
+use plotters::prelude::*;
+use plotters::style::colors::colormaps::ViridisRGB;
+use scan_experiments::errmap::{self, ErrmapConfig, ErrmapResult};
+
+use crate::cmd_plot::{cell, init_fonts, lockstep_exit, num, positive_f64, stats_json, stats_lines, write_csv, CommonArgs};
+
+fn odd_grid(s: &str) -> Result<usize, String> {
+    let v: usize = s.parse().map_err(|e| format!("`{s}`: {e}"))?;
+    if (1..=101).contains(&v) && v % 2 == 1 {
+        Ok(v)
+    } else {
+        Err(format!("{v}: the grid needs an odd number of points per axis in 1 ..= 101 (so that it has a centre)"))
+    }
+}
+
+fn deviation(s: &str) -> Result<f64, String> {
+    let v: f64 = s.parse().map_err(|e| format!("`{s}`: {e}"))?;
+    if (-500.0..=1000.0).contains(&v) {
+        Ok(v)
+    } else {
+        Err(format!("{v} nm is outside -500 ..= 1000 nm (-R0/2 ..= R0 of the 2 um particle)"))
+    }
+}
+
+#[derive(Args)]
+pub struct ErrmapArgs {
+    #[command(flatten)]
+    pub common: CommonArgs,
+    /// Grid points per axis (odd, 1 ..= 101).
+    #[arg(long, default_value_t = 21, value_parser = odd_grid)]
+    pub grid: usize,
+    /// Grid step (nm, up to 1000).
+    #[arg(long, default_value_t = 100.0, value_parser = positive_f64)]
+    pub step_nm: f64,
+    /// Measured pairs per offset, averaged (1 ..= 1000).
+    #[arg(long, default_value_t = 4, value_parser = clap::value_parser!(u32).range(1..=1000))]
+    pub repeats: u32,
+    /// Half-width of the square the maximum error is taken over (nm).
+    #[arg(long, default_value_t = 600.0, value_parser = positive_f64)]
+    pub box_nm: f64,
+    /// Height of the particle's shape deviation towards -y (nm, -500 ..= 1000; sem-sim default 200).
+    #[arg(long, value_parser = deviation)]
+    pub deviation_nm: Option<f64>,
+    /// Top of the colour scale (nm); larger errors saturate.
+    #[arg(long, default_value_t = 200.0, value_parser = positive_f64)]
+    pub vmax_nm: f64,
+}
+
+pub fn run(a: ErrmapArgs) -> Result<i32, Box<dyn Error>> {
+    let c = &a.common;
+    let mut cfg = ErrmapConfig::new(c.preset(), c.seed);
+    cfg.golden_only = c.golden_only;
+    cfg.tracker = c.tracker(cfg.tracker)?;
+    cfg.tracker.tracking_range_nm = cfg.tracker.line_length_nm / 2.0;
+    cfg.grid = a.grid;
+    cfg.step_nm = a.step_nm;
+    cfg.repeats = a.repeats as usize;
+    cfg.box_nm = a.box_nm;
+    if let Some(d) = a.deviation_nm {
+        cfg.particle.deviation_nm = d;
+    }
+    let r = errmap::run(&cfg)?;
+    let dir = c.out_dir("errmap")?;
+    let csv = dir.join("errmap.csv");
+    let png = dir.join("errmap.png");
+    write_csv(
+        &csv,
+        &["off_x_nm", "off_y_nm", "meas_x_nm", "meas_y_nm", "err_x_nm", "err_y_nm", "err_nm", "err_centroid_nm", "noise_x_nm", "noise_y_nm", "lost"],
+        r.points.iter().map(|p| {
+            let (mx, my) = p.measured_nm.unwrap_or((f64::NAN, f64::NAN));
+            vec![
+                cell(p.off_x_nm),
+                cell(p.off_y_nm),
+                cell(mx),
+                cell(my),
+                cell(p.err_x_nm),
+                cell(p.err_y_nm),
+                cell(p.err_nm),
+                cell(p.err_centroid_nm),
+                cell(p.noise_nm.0),
+                cell(p.noise_nm.1),
+                p.lost.clone().map(|s| format!("\"{}\"", s.replace('"', "'"))).unwrap_or_default(),
+            ]
+        }),
+    )?;
+    let title = format!(
+        "CoG error over scan offsets (paper Fig. 4): particle, {} preset, seed {}",
+        c.preset().name(),
+        c.seed
+    );
+    plot(&png, &r, &cfg, &title, a.vmax_nm)?;
+    let (ex, ey, e0) = r.err_at_centre_nm;
+    if c.json {
+        let j = serde_json::json!({
+            "command": "errmap", "seed": c.seed, "preset": c.preset().name(), "grid": cfg.grid, "step_nm": cfg.step_nm,
+            "repeats": cfg.repeats, "box_nm": cfg.box_nm, "deviation_nm": cfg.particle.deviation_nm,
+            "max_err_inside_nm": num(r.max_err_inside_nm), "worst_inside_offset_nm": [r.worst_inside.0, r.worst_inside.1],
+            "max_err_centroid_inside_nm": num(r.max_err_centroid_inside_nm), "centroid_nm": [r.centroid_nm.0, r.centroid_nm.1],
+            "rms_err_inside_nm": num(r.rms_err_inside_nm), "err_at_centre_nm": [num(ex), num(ey), num(e0)],
+            "noise_inside_nm": [num(r.noise_inside_nm.0), num(r.noise_inside_nm.1)],
+            "lost_inside": r.lost_inside, "lost_total": r.lost_total, "max_err_nm": num(r.max_err_nm),
+            "line_length_nm": r.line_length_nm, "pixel_nm": r.pixel_nm,
+            "csv": csv, "png": png, "stats": stats_json(&r.stats),
+        });
+        println!("{}", serde_json::to_string_pretty(&j)?);
+    } else {
+        println!("scangen errmap: {} preset, seed {}, particle deviation {} nm", c.preset().name(), c.seed, cfg.particle.deviation_nm);
+        println!(
+            "  grid {} x {} offsets, step {} nm (+-{} nm), {} measured pairs per offset (after a priming pair), line {} nm / {} pixels ({:.2} nm)",
+            cfg.grid,
+            cfg.grid,
+            cfg.step_nm,
+            cfg.step_nm * (cfg.grid / 2) as f64,
+            cfg.repeats,
+            r.line_length_nm,
+            cfg.tracker.pixels,
+            r.pixel_nm
+        );
+        println!(
+            "  max |error| inside +-{} nm: {:.1} nm at offset ({}, {}) nm  (paper: < 50 nm)",
+            cfg.box_nm, r.max_err_inside_nm, r.worst_inside.0, r.worst_inside.1
+        );
+        println!(
+            "  against the particle's area centroid ({:.1}, {:.1}) nm instead of its pose: {:.1} nm",
+            r.centroid_nm.0, r.centroid_nm.1, r.max_err_centroid_inside_nm
+        );
+        println!("  RMS |error| inside: {:.1} nm; error at zero offset ({ex:.1}, {ey:.1}) nm, |{e0:.1}| nm", r.rms_err_inside_nm);
+        println!(
+            "  noise of one pair (RMS over the offsets inside): x {:.1} nm, y {:.1} nm; lost inside {} / total {}",
+            r.noise_inside_nm.0, r.noise_inside_nm.1, r.lost_inside, r.lost_total
+        );
+        println!("{}", stats_lines(&r.stats));
+        println!("  wrote {} and {}", csv.display(), png.display());
+    }
+    Ok(lockstep_exit(&r.stats))
+}
+
+fn plot(path: &std::path::Path, r: &ErrmapResult, cfg: &ErrmapConfig, title: &str, vmax: f64) -> Result<(), Box<dyn Error>> {
+    init_fonts();
+    let root = BitMapBackend::new(path, (1060, 900)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let (top, body) = root.split_vertically(60);
+    top.draw(&Text::new(title.to_string(), (20, 12), ("sans-serif", 24).into_font()))?;
+    top.draw(&Text::new(
+        format!(
+            "max |error| inside the ±{:.1} µm box: {:.0} nm (vs. pose ×), {:.0} nm (vs. area centroid o); colour saturates at {:.0} nm",
+            cfg.box_nm / 1000.0,
+            r.max_err_inside_nm,
+            r.max_err_centroid_inside_nm,
+            vmax
+        ),
+        (20, 40),
+        ("sans-serif", 17).into_font(),
+    ))?;
+    let (main, bar) = body.split_horizontally(900);
+    let h = cfg.step_nm / 2000.0; // half a cell, um
+    let lim = r.offsets_nm.last().copied().unwrap_or(0.0) / 1000.0 + h;
+    let mut chart = ChartBuilder::on(&main)
+        .margin(20)
+        .x_label_area_size(55)
+        .y_label_area_size(70)
+        .build_cartesian_2d(-lim..lim, -lim..lim)?;
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_desc("x offset of the line pair from the particle centre (µm)")
+        .y_desc("y offset (µm)")
+        .x_label_formatter(&|v| format!("{:.1}", v + 0.0))
+        .y_label_formatter(&|v| format!("{:.1}", v + 0.0))
+        .label_style(("sans-serif", 17))
+        .axis_desc_style(("sans-serif", 19))
+        .draw()?;
+    for p in &r.points {
+        let (x, y) = (p.off_x_nm / 1000.0, p.off_y_nm / 1000.0);
+        let rect = [(x - h, y - h), (x + h, y + h)];
+        if p.lost.is_some() {
+            chart.draw_series(std::iter::once(Rectangle::new(rect, RGBColor(160, 160, 160).filled())))?;
+            chart.draw_series(std::iter::once(Cross::new((x, y), 6, BLACK.stroke_width(2))))?;
+        } else {
+            let col = ViridisRGB.get_color_normalized(p.err_nm.min(vmax) as f32, 0.0, vmax as f32);
+            chart.draw_series(std::iter::once(Rectangle::new(rect, col.filled())))?;
+        }
+    }
+    let b = cfg.box_nm / 1000.0;
+    chart.draw_series(std::iter::once(Rectangle::new([(-b, -b), (b, b)], WHITE.stroke_width(3))))?;
+    chart.draw_series(std::iter::once(Rectangle::new([(-b, -b), (b, b)], BLACK.stroke_width(1))))?;
+    chart.draw_series(std::iter::once(Text::new(
+        format!("±{b} µm"),
+        (-b + 0.02, b - 0.02),
+        ("sans-serif", 17).into_font().color(&WHITE),
+    )))?;
+    chart.draw_series(std::iter::once(Cross::new((0.0, 0.0), 9, RED.stroke_width(3))))?;
+    let (cx, cy) = ((r.centroid_nm.0 - cfg.centre_nm.0) / 1000.0, (r.centroid_nm.1 - cfg.centre_nm.1) / 1000.0);
+    chart.draw_series(std::iter::once(Circle::new((cx, cy), 7, RED.stroke_width(2))))?;
+    chart.draw_series(std::iter::once(Text::new(
+        "×: pose centre, o: area centroid".to_string(),
+        (-lim + 0.03, -lim + 0.07),
+        ("sans-serif", 16).into_font().color(&WHITE),
+    )))?;
+    // Colour bar.
+    let mut cb = ChartBuilder::on(&bar)
+        .margin_top(20)
+        .margin_bottom(75)
+        .margin_right(10)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..1.0, 0.0..vmax)?;
+    cb.configure_mesh()
+        .disable_mesh()
+        .disable_x_axis()
+        .y_desc("|error| (nm)")
+        .y_label_formatter(&|v| format!("{v:.0}"))
+        .label_style(("sans-serif", 16))
+        .axis_desc_style(("sans-serif", 18))
+        .draw()?;
+    let steps = 200;
+    cb.draw_series((0..steps).map(|k| {
+        let v0 = vmax * k as f64 / steps as f64;
+        let v1 = vmax * (k + 1) as f64 / steps as f64;
+        Rectangle::new([(0.0, v0), (1.0, v1)], ViridisRGB.get_color_normalized(v0 as f32, 0.0, vmax as f32).filled())
+    }))?;
+    root.present()?;
+    Ok(())
+}
