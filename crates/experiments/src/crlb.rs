@@ -370,6 +370,7 @@ pub fn cog_monte_carlo(
     mean_std(&out).1
 }
 
+#[allow(clippy::too_many_arguments)]
 /// Open-loop pairs at the truth with the pixel stream, the oracle one-step ML estimate per line; then as many
 /// with the ring moved by the shift. Returns the estimate's standard deviation at the truth and the gain.
 fn oracle_run(

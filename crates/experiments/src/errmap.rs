@@ -68,7 +68,7 @@ impl ErrmapConfig {
     }
 
     fn validate(&self) -> Result<(), ExpError> {
-        if !(1..=101).contains(&self.grid) || self.grid % 2 == 0 {
+        if !(1..=101).contains(&self.grid) || self.grid.is_multiple_of(2) {
             return Err(setting("grid", self.grid, "an odd number in 1 ..= 101"));
         }
         if !(self.step_nm.is_finite() && self.step_nm > 0.0 && self.step_nm <= 1000.0) {
@@ -266,7 +266,7 @@ fn summarise(cfg: &ErrmapConfig, points: Vec<ErrPoint>, pixel_nm: f64, centroid_
     let measured_inside: Vec<&&ErrPoint> = inside.iter().filter(|p| p.lost.is_none()).collect();
     let (mut max_in, mut worst) = (f64::NAN, (f64::NAN, f64::NAN));
     for p in &measured_inside {
-        if !(p.err_nm <= max_in) {
+        if max_in.is_nan() || p.err_nm > max_in {
             max_in = p.err_nm;
             worst = (p.off_x_nm, p.off_y_nm);
         }

@@ -94,7 +94,7 @@ impl Calibration {
         }
         let det = m.determinant();
         let scale = m.norm();
-        if !(det.abs() > 1e-12 * scale * scale) {
+        if det.is_nan() || det.abs() <= 1e-12 * scale * scale {
             return Err(CalibrationError::OutOfRange {
                 field: "m",
                 value: format!("determinant {det}"),

@@ -31,7 +31,7 @@
 //!   Gaussian). The bound is for unbiased estimators from the N pixel values; an estimator with local bias
 //!   slope b' is bounded by (1 + b')^2 / I.
 //!
-//! [`cog_variance_linearised`] gives, from the same model, the first-order variance of the thresholded CoG
+//! [`cog_sigma_linearised`] gives, from the same model, the first-order standard deviation of the thresholded CoG
 //! itself (delta method), which says how far above the bound the paper's estimator is expected to be.
 
 use nalgebra::{DMatrix, DVector, Point2, Vector2};
@@ -180,7 +180,7 @@ pub fn line_crlb(
         }
         s / (af * af)
     };
-    let band = if opt.inter_pixel { (lags as usize + a as usize - 1) / a as usize } else { 0 };
+    let band = if opt.inter_pixel { (lags as usize).div_ceil(a as usize) } else { 0 };
     let mut cov = DMatrix::<f64>::zeros(n, n);
     for i in 0..n {
         for j in i..n.min(i + band + 1) {
@@ -192,7 +192,7 @@ pub fn line_crlb(
             cov[(i, i)] += 1.0 / 12.0;
         }
     }
-    if (0..n).any(|i| !(cov[(i, i)] > 0.0)) {
+    if (0..n).any(|i| cov[(i, i)].is_nan() || cov[(i, i)] <= 0.0) {
         return Err(CrlbError::NotPositiveDefinite);
     }
     let fisher_diag: f64 = (0..n).map(|i| dmu[i] * dmu[i] / cov[(i, i)]).sum();

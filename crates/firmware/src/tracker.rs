@@ -111,8 +111,10 @@ pub struct PositionUpdate {
     pub lines: [LineMeasurement; 2],
 }
 
-/// Everything the tracker reports.
+/// Everything the tracker reports. (A position update is much larger than the other variants; events come a
+/// few per millisecond, so it is not boxed.)
 #[derive(Clone, Debug, PartialEq)]
+#[allow(clippy::large_enum_variant)]
 pub enum Event {
     /// A priming pair set the thresholds (no position).
     Primed { pattern: PatternId, available_cycle: u64, thresholds: [u16; 2] },

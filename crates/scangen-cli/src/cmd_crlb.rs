@@ -186,7 +186,7 @@ fn plot(path: &std::path::Path, r: &CrlbResult, cfg: &CrlbConfig, title: &str) -
         .x_label_area_size(50)
         .y_label_area_size(75)
         .build_cartesian_2d(xr.clone().log_scale(), (ylo..yhi).log_scale())?;
-    ch.configure_mesh().x_desc("probe current (pA)").y_desc("sigma (nm)").label_style(font).axis_desc_style(desc).draw()?;
+    ch.configure_mesh().x_desc("probe current (pA)").y_desc("sigma (nm)").x_label_formatter(&|v| format!("{v}")).label_style(font).axis_desc_style(desc).draw()?;
     let x = |p: &crlb::CrlbPoint| p.current_pa;
     let black = BLACK;
     let blue = RGBColor(31, 119, 180);
@@ -227,7 +227,7 @@ fn plot(path: &std::path::Path, r: &CrlbResult, cfg: &CrlbConfig, title: &str) -
         .x_label_area_size(50)
         .y_label_area_size(75)
         .build_cartesian_2d(xr.log_scale(), (elo..ehi).log_scale())?;
-    ch.configure_mesh().x_desc("probe current (pA)").y_desc("efficiency").label_style(font).axis_desc_style(desc).draw()?;
+    ch.configure_mesh().x_desc("probe current (pA)").y_desc("efficiency").x_label_formatter(&|v| format!("{v}")).label_style(font).axis_desc_style(desc).draw()?;
     ch.draw_series(LineSeries::new([(imin / 1.4, 1.0), (imax * 1.4, 1.0)], black.stroke_width(1)))?;
     ch.draw_series(
         r.points

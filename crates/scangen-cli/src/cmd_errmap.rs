@@ -170,8 +170,8 @@ fn plot(path: &std::path::Path, r: &ErrmapResult, cfg: &ErrmapConfig, title: &st
         .disable_mesh()
         .x_desc("x offset of the line pair from the particle centre (µm)")
         .y_desc("y offset (µm)")
-        .x_label_formatter(&|v| format!("{:.1}", v + 0.0))
-        .y_label_formatter(&|v| format!("{:.1}", v + 0.0))
+        .x_label_formatter(&|v| format!("{:.1}", (v * 10.0).round() / 10.0 + 0.0))
+        .y_label_formatter(&|v| format!("{:.1}", (v * 10.0).round() / 10.0 + 0.0))
         .label_style(("sans-serif", 17))
         .axis_desc_style(("sans-serif", 19))
         .draw()?;

@@ -216,7 +216,7 @@ fn plot(path: &std::path::Path, r: &TrackResult, cfg: &TrackConfig, title: &str)
         .x_label_area_size(45)
         .y_label_area_size(70)
         .build_cartesian_2d(0.0..t_end * 1000.0, -e..e)?;
-    ch.configure_mesh().x_desc("time (ms)").y_desc("error (nm)").x_label_formatter(&|v| format!("{v:.0}")).y_label_formatter(&|v| format!("{:.0}", v + 0.0)).label_style(font).axis_desc_style(desc).draw()?;
+    ch.configure_mesh().x_desc("time (ms)").y_desc("error (nm)").x_label_formatter(&|v| format!("{v:.0}")).y_label_formatter(&|v| format!("{:.0}", v.round() + 0.0)).label_style(font).axis_desc_style(desc).draw()?;
     let series: [(usize, bool, RGBColor, &str); 4] = [
         (0, false, RGBColor(31, 119, 180), "stationary x"),
         (0, true, RGBColor(44, 160, 44), "stationary y"),
