@@ -27,6 +27,24 @@ fn deviation(s: &str) -> Result<f64, String> {
     }
 }
 
+fn angle_deg(s: &str) -> Result<f64, String> {
+    let v: f64 = s.parse().map_err(|e| format!("`{s}`: {e}"))?;
+    if (-180.0..=180.0).contains(&v) {
+        Ok(v)
+    } else {
+        Err(format!("{v} degrees is outside -180 ..= 180"))
+    }
+}
+
+fn half_width_deg(s: &str) -> Result<f64, String> {
+    let v: f64 = s.parse().map_err(|e| format!("`{s}`: {e}"))?;
+    if (1.0..=179.0).contains(&v) {
+        Ok(v)
+    } else {
+        Err(format!("{v} degrees is outside 1 ..= 179"))
+    }
+}
+
 #[derive(Args)]
 pub struct ErrmapArgs {
     #[command(flatten)]
@@ -43,9 +61,15 @@ pub struct ErrmapArgs {
     /// Half-width of the square the maximum error is taken over (nm).
     #[arg(long, default_value_t = 600.0, value_parser = positive_f64)]
     pub box_nm: f64,
-    /// Height of the particle's shape deviation towards -y (nm, -500 ..= 1000; sem-sim default 200).
-    #[arg(long, value_parser = deviation)]
+    /// Height of the particle's shape deviation (nm, -500 ..= 1000; default: the experiment's particle).
+    #[arg(long, value_parser = deviation, allow_hyphen_values = true)]
     pub deviation_nm: Option<f64>,
+    /// Direction of the shape deviation in the particle frame (degrees, -180 ..= 180; 0 = +x, -90 = -y).
+    #[arg(long, value_parser = angle_deg, allow_hyphen_values = true)]
+    pub deviation_deg: Option<f64>,
+    /// Angular half-width of the shape deviation (degrees, 1 ..= 179).
+    #[arg(long, value_parser = half_width_deg)]
+    pub deviation_width_deg: Option<f64>,
     /// Top of the colour scale (nm); larger errors saturate.
     #[arg(long, default_value_t = 200.0, value_parser = positive_f64)]
     pub vmax_nm: f64,
@@ -63,6 +87,12 @@ pub fn run(a: ErrmapArgs) -> Result<i32, Box<dyn Error>> {
     cfg.box_nm = a.box_nm;
     if let Some(d) = a.deviation_nm {
         cfg.particle.deviation_nm = d;
+    }
+    if let Some(d) = a.deviation_deg {
+        cfg.particle.deviation_direction_rad = d.to_radians();
+    }
+    if let Some(w) = a.deviation_width_deg {
+        cfg.particle.deviation_half_width_rad = w.to_radians();
     }
     let r = errmap::run(&cfg)?;
     let dir = c.out_dir("errmap")?;
