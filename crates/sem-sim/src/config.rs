@@ -154,14 +154,7 @@ impl SemConfig {
         check_range("spot_sigma_nm", self.spot_sigma_nm, 0.1, 1000.0, "nm")?;
         check_range("probe_current_pa", self.probe_current_pa, 0.0, 1e6, "pA")?;
         check_yield("background_yield", self.background_yield)?;
-        let g = self.detector_gain_lsb_per_electron;
-        if !(g.is_finite() && g > 0.0 && g <= 1e9) {
-            return Err(ConfigError::new(
-                "detector_gain_lsb_per_electron".into(),
-                g,
-                "0 <..= 1e9 LSB (at c = 0) per electron (finite)".into(),
-            ));
-        }
+        check_detector_gain(self.detector_gain_lsb_per_electron)?;
         check_range("detector_time_constant_ns", self.detector_time_constant_ns, 0.0, 1e6, "ns")?;
         check_range("amplifier_noise_lsb", self.amplifier_noise_lsb, 0.0, 16384.0, "LSB")?;
         check_unit("brightness", self.brightness)?;
@@ -223,6 +216,19 @@ pub(crate) fn alpha_of(tau_ns: f64) -> f64 {
         1.0
     } else {
         -(-SAMPLE_PERIOD_NS / tau_ns).exp_m1()
+    }
+}
+
+/// The detector gain's range, 0 <..= 1e9 LSB (at c = 0) per electron, finite (field `detector_gain_lsb_per_electron`).
+pub(crate) fn check_detector_gain(g: f64) -> Result<(), ConfigError> {
+    if g.is_finite() && g > 0.0 && g <= 1e9 {
+        Ok(())
+    } else {
+        Err(ConfigError::new(
+            "detector_gain_lsb_per_electron".into(),
+            g,
+            "0 <..= 1e9 LSB (at c = 0) per electron (finite)".into(),
+        ))
     }
 }
 

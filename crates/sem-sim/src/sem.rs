@@ -4,8 +4,8 @@ use rand_distr::{Distribution, StandardNormal};
 use scan_iface::AdcSource;
 
 use crate::config::{
-    alpha_of, check_pose, check_unit, ConfigError, SemConfig, CODES, CODE_MAX, QUANTISATION_VARIANCE_LSB2,
-    SAMPLE_PERIOD_NS,
+    alpha_of, check_detector_gain, check_pose, check_unit, ConfigError, SemConfig, CODES, CODE_MAX,
+    QUANTISATION_VARIANCE_LSB2, SAMPLE_PERIOD_NS,
 };
 use crate::law4;
 use crate::poisson::PoissonSampler;
@@ -116,6 +116,21 @@ impl Sem {
         self.cfg.contrast = c;
         self.update_law4();
         Ok(())
+    }
+
+    /// Sets the detector gain g (LSB at c = 0 per detected electron, [`SemConfig::detector_gain_lsb_per_electron`],
+    /// range 0 <..= 1e9, finite); takes effect from the next sample. For experiments in which the detector chain
+    /// or the emission drifts (the signal is scaled by g before law (4)); the state is unchanged on error.
+    pub fn set_detector_gain(&mut self, g: f64) -> Result<(), ConfigError> {
+        check_detector_gain(g)?;
+        self.cfg.detector_gain_lsb_per_electron = g;
+        self.update_law4();
+        Ok(())
+    }
+
+    /// Detector gain g (LSB at c = 0 per electron).
+    pub fn detector_gain(&self) -> f64 {
+        self.cfg.detector_gain_lsb_per_electron
     }
 
     /// Brightness b.

@@ -100,6 +100,35 @@ fn law4_inverts() {
     assert!((s - sem.expected_electrons_at(0.0, 0.0)).abs() < 1e-9);
 }
 
+/// The detector gain scales the signal before law (4): the expected code's part above the brightness offset
+/// scales with g, the offset does not; bad gains are rejected and leave the SEM unchanged.
+#[test]
+fn detector_gain_scales_the_signal_above_the_offset() {
+    let mut sem = Sem::new(SemConfig::tungsten(), 0).unwrap();
+    let offset = law4::brightness_offset(sem.brightness());
+    let p1 = sem.expected_signal_at(0.0, 0.0);
+    assert_eq!(sem.detector_gain(), 1.0);
+    sem.set_detector_gain(0.8).unwrap();
+    assert_eq!(sem.detector_gain(), 0.8);
+    assert_eq!(sem.config().detector_gain_lsb_per_electron, 0.8);
+    let p2 = sem.expected_signal_at(0.0, 0.0);
+    assert!(((p2 - offset) - 0.8 * (p1 - offset)).abs() < 1e-9, "{p1} {p2} {offset}");
+    assert!((sem.lsb_per_electron() - 0.8 * law4::contrast_gain(sem.contrast())).abs() < 1e-12);
+    // The samples follow: mean code on the column at g = 0.8 vs the model.
+    let c = sem.nm_to_dac(0.0) as u16;
+    sem.settle_beam(c, c);
+    let n = 20_000;
+    let mean = (0..n).map(|_| sem.sample(c, c) as f64).sum::<f64>() / n as f64;
+    // (The samples are correlated through the detector low-pass; 1 % of the signal is many standard errors.)
+    assert!((mean - p2).abs() < 0.01 * (p2 - offset), "mean {mean} vs {p2}");
+    for bad in [0.0, -1.0, f64::NAN, f64::INFINITY, 2e9] {
+        let e = sem.set_detector_gain(bad).unwrap_err();
+        assert_eq!(e.field, "detector_gain_lsb_per_electron");
+        assert!(e.to_string().contains("allowed 0 <..= 1e9"), "{e}");
+        assert_eq!(sem.detector_gain(), 0.8);
+    }
+}
+
 #[test]
 fn clipping_is_counted_and_flagged() {
     let mut sem = Sem::new(SemConfig::tungsten(), 3).unwrap();
