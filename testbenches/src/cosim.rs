@@ -125,19 +125,8 @@ pub fn drive_random<S: AdcSource, D: ScanCoreModel, R: ScanCoreModel>(
     let mut resets = 0;
     let start = c.drv.cycle();
     while c.drv.cycle() < start + cycles {
-        let e = c.drv.cycle();
-        if c.drv.queued() < 2 {
-            let t = stream.next_task();
-            c.drv.push_task(t);
-        }
-        for w in stream.maybe_regs(e) {
-            c.drv.push_reg(w);
-        }
-        if stream.maybe_reset() {
+        if stream.feed(&mut c.drv) {
             resets += 1;
-            c.drv.clear_tasks();
-            stream.on_reset();
-            c.drv.push_reset(e);
         }
         c.step();
     }

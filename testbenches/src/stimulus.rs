@@ -3,11 +3,11 @@
 //! consumer backpressure and resets, to reach every branch of the spec.
 
 use scan_iface::{
-    enc28, BeamPlanner, HwTask, Incr, Pos, ScanTask, Start, TaskSpec, XfRegs, MODE_IMAGE, MODE_TRACK, REG_DELAY,
+    enc28, AdcSource, BeamPlanner, HwTask, Incr, Pos, ScanTask, Start, TaskSpec, XfRegs, MODE_IMAGE, MODE_TRACK, REG_DELAY,
     REG_ERR_CLEAR,
 };
 
-use crate::driver::{ReadyPolicy, RegWrite};
+use crate::driver::{Driver, ReadyPolicy, RegWrite};
 use crate::source::XorShift;
 
 /// Shape of a random stream. Probabilities are per mille.
@@ -192,6 +192,25 @@ impl RandomStream {
             _ => (2 + self.rng.below(14) as u8, self.rng.next_u64() as u32),
         };
         vec![RegWrite { at_cycle: cycle, addr, data }]
+    }
+
+    /// Feed `drv` for its next edge: keep two tasks queued, maybe queue register writes, maybe a reset (which
+    /// drops the queued tasks, whose planned starts are stale then). Returns whether a reset was queued.
+    pub fn feed<S: AdcSource>(&mut self, drv: &mut Driver<S>) -> bool {
+        let e = drv.cycle();
+        if drv.queued() < 2 {
+            drv.push_task(self.next_task());
+        }
+        for w in self.maybe_regs(e) {
+            drv.push_reg(w);
+        }
+        if self.maybe_reset() {
+            drv.clear_tasks();
+            self.on_reset();
+            drv.push_reset(e);
+            return true;
+        }
+        false
     }
 
     /// Whether to reset at this cycle.

@@ -66,18 +66,8 @@ fn stimulus(seed: u64, random_cycles: u64) -> Vec<Inputs> {
     let mut stream = RandomStream::new(cfg, seed);
     let mut prev = Outputs::default();
     let mut trace = Vec::new();
-    for e in 0..random_cycles {
-        if drv.queued() < 2 {
-            drv.push_task(stream.next_task());
-        }
-        for w in stream.maybe_regs(e) {
-            drv.push_reg(w);
-        }
-        if stream.maybe_reset() {
-            drv.clear_tasks();
-            stream.on_reset();
-            drv.push_reset(e);
-        }
+    for _ in 0..random_cycles {
+        stream.feed(&mut drv);
         let i = drv.inputs(&prev);
         prev = g.step(&i);
         trace.push(i);

@@ -41,13 +41,8 @@ fn record_trace(len: u64, seed: u64) -> Vec<Inputs> {
     drv.push_reset(0);
     let mut prev = Outputs::default();
     let mut trace = Vec::with_capacity(len as usize);
-    for e in 0..len {
-        if drv.queued() < 2 {
-            drv.push_task(stream.next_task());
-        }
-        for w in stream.maybe_regs(e) {
-            drv.push_reg(w);
-        }
+    for _ in 0..len {
+        stream.feed(&mut drv); // resets_per_million = 0: never resets
         let i = drv.inputs(&prev);
         prev = g.step(&i);
         trace.push(i);
