@@ -1,0 +1,75 @@
+//! The binding itself: reset state through the FFI, independent instances in parallel threads, and VCD tracing
+//! of RTL internals.
+
+use rtl_sim::RtlCore;
+use scan_iface::{Inputs, Outputs, ScanCoreModel};
+
+fn reset() -> Inputs {
+    Inputs { rst: 1, ..Inputs::default() }
+}
+
+/// A deterministic stimulus: one task (x = 100 + 17 k, 4 samples), then idle, repeated.
+fn inputs(k: u64) -> Inputs {
+    let mut i = Inputs { adc: (k * 37 % 16000) as u16, res_ready: 1, pix_ready: 1, ..Inputs::default() };
+    if k % 40 == 1 {
+        i.task_valid = 1;
+        i.task_x = ((100 + 17 * (k / 40)) as u32 % 16000) << 14;
+        i.task_y = 500 << 14;
+        i.task_dx = 1 << 14;
+        i.task_n = 4;
+        i.task_mode = 1;
+    }
+    i
+}
+
+fn run(cycles: u64) -> Vec<Outputs> {
+    let mut c = RtlCore::new().unwrap();
+    c.step(&reset());
+    (0..cycles).map(|k| c.step(&inputs(k))).collect()
+}
+
+#[test]
+fn reset_state_through_the_ffi() {
+    let mut c = RtlCore::new().unwrap();
+    let o = c.step(&reset());
+    assert_eq!(o, Outputs { task_ready: 1, ..Outputs::default() });
+    assert_eq!(c.cycles(), 1);
+    assert_eq!(c.outputs(), o);
+}
+
+#[test]
+fn instances_in_parallel_threads_do_not_interfere() {
+    let alone = run(20_000);
+    assert!(alone.iter().any(|o| o.res_valid == 1), "the stimulus must produce results");
+    // Four instances stepped concurrently, each with its own VerilatedContext, must match the solo run.
+    let handles: Vec<_> = (0..4).map(|_| std::thread::spawn(|| run(20_000))).collect();
+    for h in handles {
+        assert!(h.join().unwrap() == alone, "a concurrently stepped instance diverged");
+    }
+}
+
+#[test]
+fn vcd_traces_rtl_internals() {
+    let path = std::env::temp_dir().join(format!("rtl-sim-trace-{}.vcd", std::process::id()));
+    let mut c = RtlCore::new().unwrap();
+    c.trace_to(&path).unwrap();
+    c.step(&reset());
+    for k in 0..200 {
+        c.step(&inputs(k));
+    }
+    c.trace_close();
+    let body = std::fs::read_to_string(&path).unwrap();
+    let _ = std::fs::remove_file(&path);
+    assert!(body.contains("$enddefinitions"));
+    assert!(body.contains(" dac_x_o "), "top-level port traced");
+    // Internals below the top: at least one submodule scope with its own registers.
+    assert!(body.matches("$scope module").count() > 3, "submodule scopes traced");
+    assert!(body.lines().filter(|l| l.starts_with('#')).count() >= 400, "two dumps per cycle");
+}
+
+#[test]
+fn trace_to_an_unwritable_path_is_an_error() {
+    let mut c = RtlCore::new().unwrap();
+    let e = c.trace_to(std::path::Path::new("/nonexistent-dir/x.vcd"));
+    assert!(e.is_err());
+}
