@@ -9,6 +9,8 @@
 //! * [`tracker`]: two orthogonal line scans per update over the last known position, several patterns round
 //!   robin, the microcontroller's compute time and a target update period, every task planned through
 //!   [`scan_iface::ScanTask`] / [`scan_iface::BeamPlanner`] so that no invalid task reaches the hardware.
+//! * [`rotation`]: rotation tracking of the cross pattern by four connected line scans on a square (one jump, three
+//!   continue tasks) that the core's beam transform rotates to follow the measured angle (paper Section II-B).
 //! * [`config`]: the tracker's settings with their defaults (paper values where the paper has one) and
 //!   validation errors that name the field and its allowed range.
 //! * [`crlb`]: the Cramer-Rao lower bound of the position from one line, for a detector model passed in as a
@@ -52,12 +54,16 @@ pub mod cog;
 pub mod config;
 pub mod coords;
 pub mod crlb;
+pub mod rotation;
 pub mod tracker;
 
 pub use cog::{checked_cog, next_threshold, record_of_pixels, LostReason, RecordLimits};
 pub use config::{SettingsError, TrackerConfig, CLOCK_HZ, PIPELINE_SLACK_CYCLES};
 pub use coords::{Axis, Calibration, CalibrationError, LineGeometry};
 pub use crlb::{cog_sigma_linearised, line_crlb, CrlbError, CrlbOptions, DetectorModel, FnModel, LineCrlb};
+pub use rotation::{
+    solve_square, CoreAction, Edge, RotPose, RotationConfig, RotationEvent, RotationLost, RotationStatus, RotationTracker,
+};
 pub use tracker::{
     Event, FirmwareError, LineMeasurement, PatternId, PatternStatus, PlannedLine, PositionUpdate, Tracker, TrackerStats,
     MAX_PATTERNS,
