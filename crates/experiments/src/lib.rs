@@ -31,6 +31,7 @@
 pub mod crlb;
 pub mod errmap;
 pub mod rig;
+pub mod rotate;
 pub mod track;
 
 pub use rig::{calibration_of, mean_std, ExpError, Preset, RunStats, SemModel};
