@@ -136,8 +136,8 @@ impl<S: AdcSource> Driver<S> {
             }
         }
         let r = self.rng.next_u64();
-        i.res_ready = (((r & 0xffff) * 1000 >> 16) < self.policy.res_ready_per_mille as u64) as u8;
-        i.pix_ready = ((((r >> 16) & 0xffff) * 1000 >> 16) < self.policy.pix_ready_per_mille as u64) as u8;
+        i.res_ready = ((((r & 0xffff) * 1000) >> 16) < self.policy.res_ready_per_mille as u64) as u8;
+        i.pix_ready = (((((r >> 16) & 0xffff) * 1000) >> 16) < self.policy.pix_ready_per_mille as u64) as u8;
         if i.res_ready != 0 {
             if let Some(rec) = ResultRecord::from_outputs(prev) {
                 self.n_results += 1;

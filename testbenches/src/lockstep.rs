@@ -149,7 +149,7 @@ impl<D: ScanCoreModel, R: ScanCoreModel> Lockstep<D, R> {
 
     fn push_window(&mut self, inputs: &Inputs, d: &Outputs, r: &Outputs) {
         self.window.push(Snap { cycle: self.cycle, inputs: *inputs, dut: *d, reference: *r });
-        if self.window.len() >= 2 * WINDOW + 1 {
+        if self.window.len() > 2 * WINDOW {
             self.window_open = false;
         }
     }

@@ -99,7 +99,7 @@ fn averaging_floors_the_mean() {
     tb.task(raw_task(10.0, 10.0, 0.25, 0.0, 3, 2, 0, 0));
     tb.run(40);
     let j = tb.accepted(0) + 1 + XF_LATENCY; // first sample on the DAC (SPEC 5, 12)
-    let adc = |e: u64| 1000 + (e % 12) as u64;
+    let adc = |e: u64| 1000 + e % 12;
     let p: Vec<u64> = (0..3).map(|i| (1..=4).map(|k| adc(j + 4 * i + k)).sum::<u64>() / 4).collect();
     let f = j + 12;
     let r = ResultRecord::from_outputs(tb.out(f + 4)).expect("record at f+4");

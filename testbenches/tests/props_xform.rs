@@ -76,7 +76,7 @@ proptest! {
         let o1 = (8192, 8192);
         let fwd = XfParams { scale, theta, centre: c1, offset: o1 };
         let back = XfParams { scale: 1.0 / scale, theta: -theta, centre: (o1.0 as f64, o1.1 as f64), offset: (c1.0 as i32, c1.1 as i32) };
-        let p = ((px as u32) << 14 | 0x1234, (py as u32) << 14 | 0x2345);
+        let p = ((px << 14) | 0x1234, (py << 14) | 0x2345);
         let mut tb = Tb::new("prop_xf_round_trip", SequenceSource::new(vec![1000]));
         program(&mut tb, &fwd.register_writes().unwrap());
         let (x1, y1, _) = code_at(&mut tb, p);
@@ -135,7 +135,7 @@ proptest! {
 #[test]
 fn identity_passes_codes_through_exactly() {
     let mut tb = Tb::new("xf_identity", SequenceSource::new(vec![1000]));
-    for p in [(0u32, 0u32), (1, (1 << 28) - 1), (0x1234_567, 0x0abc_def), ((1 << 28) - 1, 1 << 14)] {
+    for p in [(0u32, 0u32), (1, (1 << 28) - 1), (0x0123_4567, 0x00ab_cdef), ((1 << 28) - 1, 1 << 14)] {
         let (x, y, _) = code_at(&mut tb, p);
         assert_eq!((x as u32, y as u32), (p.0 >> 14, p.1 >> 14));
     }
@@ -145,7 +145,7 @@ fn identity_passes_codes_through_exactly() {
 #[test]
 fn scan_iface_and_golden_reference_encode_the_same_registers() {
     // Two encodings of the same parameters (the API's and the reference's) must agree bit for bit.
-    for (s, th) in [(1.0, 0.0), (0.5, 1.0), (1.9, -2.5), (0.73, 3.14159), (-1.2, 0.3)] {
+    for (s, th) in [(1.0, 0.0), (0.5, 1.0), (1.9, -2.5), (0.73, 3.1), (-1.2, 0.3)] {
         let a = XfRegs::similarity(s, th, (8000.25, 100.5), (-7, 300)).unwrap().writes();
         let b = XfParams { scale: s, theta: th, centre: (8000.25, 100.5), offset: (-7, 300) }.register_writes().unwrap();
         assert_eq!(a, b, "scale {s} theta {th}");

@@ -226,7 +226,7 @@ pub struct ResultRecord {
 impl ResultRecord {
     /// The record at the result port, if `res_valid_o` is set.
     pub fn from_outputs(o: &Outputs) -> Option<ResultRecord> {
-        (o.res_valid != 0).then(|| ResultRecord {
+        (o.res_valid != 0).then_some(ResultRecord {
             id: o.res_id,
             sw: o.res_sw,
             sv: o.res_sv,
@@ -255,7 +255,7 @@ pub struct Pixel {
 
 impl Pixel {
     pub fn from_outputs(o: &Outputs) -> Option<Pixel> {
-        (o.pix_valid != 0).then(|| Pixel { value: o.pix_value, index: o.pix_index, id: o.pix_id, last: o.pix_last != 0 })
+        (o.pix_valid != 0).then_some(Pixel { value: o.pix_value, index: o.pix_index, id: o.pix_id, last: o.pix_last != 0 })
     }
 }
 

@@ -148,6 +148,7 @@ impl ScanTask {
 
     /// A line from `from` to `to` (DAC LSBs) with `n` pixels of `avg` samples each. The increment is rounded to
     /// the nearest 14.14 value; the achieved end point is [`ScanTask::end_from`].
+    #[allow(clippy::too_many_arguments)] // the fields of a line scan, all required
     pub fn line(
         from: (f64, f64),
         to: (f64, f64),
