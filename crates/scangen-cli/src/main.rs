@@ -6,6 +6,7 @@ mod cmd_cosim;
 mod cmd_crlb;
 mod cmd_errmap;
 mod cmd_plot;
+mod cmd_rotate;
 mod cmd_scan;
 mod cmd_track;
 
@@ -32,6 +33,9 @@ enum Cmd {
     Track(cmd_track::TrackArgs),
     /// Cramer-Rao bound of one line scan vs measured noise over probe currents, and the efficiency.
     Crlb(cmd_crlb::CrlbArgs),
+    /// Track the rotation-detecting cross through more than a full turn (square scan rotated by the beam
+    /// transform); angle and position error, highest tracked rotation rate (CSV + PNG).
+    Rotate(cmd_rotate::RotateArgs),
 }
 
 fn main() {
@@ -43,6 +47,7 @@ fn main() {
         Cmd::Errmap(a) => cmd_errmap::run(a),
         Cmd::Track(a) => cmd_track::run(a),
         Cmd::Crlb(a) => cmd_crlb::run(a),
+        Cmd::Rotate(a) => cmd_rotate::run(a),
     };
     match r {
         Ok(code) => std::process::exit(code),
