@@ -8,7 +8,10 @@
 //! * [`track`]: a stationary and a constant-velocity ring tracked alternately at 1 kHz (achieved update rate,
 //!   noise, bias) and a velocity sweep for the highest velocity still tracked;
 //! * [`crlb`]: the Cramer-Rao bound of one line scan against the measured noise over a sweep of probe currents,
-//!   and the efficiency.
+//!   and the efficiency;
+//! * [`square`]: Section IV, Fig. 9, the headline experiment: the robot model carries the ring along a 16 um
+//!   square at 320 um/s under trajectory control from the tracked positions, with brightness/contrast tracking
+//!   against a drifting SEM (also other paths, from TOML scenario files).
 //!
 //! Every run builds the co-simulation with [`scan_testbench::Cosim::rtl_vs_golden`] (the Verilated RTL and the
 //! golden model in lockstep, every output compared every cycle) unless the config's `golden_only` is set (the
@@ -32,6 +35,7 @@ pub mod crlb;
 pub mod errmap;
 pub mod rig;
 pub mod rotate;
+pub mod square;
 pub mod track;
 
 pub use rig::{calibration_of, mean_std, ExpError, Preset, RunStats, SemModel};
