@@ -8,7 +8,7 @@
 //! firmware starts from the true pose (initialisation is not part of this experiment), primes its thresholds
 //! with one square and then tracks at the default 1 kHz with the 100 us compute time. The pattern's pose is set
 //! in the SEM every `pose_every_cycles` cycles (default 8 = 0.32 us), for the middle of that interval (so the
-//! staleness is +-0.14 us: 0.9 urad at 360 deg/s, 0.04 nm on the square's edges at 10000 deg/s).
+//! staleness is +-0.16 us: 1 urad at 360 deg/s, 0.02 nm on the square's edges at 10000 deg/s).
 //!
 //! Every pose is compared with the truth at the square's mid-time ([`scan_firmware::rotation::PlannedSquare::mid_cycle`],
 //! the time the measured angle refers to, see the firmware's module documentation): the angle error (tracked,
@@ -22,9 +22,11 @@
 //! own seed (seed + 1000 + k on the grid, seed + 2000 + k in the bisection). A rate is *tracked* if the pattern is
 //! never lost, at least 3 poses arrive, and every angle error stays below the firmware's rotation range and every
 //! position error below its tracking range. The limit is the rotation range: the square follows the last
-//! measured angle, so at 1 kHz it lags the pattern by rate x 1 ms at the next square (10 degrees at
-//! 10000 deg/s), plus the pattern's turn during the square itself. The highest tracked grid rate is refined by
-//! bisection towards the first failing one.
+//! measured angle, so it lags the pattern by rate x (time since that angle's mid-time): 1 ms between squares, but
+//! 1.33 ms for the first tracking square after the initial pose (the priming square comes in between), so the
+//! run is lost above about range / 1.33 ms = 7500 deg/s with the defaults (in steady state it would be
+//! range / 1 ms, less the noise). The highest tracked grid rate is refined by bisection towards the first failing
+//! one.
 
 use nalgebra::{Point2, Vector2};
 use scan_firmware::rotation::{CoreAction, PoseUpdate, RotPose, RotationConfig, RotationEvent, RotationTracker};
@@ -165,6 +167,8 @@ pub struct RotTracePoint {
     pub err_nm: (f64, f64),
     /// Angle of the square this pose was measured with, minus the truth (degrees): the lag the square follows with.
     pub square_lag_deg: f64,
+    /// The firmware's rotation-rate estimate that corrected this centre (deg/s; 0 until two poses exist).
+    pub rate_est_dps: f64,
 }
 
 /// Statistics of a trace.
@@ -268,6 +272,7 @@ fn trace_point(u: &PoseUpdate, truth: &Truth) -> RotTracePoint {
         truth_nm: (tr.centre_nm.x, tr.centre_nm.y),
         err_nm: (e.x, e.y),
         square_lag_deg: (sq - tr.angle_rad).to_degrees(),
+        rate_est_dps: u.rate_rad_s.to_degrees(),
     }
 }
 

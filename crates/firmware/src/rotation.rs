@@ -45,7 +45,8 @@
 //!
 //! **Noise.** With an along-edge CoG noise sigma_c per edge (independent edges), each centre coordinate has
 //! sigma_xy = sigma_c / sqrt 2 and the angle sigma_phi = sigma_c / (2a) = sigma_xy / (sqrt 2 a) (radians): for
-//! sigma_xy = 2 nm and a = 600 nm, 2.4 mrad = 0.14 degrees.
+//! the sigma_xy = 5.8 nm the simulated tungsten SEM gives with the defaults and a = 600 nm, 6.8 mrad = 0.39 degrees
+//! (`scangen rotate` measures 6.6 mrad).
 //!
 //! **Timing and the rate correction.** The edges are scanned one after the other: edge k's centre of mass at
 //! t_k = t_m + (k - 3/2) T_e, T_e = N A cycles, t_m = [`PlannedSquare::mid_cycle`]. For a pattern turning at the
@@ -167,8 +168,10 @@ pub struct RotationConfig {
     /// the 1200 nm edge, the other arm's wall not reached) for displacements up to about 250 nm combined with the
     /// full rotation range. Range: > 0 ..= half_side_nm.
     pub tracking_range_nm: f64,
-    /// Lost if the measured angle differs from the square's by more than this (degrees). Default 10 (about 9
-    /// degrees is where the square's corners start to enter the default cross's trench). Range > 0 ..< 45 (the
+    /// Lost if the measured angle differs from the square's by more than this (degrees). Default 10: together
+    /// with the 250 nm tracking range the ends of an edge stay outside the other arm's bright wall (for the
+    /// default cross (600 - 250) cos 10 deg - 600 sin 10 deg = 240 nm from the arm's centre line, the wall ends at
+    /// 200 + 20 nm); beyond about 9 degrees the corners dip into the (dark, harmless) trench. Range > 0 ..< 45 (the
     /// cross is symmetric under 90 degree turns).
     pub rotation_range_deg: f64,
     /// Microcontroller compute time from the fourth record to the pose (cycles). Default 2500 (100 us). Range
@@ -1392,6 +1395,29 @@ mod tests {
         assert!(e.norm() < 0.1, "corrected: {e}");
         assert!(ea.abs() < 1e-4, "{ea}");
         assert!((w - 3600f64.to_radians()).abs() < 1e-3 * 3600f64.to_radians(), "rate estimate {w} rad/s");
+    }
+
+    #[test]
+    fn each_edge_keeps_its_own_threshold_from_the_previous_square() {
+        let p = RotPose::new(0.0, 0.0, 0.2);
+        let (mut t, mut now) = started(p);
+        issue(&mut t, &mut now);
+        let sq = planned(&t);
+        assert!(sq.edges.iter().all(|e| e.threshold == 5500 && e.task.thresh == 5500));
+        let mut recs = records(&sq, p);
+        for (k, (lo, hi)) in [(1000, 9000), (2000, 6000), (1500, 12001), (3000, 3000 + 1500)].into_iter().enumerate() {
+            recs[k].pmin = lo;
+            recs[k].pmax = hi;
+        }
+        for r in recs {
+            now += 4096;
+            t.on_result(now, r).unwrap();
+        }
+        assert!(matches!(t.drain_events().next(), Some(RotationEvent::Pose(_))));
+        // T = round(pmin + (pmax - pmin) / 2) per edge.
+        assert_eq!(t.thresholds(), [5000, 4000, 6751, 3750]);
+        let (_, tasks) = issue(&mut t, &mut now);
+        assert_eq!(tasks.iter().map(|h| h.thresh).collect::<Vec<_>>(), vec![5000, 4000, 6751, 3750]);
     }
 
     #[test]

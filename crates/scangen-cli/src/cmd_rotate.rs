@@ -173,6 +173,7 @@ pub fn run(a: RotateArgs) -> Result<i32, Box<dyn Error>> {
             "err_x_nm",
             "err_y_nm",
             "square_lag_deg",
+            "rate_est_dps",
         ],
         r.trace.iter().map(|p| {
             vec![
@@ -190,6 +191,7 @@ pub fn run(a: RotateArgs) -> Result<i32, Box<dyn Error>> {
                 cell(p.err_nm.0),
                 cell(p.err_nm.1),
                 cell(p.square_lag_deg),
+                cell(p.rate_est_dps),
             ]
         }),
     )?;
