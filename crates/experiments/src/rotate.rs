@@ -54,7 +54,9 @@ pub struct RotateConfig {
     pub rate_dps: f64,
     /// Full turns of the main run (its length is turns x 360 / |rate|). Default 1.25.
     pub turns: f64,
-    /// Drift of the centre (um/s). Default 0.
+    /// Drift of the centre (um/s). Default 0. The horizontal edges measure x at the mean time of edges 0 and 2,
+    /// the vertical ones y at that of edges 1 and 3, T_e/2 before and after the square's mid-time the truth is
+    /// taken at: a drifting centre shows an extra error of v T_e/2 per axis (0.4 nm at 5 um/s).
     pub velocity_um_s: f64,
     /// Direction of the drift (degrees from +x). Default 0.
     pub direction_deg: f64,
