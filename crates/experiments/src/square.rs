@@ -198,7 +198,8 @@ pub struct DriftStep {
 /// 4e-4 (10 LSB on every pixel). The signal gain e^(28 c) g falls at 28 x 0.02 = 0.56 /s from the contrast ramp
 /// and at up to 0.05 x 2 pi / 0.4 s = 0.79 /s from the gain's sinusoid, so the span p_max - p_min lags by up to
 /// 1.35 % (about 95 LSB of the ring's 7000); the mid-level rule (7) splits that between the two extremes:
-/// p_max up to 0.5 % low, p_min up to 2.8 % high (of 1700 LSB), against -8 % and +11 % without tracking.
+/// p_max about 0.5 % low, p_min about 2.8 % high (of 1700 LSB), plus the noise of the 20-line mean (the default
+/// run ends at +0.2 % and +3.8 %), against -8 % and +11 % without tracking.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Drift {
     pub brightness_per_s: f64,
