@@ -8,6 +8,7 @@ mod cmd_errmap;
 mod cmd_plot;
 mod cmd_rotate;
 mod cmd_scan;
+mod cmd_square;
 mod cmd_track;
 
 use clap::{Parser, Subcommand};
@@ -33,6 +34,8 @@ enum Cmd {
     Track(cmd_track::TrackArgs),
     /// Cramer-Rao bound of one line scan vs measured noise over probe currents, and the efficiency.
     Crlb(cmd_crlb::CrlbArgs),
+    /// Paper Fig. 9: closed-loop trajectory control of the robot along a 16 um square at 320 um/s (PNG + CSV).
+    Square(cmd_square::SquareArgs),
     /// Track the rotation-detecting cross through more than a full turn (square scan rotated by the beam
     /// transform); angle and position error, highest tracked rotation rate (CSV + PNG).
     Rotate(cmd_rotate::RotateArgs),
@@ -47,6 +50,7 @@ fn main() {
         Cmd::Errmap(a) => cmd_errmap::run(a),
         Cmd::Track(a) => cmd_track::run(a),
         Cmd::Crlb(a) => cmd_crlb::run(a),
+        Cmd::Square(a) => cmd_square::run(a),
         Cmd::Rotate(a) => cmd_rotate::run(a),
     };
     match r {
