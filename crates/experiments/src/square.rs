@@ -37,7 +37,9 @@
 //!   takes the pattern by the next pair's line centres: per axis m_a + d_old (t_act - t_a) + d_new
 //!   (t_next_a - t_act), d the control vector (the robot's commanded velocity, the old one acting until the
 //!   new one does at t_act). This only places the scans; every reported position is still measured, and the
-//!   jump check now compares the measurement with the prediction.
+//!   jump check now compares the measurement with the prediction. A prediction is clamped so that the lines
+//!   stay in the DAC range (counted in [`SquareResult::placements_clamped`]): near the field's edge the
+//!   pattern is then scanned slightly off-centre rather than lost before the scan.
 //! * **Brightness/contrast tracking**: the brightest and darkest pixel of every line (the result record's
 //!   pmax/pmin) go through [`scan_control::BrightnessContrastTracker`] (equations (5)-(7), low-pass
 //!   `bc.filter`); its settings are the firmware's b and c, written to the SEM at the available time. The set points d_b, d_d are the
@@ -730,7 +732,10 @@ pub struct SquareResult {
     pub trace: Vec<TruePoint>,
     pub robot_steps: u64,
     pub robot_slips: u64,
-    /// Line placements the tracker refused (prediction outside the field; the measured position was used).
+    /// Line placements clamped so that the next pair's lines stay in the DAC range (a prediction near the
+    /// field's edge; the lines are then off the predicted centre by the clamped distance).
+    pub placements_clamped: u64,
+    /// Line placements the tracker refused (the measured position was used).
     pub placements_refused: u64,
     pub stats: RunStats,
 }
@@ -876,6 +881,7 @@ struct Live<'a> {
     stop_at: Option<u64>,
     lost: Vec<LostEvent>,
     last_known: (f64, f64),
+    placements_clamped: u64,
     placements_refused: u64,
     raw: Vec<RawPoint>,
     trace: Vec<TruePoint>,
@@ -992,7 +998,14 @@ impl Live<'_> {
                 let (dp, dn) = if a == 0 { (self.d_prev.0, d_new.0) } else { (self.d_prev.1, d_new.1) };
                 pred[a] += dp * (t_act - t_meas).max(0.0) + dn * (t_next - t_act).max(0.0);
             }
-            if fw.place(u.pattern, Point2::new(pred[0], pred[1])).is_err() {
+            // Keep the lines in the DAC range (5 nm inside, for the 14.14 rounding of start and increment): a
+            // pattern near the field's edge is then scanned off-centre instead of lost before the scan.
+            let lim = cfg.sem.field_of_view_nm / 2.0 - cfg.tracker.line_length_nm / 2.0 - 5.0;
+            let clamped = pred.map(|v| v.clamp(-lim, lim));
+            if clamped != pred {
+                self.placements_clamped += 1;
+            }
+            if fw.place(u.pattern, Point2::new(clamped[0], clamped[1])).is_err() {
                 self.placements_refused += 1;
             }
         }
@@ -1087,6 +1100,7 @@ fn drive<C: SquareCore>(
         stop_at: None,
         lost: Vec::new(),
         last_known: path.segments()[0].start_nm,
+        placements_clamped: 0,
         placements_refused: 0,
         raw: Vec::new(),
         trace: Vec::new(),
@@ -1320,6 +1334,7 @@ fn summarise(
         trace,
         robot_steps: rs.steps,
         robot_slips: rs.slips,
+        placements_clamped: live.placements_clamped,
         placements_refused: live.placements_refused,
         stats,
         path,

@@ -332,7 +332,10 @@ fn print_summary(cfg: &SquareConfig, r: &SquareResult) {
         r.rest_noise_nm.0,
         r.rest_noise_nm.1
     );
-    println!("  robot: {} steps, {} slips", r.robot_steps, r.robot_slips);
+    println!(
+        "  robot: {} steps, {} slips; line placements clamped to the DAC range: {}",
+        r.robot_steps, r.robot_slips, r.placements_clamped
+    );
     if r.lost.is_empty() {
         println!("  lost events: 0");
     }
@@ -396,6 +399,7 @@ fn json(
         "tracking_bias_nm": [num(r.tracking_bias_nm.0), num(r.tracking_bias_nm.1)],
         "rest_noise_nm": [num(r.rest_noise_nm.0), num(r.rest_noise_nm.1)],
         "robot": {"steps": r.robot_steps, "slips": r.robot_slips},
+        "placements_clamped": r.placements_clamped, "placements_refused": r.placements_refused,
         "lost": r.lost.iter().map(|l| serde_json::json!({"t_s": l.t_s, "reason": l.reason,
             "last_known_nm": [l.last_known_nm.0, l.last_known_nm.1]})).collect::<Vec<_>>(),
         "brightness_contrast": {
