@@ -13,7 +13,7 @@ SHELL := /bin/sh
 # FPGA part: xc3s1000-4fg320 (XEM3010-1000) or xc3s1500-4fg320 (XEM3010-1500).
 PART      ?= xc3s1000-4fg320
 # The main job `make run` runs (scangen subcommand and its options).
-MAIN_JOB  ?= cosim
+MAIN_JOB  ?= square
 VERILATOR ?= verilator
 IVERILOG  ?= iverilog
 VVP       ?= vvp
