@@ -28,9 +28,10 @@ HW_BUILD   := build/hw
 RTL_CORE   := $(sort $(wildcard rtl/*.v))
 RTL_BOARD  := $(sort $(wildcard rtl/board/*.v))
 LINT_VLT   := rtl/lint.vlt
-BOARD_TB   := $(sort $(wildcard rtl/board/sim/*.v))
+BOARD_TB   := $(sort $(wildcard testbenches/verilog/board/*.v))
+CORE_TB    := testbenches/verilog/tb_smoke.v
 
-.PHONY: help lint synth bitstream sim-board clean-hw
+.PHONY: help lint synth bitstream sim-board sim-core clean-hw
 
 help:
 	@echo "Hardware targets (PART=$(PART); PART=xc3s1500-4fg320 for the XEM3010-1500):"
@@ -40,6 +41,7 @@ help:
 	@echo "                  logic-depth estimate in $(HW_BUILD)/resources.txt (fails if the design exceeds PART)"
 	@echo "  make bitstream  synth, then ISE ngdbuild/map/par/trce/bitgen -> $(HW_BUILD)/xem3010_top.bit; without"
 	@echo "                  ISE it stops after synthesis with a message (tools/ise_flow.sh exits 2)"
+	@echo "  make sim-core   Icarus self-checking smoke test of scan_core (SPEC timing diagrams, transform)"
 	@echo "  make sim-board  Icarus testbench of the board top: host packets in, result packets out"
 	@echo "  make clean-hw   remove $(HW_BUILD)"
 
@@ -66,6 +68,12 @@ synth:
 
 bitstream: synth
 	tools/ise_flow.sh $(PART)
+
+sim-core: | $(HW_BUILD)
+	@command -v $(IVERILOG) >/dev/null 2>&1 || { \
+	    echo "sim-core: error: Icarus Verilog not found (Debian/Ubuntu: apt-get install iverilog)" >&2; exit 1; }
+	$(IVERILOG) -g2005 -Wall -s tb_smoke -o $(HW_BUILD)/tb_smoke.vvp $(RTL_CORE) $(CORE_TB)
+	$(VVP) -n $(HW_BUILD)/tb_smoke.vvp
 
 sim-board: | $(HW_BUILD)
 	@command -v $(IVERILOG) >/dev/null 2>&1 || { \

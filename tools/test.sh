@@ -23,7 +23,8 @@ python3 tools/mutants.py
 step "synthesis (Yosys synth_xilinx -family xc3s) and resource report"
 make synth
 
-step "board top under Icarus (host packets in, results and pixels out)"
+step "Verilog testbenches under Icarus: core smoke test, board top (host packets in, results and pixels out)"
+make sim-core
 make sim-board
 
 step "bitstream flow without ISE must stop cleanly after synthesis"

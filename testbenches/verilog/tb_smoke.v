@@ -4,7 +4,7 @@
 // XFSAT, commit atomicity, register validation).
 //
 // Not the verification of the core (that is the lockstep comparison with the golden model); a quick check of the
-// cycle timing under Icarus:  iverilog -g2005 -Wall -o /tmp/tb rtl/*.v rtl/sim/tb_smoke.v && vvp /tmp/tb
+// cycle timing under Icarus:  make sim-core (iverilog -g2005 -Wall -s tb_smoke rtl/*.v testbenches/verilog/tb_smoke.v)
 // Cycle model as in the spec: inputs are set, `edge_` applies one rising edge, outputs are read after it.
 // Timing: with the transform, a position held after edge e is on the DAC after edge e+3 (XL), and the sample
 // shown there pairs with adc_i before edge e+3+1+D.
