@@ -1,9 +1,9 @@
 //! A driver and a lockstep checker wired together, plus the seeded random run used by the tests, the CLI and
 //! the benchmark.
 
+use rtl_sim::RtlCore;
 use scan_golden::Golden;
 use scan_iface::{AdcSource, Outputs, ScanCoreModel};
-use rtl_sim::RtlCore;
 
 use crate::driver::Driver;
 use crate::lockstep::{Lockstep, Report, RunInfo, Unchecked};
@@ -37,7 +37,8 @@ impl<S: AdcSource, D: ScanCoreModel, R: ScanCoreModel> Cosim<S, D, R> {
     /// Wire up and apply one reset edge (edge 0).
     pub fn new(dut: D, reference: R, source: S, info: RunInfo) -> Self {
         let seed = info.seed;
-        let mut c = Cosim { ls: Lockstep::new(dut, reference, info), drv: Driver::new(source, seed), prev: Outputs::default() };
+        let mut c =
+            Cosim { ls: Lockstep::new(dut, reference, info), drv: Driver::new(source, seed), prev: Outputs::default() };
         c.drv.push_reset(0);
         c.step();
         c

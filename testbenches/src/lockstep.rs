@@ -245,7 +245,11 @@ impl Report {
 impl std::fmt::Display for Report {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         if self.passed() {
-            return write!(f, "lockstep `{}`: {} cycles, RTL == golden on every port every cycle", self.info.name, self.cycles);
+            return write!(
+                f,
+                "lockstep `{}`: {} cycles, RTL == golden on every port every cycle",
+                self.info.name, self.cycles
+            );
         }
         let first = &self.listed[0];
         writeln!(
@@ -305,7 +309,8 @@ fn write_window(path: &Path, snaps: &[Snap]) -> std::io::Result<()> {
     w.upscope()?;
     w.upscope()?;
     w.enddefinitions()?;
-    let bits = |v: u64, width: u32| (0..width).rev().map(move |b| if (v >> b) & 1 == 1 { Value::V1 } else { Value::V0 });
+    let bits =
+        |v: u64, width: u32| (0..width).rev().map(move |b| if (v >> b) & 1 == 1 { Value::V1 } else { Value::V0 });
     for s in snaps {
         // The edge of cycle c is at time 2c+1 (in 20 ns half periods); inputs are set before it, outputs after.
         w.timestamp(2 * s.cycle)?;

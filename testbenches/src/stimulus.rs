@@ -3,8 +3,8 @@
 //! consumer backpressure and resets, to reach every branch of the spec.
 
 use scan_iface::{
-    enc28, AdcSource, BeamPlanner, HwTask, Incr, Pos, ScanTask, Start, TaskSpec, XfRegs, MODE_IMAGE, MODE_TRACK, REG_DELAY,
-    REG_ERR_CLEAR,
+    enc28, AdcSource, BeamPlanner, HwTask, Incr, Pos, ScanTask, Start, TaskSpec, XfRegs, MODE_IMAGE, MODE_TRACK,
+    REG_DELAY, REG_ERR_CLEAR,
 };
 
 use crate::driver::{Driver, ReadyPolicy, RegWrite};

@@ -75,8 +75,8 @@ fn beam_delay_pairs_sample_with_adc_of_e_plus_1_plus_d() {
         tb.task(raw_task(500.0, 500.0, 1.0, 0.0, 4, 0, 0, 150));
         tb.run(90);
         let j = tb.accepted(0) + 1 + XF_LATENCY; // first sample on the DAC (SPEC 5, 12)
-        // Sample k is shown after j+k and pairs with the ADC code set before edge j+k+1+d, which the FnSource
-        // produced for that edge.
+                                                 // Sample k is shown after j+k and pairs with the ADC code set before edge j+k+1+d, which the FnSource
+                                                 // produced for that edge.
         let p: Vec<u64> = (0..4).map(|k| by_edge(j + k + 1 + d) as u64).collect();
         let t: Vec<u64> = p.iter().map(|&v| v.saturating_sub(150)).collect();
         let f = j + 3 + 1 + d;
@@ -112,7 +112,8 @@ fn averaging_floors_the_mean() {
     tb2.task(raw_task(10.0, 10.0, 0.0, 0.0, 3, 2, 0, 0));
     tb2.run(40);
     let j2 = tb2.accepted(0) + 1 + XF_LATENCY;
-    let q: Vec<u64> = (0..3).map(|i| (1..=4).map(|k| vals[((j2 + 4 * i + k) % 12) as usize] as u64).sum::<u64>() / 4).collect();
+    let q: Vec<u64> =
+        (0..3).map(|i| (1..=4).map(|k| vals[((j2 + 4 * i + k) % 12) as usize] as u64).sum::<u64>() / 4).collect();
     let r2 = ResultRecord::from_outputs(tb2.out(j2 + 12 + 4)).expect("record");
     assert_eq!((r2.pmin as u64, r2.pmax as u64), (*q.iter().min().unwrap(), *q.iter().max().unwrap()));
     tb.assert_lockstep();
@@ -417,7 +418,17 @@ fn validated_api_rejects_what_the_hardware_must_not_see() {
     let t = ScanTask::line((16000.0, 100.0), (16383.0, 100.0), 100, 1, 0, 0, 1, MODE_TRACK).unwrap();
     let mut p = BeamPlanner::new();
     assert!(p.plan(&t).is_ok());
-    let c = ScanTask::new(TaskSpec { start: Start::Continue, dx: Incr::from_num(1), dy: Incr::ZERO, n: 10, avg: 1, thresh: 0, id: 0, mode: MODE_TRACK }).unwrap();
+    let c = ScanTask::new(TaskSpec {
+        start: Start::Continue,
+        dx: Incr::from_num(1),
+        dy: Incr::ZERO,
+        n: 10,
+        avg: 1,
+        thresh: 0,
+        id: 0,
+        mode: MODE_TRACK,
+    })
+    .unwrap();
     let e = p.plan(&c).unwrap_err().to_string();
     assert!(e.contains("axis x") && e.contains("allowed 0 ..= 16383.99993896"), "{e}");
 }

@@ -35,7 +35,8 @@ fn a_divergence_is_reported_with_everything_needed_to_debug_it() {
     let info = RunInfo { name: "harness_selftest".into(), seed: 77, replay: "replay-command-here".into() };
     let dir = std::env::temp_dir().join("scan-harness-selftest");
     let _ = std::fs::remove_dir_all(&dir);
-    let mut c = Cosim::new(Golden::new(), Broken { g: Golden::new(), cycle: 0, at: 5000 }, SyntheticSource::new(77, 2), info);
+    let mut c =
+        Cosim::new(Golden::new(), Broken { g: Golden::new(), cycle: 0, at: 5000 }, SyntheticSource::new(77, 2), info);
     c.ls.set_vcd_dir(Some(dir.clone()));
     drive_random(&mut c, StreamConfig::default(), 77, 20_000);
     let r = c.finish();

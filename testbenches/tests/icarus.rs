@@ -42,7 +42,9 @@ fn testbench_source() -> String {
     }
     v.push_str(");\n    integer fi, fo, n;\n    reg [8*512-1:0] fin, fout;\n    initial begin\n");
     v.push_str("        if (!$value$plusargs(\"in=%s\", fin) || !$value$plusargs(\"out=%s\", fout)) begin $display(\"usage: +in=FILE +out=FILE\"); $finish; end\n");
-    v.push_str("        fi = $fopen(fin, \"r\"); fo = $fopen(fout, \"w\");\n        n = 1;\n        while (n > 0) begin\n");
+    v.push_str(
+        "        fi = $fopen(fin, \"r\"); fo = $fopen(fout, \"w\");\n        n = 1;\n        while (n > 0) begin\n",
+    );
     let fmt: Vec<&str> = INPUT_PORTS.iter().map(|_| "%h").collect();
     let args: Vec<&str> = INPUT_PORTS.iter().map(|p| p.0).collect();
     writeln!(v, "            n = $fscanf(fi, \"{}\\n\", {});", fmt.join(" "), args.join(", ")).unwrap();
@@ -100,7 +102,12 @@ fn icarus_equals_verilator_and_golden_cycle_for_cycle() {
         .args(&sources)
         .output()
         .unwrap_or_else(|e| panic!("cannot run `{iverilog}` ({e}): install Icarus Verilog (apt-get install iverilog, or `sh tools/deps.sh`)"));
-    assert!(out.status.success(), "iverilog failed:\n{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "iverilog failed:\n{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
 
     let seed = scan_testbench::seed_or(11);
     let trace = stimulus(seed, 60_000);
@@ -125,7 +132,14 @@ fn icarus_equals_verilator_and_golden_cycle_for_cycle() {
     let icarus: Vec<Vec<u64>> = std::fs::read_to_string(&fout)
         .unwrap()
         .lines()
-        .map(|l| l.split_whitespace().map(|h| u64::from_str_radix(h, 16).unwrap_or_else(|_| panic!("Icarus printed a non-hex value `{h}` (X or Z?)"))).collect())
+        .map(|l| {
+            l.split_whitespace()
+                .map(|h| {
+                    u64::from_str_radix(h, 16)
+                        .unwrap_or_else(|_| panic!("Icarus printed a non-hex value `{h}` (X or Z?)"))
+                })
+                .collect()
+        })
         .collect();
     assert_eq!(icarus.len(), trace.len(), "Icarus produced {} cycles of {}", icarus.len(), trace.len());
 

@@ -8,7 +8,15 @@ use scan_iface::*;
 use scan_testbench::source::SequenceSource;
 
 fn legal_task() -> impl Strategy<Value = (ScanTask, u32, u32)> {
-    (0u32..16384 << 14, 0u32..16384 << 14, -(40i32 << 14)..(40 << 14), -(40i32 << 14)..(40 << 14), 1u32..=48, 0u32..=3, 0u32..=4)
+    (
+        0u32..16384 << 14,
+        0u32..16384 << 14,
+        -(40i32 << 14)..(40 << 14),
+        -(40i32 << 14)..(40 << 14),
+        1u32..=48,
+        0u32..=3,
+        0u32..=4,
+    )
         .prop_filter_map("path must stay in range", |(x, y, dx, dy, n, a, s)| {
             let spec = TaskSpec {
                 start: Start::Jump { x: Pos::from_bits(x), y: Pos::from_bits(y), settle: s },

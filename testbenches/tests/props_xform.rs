@@ -33,7 +33,12 @@ fn code_at(tb: &mut Tb, p: (u32, u32)) -> (u16, u16, Outputs) {
 
 fn params() -> impl Strategy<Value = XfParams> {
     (-XF_SCALE_MAX..XF_SCALE_MAX, -10.0f64..10.0, 0.0f64..16383.0, 0.0f64..16383.0, -20000i32..20000, -20000i32..20000)
-        .prop_map(|(scale, theta, cx, cy, ox, oy)| XfParams { scale, theta, centre: (cx.floor(), cy.floor()), offset: (ox, oy) })
+        .prop_map(|(scale, theta, cx, cy, ox, oy)| XfParams {
+            scale,
+            theta,
+            centre: (cx.floor(), cy.floor()),
+            offset: (ox, oy),
+        })
 }
 
 proptest! {
@@ -147,7 +152,8 @@ fn scan_iface_and_golden_reference_encode_the_same_registers() {
     // Two encodings of the same parameters (the API's and the reference's) must agree bit for bit.
     for (s, th) in [(1.0, 0.0), (0.5, 1.0), (1.9, -2.5), (0.73, 3.1), (-1.2, 0.3)] {
         let a = XfRegs::similarity(s, th, (8000.25, 100.5), (-7, 300)).unwrap().writes();
-        let b = XfParams { scale: s, theta: th, centre: (8000.25, 100.5), offset: (-7, 300) }.register_writes().unwrap();
+        let b =
+            XfParams { scale: s, theta: th, centre: (8000.25, 100.5), offset: (-7, 300) }.register_writes().unwrap();
         assert_eq!(a, b, "scale {s} theta {th}");
     }
 }

@@ -18,7 +18,10 @@ fn run(name: &str, cfg: StreamConfig, default_seed: u64, cycles: u64, min_tasks:
     // The stream must actually have exercised the core, or the lockstep pass means nothing.
     assert!(stats.tasks >= min_tasks * cycles_scale(), "{name}: only {} tasks in {cycles} cycles", stats.tasks);
     assert!(stats.results > 0, "{name}: no results");
-    eprintln!("{name}: seed {seed}, {} cycles, {} tasks, {} results, {} pixels, {} invalid, {} overflow, {} resets", stats.cycles, stats.tasks, stats.results, stats.pixels, stats.invalid_tasks, stats.overflow_tasks, stats.resets);
+    eprintln!(
+        "{name}: seed {seed}, {} cycles, {} tasks, {} results, {} pixels, {} invalid, {} overflow, {} resets",
+        stats.cycles, stats.tasks, stats.results, stats.pixels, stats.invalid_tasks, stats.overflow_tasks, stats.resets
+    );
 }
 
 #[test]
@@ -34,7 +37,8 @@ fn random_long_lines_heavy_averaging() {
 
 #[test]
 fn random_connected_paths_and_short_lines() {
-    let cfg = StreamConfig { max_n: 8, max_avg_log2: 1, max_settle: 2, continue_per_mille: 700, ..StreamConfig::default() };
+    let cfg =
+        StreamConfig { max_n: 8, max_avg_log2: 1, max_settle: 2, continue_per_mille: 700, ..StreamConfig::default() };
     run("random_connected_paths_and_short_lines", cfg, 3, 300_000, 5000);
 }
 

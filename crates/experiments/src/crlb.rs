@@ -39,8 +39,8 @@ use scan_firmware::{
     LineGeometry, RecordLimits, Tracker, TrackerConfig,
 };
 use scan_iface::{BeamPlanner, ScanTask, TaskSpec, MODE_IMAGE, MODE_TRACK};
-use sem_sim::rng::Xoshiro256pp;
 use scan_testbench::RunInfo;
+use sem_sim::rng::Xoshiro256pp;
 use sem_sim::{law4, PatternSpec, PlacedPattern, Pose, RingPattern, Sem, SemConfig};
 
 use crate::rig::{calibration_of, mean_std, setting, with_core, ExpError, Flow, Loop, Preset, RunStats, SemModel};
@@ -91,7 +91,11 @@ impl CrlbConfig {
 
     fn validate(&self) -> Result<(), ExpError> {
         if self.currents_pa.is_empty() || self.currents_pa.iter().any(|i| !(i.is_finite() && *i > 0.0 && *i <= 1e5)) {
-            return Err(setting("currents_pa", format!("{:?}", self.currents_pa), "one or more currents in (0, 1e5] pA"));
+            return Err(setting(
+                "currents_pa",
+                format!("{:?}", self.currents_pa),
+                "one or more currents in (0, 1e5] pA",
+            ));
         }
         if !(2..=100_000).contains(&self.updates) {
             return Err(setting("updates", self.updates, "2 ..= 100000"));
@@ -204,7 +208,9 @@ pub fn run(cfg: &CrlbConfig) -> Result<CrlbResult, ExpError> {
         let mut bounds = Vec::new();
         let mut bounds_geom = Vec::new();
         for axis in Axis::BOTH {
-            let task = fw.line_task(truth, axis, 0, 0).map_err(|r| setting("position_nm", format!("{truth}"), r.to_string()))?;
+            let task = fw
+                .line_task(truth, axis, 0, 0)
+                .map_err(|r| setting("position_nm", format!("{truth}"), r.to_string()))?;
             let g = LineGeometry::of_task(&task, (0, 0));
             let b = line_crlb(&SemModel(&sem), &g, &cal, axis.unit(), &cfg.options)?;
             pixel_nm = b.pixel_nm;
@@ -217,9 +223,22 @@ pub fn run(cfg: &CrlbConfig) -> Result<CrlbResult, ExpError> {
         let info = RunInfo {
             name: format!("crlb-{i_pa}pA"),
             seed,
-            replay: format!("cargo run --release -p scangen -- crlb --seed {} (same options; current {i_pa} pA)", cfg.seed),
+            replay: format!(
+                "cargo run --release -p scangen -- crlb --seed {} (same options; current {i_pa} pA)",
+                cfg.seed
+            ),
         };
-        let mc = [0, 1].map(|a| cog_monte_carlo(&bounds[a], &bounds_geom[a], &cal, &cfg.tracker, Axis::BOTH[a], cfg.mc_draws, seed ^ (0x5eed + a as u64)));
+        let mc = [0, 1].map(|a| {
+            cog_monte_carlo(
+                &bounds[a],
+                &bounds_geom[a],
+                &cal,
+                &cfg.tracker,
+                Axis::BOTH[a],
+                cfg.mc_draws,
+                seed ^ (0x5eed + a as u64),
+            )
+        });
         let oracle_info = RunInfo { name: format!("crlb-oracle-{i_pa}pA"), ..info.clone() };
         let (oracle, oracle_gain) = if cfg.oracle_pairs > 0 {
             let sem2 = Sem::new(cfg.sem_for(i_pa)?, seed ^ 0x0AC1E)?;
@@ -230,7 +249,8 @@ pub fn run(cfg: &CrlbConfig) -> Result<CrlbResult, ExpError> {
         let (open, closed) = with_core(sem, cfg.golden_only, info, |c| {
             let mut lp = Loop::new(fw, c);
             let p = lp.fw.add_pattern(truth)?;
-            let guard = (cfg.updates as u64 + 10) * cfg.tracker.update_period_cycles.max(cfg.tracker.min_update_cycles()) * 4;
+            let guard =
+                (cfg.updates as u64 + 10) * cfg.tracker.update_period_cycles.max(cfg.tracker.min_update_cycles()) * 4;
             let mut phases = Vec::new();
             for open_loop in [true, false] {
                 let mut s = Series::default();
@@ -251,7 +271,11 @@ pub fn run(cfg: &CrlbConfig) -> Result<CrlbResult, ExpError> {
                             s.ys.push(u.position_nm.y);
                             s.thr[0] += u.lines[0].line.threshold as f64;
                             s.thr[1] += u.lines[1].line.threshold as f64;
-                            if s.xs.len() >= cfg.updates || open_loop { Flow::Stop } else { Flow::Continue }
+                            if s.xs.len() >= cfg.updates || open_loop {
+                                Flow::Stop
+                            } else {
+                                Flow::Continue
+                            }
                         }
                         Event::Lost { .. } => {
                             s.lost += 1;
@@ -276,7 +300,10 @@ pub fn run(cfg: &CrlbConfig) -> Result<CrlbResult, ExpError> {
         let (mx, sx) = mean_std(xs);
         let (my, sy) = mean_std(ys);
         let measured = [sx, sy];
-        let lin = [cog_sigma_linearised(&bounds[0], thr[0]).unwrap_or(f64::NAN), cog_sigma_linearised(&bounds[1], thr[1]).unwrap_or(f64::NAN)];
+        let lin = [
+            cog_sigma_linearised(&bounds[0], thr[0]).unwrap_or(f64::NAN),
+            cog_sigma_linearised(&bounds[1], thr[1]).unwrap_or(f64::NAN),
+        ];
         points.push(CrlbPoint {
             current_pa: i_pa,
             primaries_per_sample: pps,
@@ -394,7 +421,9 @@ fn oracle_run(
     }
     let mut tasks = Vec::new();
     for axis in Axis::BOTH {
-        let t = fw.line_task(truth, axis, 0, axis.index() as u8).map_err(|r| setting("position_nm", format!("{truth}"), r.to_string()))?;
+        let t = fw
+            .line_task(truth, axis, 0, axis.index() as u8)
+            .map_err(|r| setting("position_nm", format!("{truth}"), r.to_string()))?;
         let spec = TaskSpec { mode: MODE_TRACK | MODE_IMAGE, ..*t.spec() };
         let t = ScanTask::new(spec).map_err(|e| setting("oracle task", "", e.to_string()))?;
         debug_assert_eq!(LineGeometry::of_task(&t, (0, 0)), geoms[axis.index()]);

@@ -150,8 +150,10 @@ pub struct ErrmapResult {
 pub fn run(cfg: &ErrmapConfig) -> Result<ErrmapResult, ExpError> {
     cfg.validate()?;
     let mut sc = cfg.sem.clone();
-    sc.patterns =
-        vec![PlacedPattern { spec: PatternSpec::Particle(cfg.particle), pose: Pose::new(cfg.centre_nm.0, cfg.centre_nm.1, 0.0) }];
+    sc.patterns = vec![PlacedPattern {
+        spec: PatternSpec::Particle(cfg.particle),
+        pose: Pose::new(cfg.centre_nm.0, cfg.centre_nm.1, 0.0),
+    }];
     let sem = Sem::new(sc, cfg.seed)?;
     let cal = calibration_of(&sem);
     let delay = sem.total_lag_samples();
@@ -197,7 +199,11 @@ pub fn run(cfg: &ErrmapConfig) -> Result<ErrmapResult, ExpError> {
                         Some(Ok(m)) => got.push(m),
                         Some(Err(why)) => lost = Some(why),
                         None => {
-                            return Err(setting("tracker", "no result", format!("an event within {guard} cycles of each pair")))
+                            return Err(setting(
+                                "tracker",
+                                "no result",
+                                format!("an event within {guard} cycles of each pair"),
+                            ))
                         }
                     }
                 }
@@ -261,7 +267,13 @@ pub fn particle_area_centroid(p: &ParticlePattern) -> (f64, f64) {
     (2.0 / 3.0 * mx / a2, 2.0 / 3.0 * my / a2)
 }
 
-fn summarise(cfg: &ErrmapConfig, points: Vec<ErrPoint>, pixel_nm: f64, centroid_nm: (f64, f64), stats: RunStats) -> ErrmapResult {
+fn summarise(
+    cfg: &ErrmapConfig,
+    points: Vec<ErrPoint>,
+    pixel_nm: f64,
+    centroid_nm: (f64, f64),
+    stats: RunStats,
+) -> ErrmapResult {
     let inside: Vec<&ErrPoint> = points.iter().filter(|p| p.inside(cfg.box_nm)).collect();
     let measured_inside: Vec<&&ErrPoint> = inside.iter().filter(|p| p.lost.is_none()).collect();
     let (mut max_in, mut worst) = (f64::NAN, (f64::NAN, f64::NAN));
@@ -274,7 +286,11 @@ fn summarise(cfg: &ErrmapConfig, points: Vec<ErrPoint>, pixel_nm: f64, centroid_
     let max_c = measured_inside.iter().map(|p| p.err_centroid_nm).fold(f64::NAN, f64::max);
     let rms_of = |f: &dyn Fn(&ErrPoint) -> f64| {
         let v: Vec<f64> = measured_inside.iter().map(|p| f(p)).filter(|v| v.is_finite()).collect();
-        if v.is_empty() { f64::NAN } else { (v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64).sqrt() }
+        if v.is_empty() {
+            f64::NAN
+        } else {
+            (v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64).sqrt()
+        }
     };
     let noise_inside_nm = (rms_of(&|p| p.noise_nm.0), rms_of(&|p| p.noise_nm.1));
     let rms = if measured_inside.is_empty() {

@@ -3,24 +3,31 @@
 
 use std::time::Instant;
 
+use rtl_sim::RtlCore;
 use scan_firmware::{Event, FirmwareError, Tracker};
 use scan_golden::Golden;
 use scan_iface::{HwTask, Outputs, Pixel, ResultRecord, ScanCoreModel, REG_DELAY};
 use scan_testbench::driver::RegWrite;
 use scan_testbench::{Cosim, Report, RunInfo, Unchecked};
 use sem_sim::{ConfigError, Sem, SemConfig};
-use rtl_sim::RtlCore;
 
 /// Why an experiment could not run (as opposed to what it measured).
 #[derive(Debug, Clone, PartialEq)]
 pub enum ExpError {
     /// A setting of the experiment itself; names the field and the allowed range.
-    Setting { field: &'static str, value: String, allowed: String },
+    Setting {
+        field: &'static str,
+        value: String,
+        allowed: String,
+    },
     Sem(ConfigError),
     Tracker(scan_firmware::SettingsError),
     Firmware(FirmwareError),
     /// The core did not take the DELAY register write.
-    Delay { wanted: u32, got: u8 },
+    Delay {
+        wanted: u32,
+        got: u8,
+    },
     Crlb(scan_firmware::CrlbError),
 }
 

@@ -88,7 +88,11 @@ impl TrackConfig {
         if self.sweep_um_s.iter().any(|v| !(v.is_finite() && *v > 0.0 && *v <= 1e5))
             || self.sweep_um_s.windows(2).any(|w| w[1] <= w[0])
         {
-            return Err(setting("sweep_um_s", format!("{:?}", self.sweep_um_s), "ascending velocities in (0, 1e5] um/s"));
+            return Err(setting(
+                "sweep_um_s",
+                format!("{:?}", self.sweep_um_s),
+                "ascending velocities in (0, 1e5] um/s",
+            ));
         }
         if self.sweep_refine_steps > 20 {
             return Err(setting("sweep_refine_steps", self.sweep_refine_steps, "0 ..= 20"));
@@ -279,8 +283,11 @@ pub fn run(cfg: &TrackConfig) -> Result<TrackResult, ExpError> {
             &mut |_, ev, _| {
                 match ev {
                     Event::Position(u) => {
-                        let (k, truth): (usize, Box<dyn Fn(u64) -> Point2<f64>>) =
-                            if u.pattern == ps { (0, Box::new(|_| stationary)) } else { (1, Box::new(|t| mover.at(t))) };
+                        let (k, truth): (usize, Box<dyn Fn(u64) -> Point2<f64>>) = if u.pattern == ps {
+                            (0, Box::new(|_| stationary))
+                        } else {
+                            (1, Box::new(|t| mover.at(t)))
+                        };
                         trace.push(trace_point(&u, k, &*truth, t0));
                     }
                     Event::Lost { pattern, cycle, reason } => {
@@ -360,7 +367,10 @@ fn sweep_run(cfg: &TrackConfig, v_um_s: f64, seed: u64, stats: &mut RunStats) ->
     let info = RunInfo {
         name: format!("track-sweep-{v_um_s}"),
         seed,
-        replay: format!("cargo run --release -p scangen -- track --seed {} (same options; sweep at {v_um_s} um/s)", cfg.seed),
+        replay: format!(
+            "cargo run --release -p scangen -- track --seed {} (same options; sweep at {v_um_s} um/s)",
+            cfg.seed
+        ),
     };
     let every = cfg.motion_every_cycles;
     let range = cfg.tracker.tracking_range_nm;
@@ -400,6 +410,13 @@ fn sweep_run(cfg: &TrackConfig, v_um_s: f64, seed: u64, stats: &mut RunStats) ->
         let s = stats_of(&refs);
         let max_err = if pts.is_empty() { f64::NAN } else { s.max_abs_nm };
         let tracked = lost.is_none() && pts.len() >= 3 && max_err < range;
-        Ok(SweepPoint { velocity_um_s: v_um_s, updates: pts.len(), lost, max_err_nm: max_err, rms_err_nm: s.rms_nm, tracked })
+        Ok(SweepPoint {
+            velocity_um_s: v_um_s,
+            updates: pts.len(),
+            lost,
+            max_err_nm: max_err,
+            rms_err_nm: s.rms_nm,
+            tracked,
+        })
     })
 }

@@ -14,7 +14,8 @@ use scan_experiments::rig::{with_core, Flow, Loop};
 use scan_experiments::track::TrackConfig;
 use scan_experiments::{calibration_of, crlb, errmap, track, ExpError, Preset, SemModel};
 use scan_firmware::{
-    line_crlb, next_threshold, record_of_pixels, Axis, CrlbOptions, Event, LineGeometry, LostReason, Tracker, TrackerConfig,
+    line_crlb, next_threshold, record_of_pixels, Axis, CrlbOptions, Event, LineGeometry, LostReason, Tracker,
+    TrackerConfig,
 };
 use scan_testbench::RunInfo;
 use sem_sim::{PatternSpec, PlacedPattern, Pose, RingPattern, Sem, SemConfig};
@@ -26,7 +27,8 @@ fn four_se(n: usize) -> f64 {
 
 fn ring_sem(cfg: SemConfig, at: (f64, f64), seed: u64) -> Sem {
     let mut sc = cfg;
-    sc.patterns = vec![PlacedPattern { spec: PatternSpec::Ring(RingPattern::default()), pose: Pose::new(at.0, at.1, 0.0) }];
+    sc.patterns =
+        vec![PlacedPattern { spec: PatternSpec::Ring(RingPattern::default()), pose: Pose::new(at.0, at.1, 0.0) }];
     Sem::new(sc, seed).unwrap()
 }
 
@@ -77,7 +79,11 @@ fn crlb_is_attained_by_the_oracle_and_the_cog_noise_lies_between_the_bound_and_i
         // The oracle's variance under the model is exactly the bound: its sample sd over the pairs must match.
         let tol = four_se(cfg.oracle_pairs);
         let q = p.oracle_nm[a] / crlb;
-        assert!((1.0 - tol..=1.0 + tol).contains(&q), "axis {a}: oracle {} vs CRLB {crlb} (ratio {q}, tol {tol})", p.oracle_nm[a]);
+        assert!(
+            (1.0 - tol..=1.0 + tol).contains(&q),
+            "axis {a}: oracle {} vs CRLB {crlb} (ratio {q}, tol {tol})",
+            p.oracle_nm[a]
+        );
         // ... and its response to a known displacement has the model's scale: the gain's standard error is
         // sqrt(2 / pairs) sigma / shift.
         let se = (2.0 / cfg.oracle_pairs as f64).sqrt() * p.oracle_nm[a] / cfg.oracle_shift_nm;
@@ -90,7 +96,11 @@ fn crlb_is_attained_by_the_oracle_and_the_cog_noise_lies_between_the_bound_and_i
         assert!(m >= crlb, "axis {a}: measured {m} below the bound {crlb}");
         assert!(m <= k * crlb, "axis {a}: measured {m} above k = {k} x CRLB {crlb}");
         let q = m / p.cog_mc_nm[a];
-        assert!((1.0 - tol..=1.0 + tol).contains(&q), "axis {a}: measured {m} vs CoG MC {} (tol {tol})", p.cog_mc_nm[a]);
+        assert!(
+            (1.0 - tol..=1.0 + tol).contains(&q),
+            "axis {a}: measured {m} vs CoG MC {} (tol {tol})",
+            p.cog_mc_nm[a]
+        );
         // Unbiased up to the noise of the mean.
         assert!(p.bias_nm[a].abs() < 4.0 * m / (cfg.updates as f64).sqrt(), "axis {a}: bias {}", p.bias_nm[a]);
         // Efficiency is the bound over the measured variance (the thresholded CoG is far from efficient).
@@ -117,7 +127,11 @@ fn closed_loop_tracking_noise_is_the_model_noise_plus_at_most_the_pixel_phase_er
         let tol = four_se(st.updates);
         for (a, n) in [st.noise_nm.0, st.noise_nm.1].into_iter().enumerate() {
             let (lo, hi) = (sigma[a] * (1.0 - tol), (sigma[a] + e_max) * (1.0 + tol));
-            assert!(n >= lo && n <= hi, "axis {a}: tracking noise {n} outside [{lo}, {hi}] (model {}, pixel phase {e_max})", sigma[a]);
+            assert!(
+                n >= lo && n <= hi,
+                "axis {a}: tracking noise {n} outside [{lo}, {hi}] (model {}, pixel phase {e_max})",
+                sigma[a]
+            );
         }
     }
 }
@@ -169,7 +183,11 @@ fn run_and_disturb(tcfg: TrackerConfig, before: usize, disturb: impl Fn(&mut Sem
             if let Event::Position(_) = ev {
                 positions += 1;
             }
-            if positions >= before { Flow::Stop } else { Flow::Continue }
+            if positions >= before {
+                Flow::Stop
+            } else {
+                Flow::Continue
+            }
         })?;
         disturb(c.sem());
         let mut after = Vec::new();
@@ -193,7 +211,12 @@ fn a_removed_pattern_is_reported_lost_and_never_given_a_position() {
     assert!(after.iter().all(|e| !matches!(e, Event::Position(_))), "{after:?}");
     match &after[..] {
         [Event::Lost { reason, .. }] => assert!(
-            matches!(reason, LostReason::LowContrast { .. } | LostReason::NoPixelAboveThreshold { .. } | LostReason::TooFewAbove { .. }),
+            matches!(
+                reason,
+                LostReason::LowContrast { .. }
+                    | LostReason::NoPixelAboveThreshold { .. }
+                    | LostReason::TooFewAbove { .. }
+            ),
             "{reason}"
         ),
         e => panic!("expected exactly one Lost, got {e:?}"),
@@ -205,7 +228,8 @@ fn a_jump_beyond_the_tracking_range_is_lost() {
     // Range 200 nm; the ring jumps 400 nm in x: both lines still see its column (radius 500 nm), the x line
     // measures the jump, which the tracker refuses.
     let tcfg = TrackerConfig { tracking_range_nm: 200.0, ..TrackerConfig::default() };
-    let (_, after) = run_and_disturb(tcfg, 3, |sem| sem.set_pattern_position(sem_sim::PatternId(0), 400.0, 0.0).unwrap());
+    let (_, after) =
+        run_and_disturb(tcfg, 3, |sem| sem.set_pattern_position(sem_sim::PatternId(0), 400.0, 0.0).unwrap());
     match &after[..] {
         [Event::Lost { reason: LostReason::JumpBeyondRange { axis: Axis::X, jump_nm, range_nm }, .. }] => {
             assert_eq!(*range_nm, 200.0);

@@ -125,13 +125,22 @@ mod tests {
     fn lost_records_give_no_position() {
         // sv = 0: everything below the threshold.
         let r = record_of_pixels(&[100, 200, 300, 250], 1000, 0);
-        assert_eq!(checked_cog(&r, 1000, Axis::X, LIM), Err(LostReason::NoPixelAboveThreshold { axis: Axis::X, threshold: 1000 }));
+        assert_eq!(
+            checked_cog(&r, 1000, Axis::X, LIM),
+            Err(LostReason::NoPixelAboveThreshold { axis: Axis::X, threshold: 1000 })
+        );
         // Low contrast: a flat noisy line.
         let r = record_of_pixels(&[1000, 1040, 1010, 1060, 1020], 1030, 0);
         assert!(r.sv > 0);
-        assert_eq!(checked_cog(&r, 1030, Axis::Y, LIM), Err(LostReason::LowContrast { axis: Axis::Y, contrast: 60, min: 100 }));
+        assert_eq!(
+            checked_cog(&r, 1030, Axis::Y, LIM),
+            Err(LostReason::LowContrast { axis: Axis::Y, contrast: 60, min: 100 })
+        );
         // One single pixel above the threshold: too few.
         let r = record_of_pixels(&[1000, 1000, 5000, 1000], 3000, 0);
-        assert_eq!(checked_cog(&r, 3000, Axis::X, LIM), Err(LostReason::TooFewAbove { axis: Axis::X, nabove: 1, min: 2 }));
+        assert_eq!(
+            checked_cog(&r, 3000, Axis::X, LIM),
+            Err(LostReason::TooFewAbove { axis: Axis::X, nabove: 1, min: 2 })
+        );
     }
 }

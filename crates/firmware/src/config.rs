@@ -85,7 +85,10 @@ impl TrackerConfig {
         if !(l.is_finite() && l > 0.0) {
             return Err(bad("line_length_nm", l, "> 0 nm (finite)"));
         }
-        let codes = cal.nm_vec_to_dac(nalgebra::Vector2::new(l, 0.0)).norm().max(cal.nm_vec_to_dac(nalgebra::Vector2::new(0.0, l)).norm());
+        let codes = cal
+            .nm_vec_to_dac(nalgebra::Vector2::new(l, 0.0))
+            .norm()
+            .max(cal.nm_vec_to_dac(nalgebra::Vector2::new(0.0, l)).norm());
         if codes > 16000.0 {
             let max = l * 16000.0 / codes;
             return Err(bad("line_length_nm", l, format!("> 0 ..= {max:.0} nm (16000 DAC LSB with this calibration)")));

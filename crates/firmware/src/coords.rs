@@ -103,7 +103,11 @@ impl Calibration {
         }
         for (f, v) in [("origin_code.x", origin_code.x), ("origin_code.y", origin_code.y)] {
             if !(v.is_finite() && (0.0..=16384.0).contains(&v)) {
-                return Err(CalibrationError::OutOfRange { field: f, value: v.to_string(), allowed: "0 ..= 16384 LSB" });
+                return Err(CalibrationError::OutOfRange {
+                    field: f,
+                    value: v.to_string(),
+                    allowed: "0 ..= 16384 LSB",
+                });
             }
         }
         let t = -(m * origin_code.coords);
@@ -184,12 +188,7 @@ impl LineGeometry {
             Start::Jump { x, y, .. } => (x.to_bits(), y.to_bits()),
             Start::Continue => beam_raw,
         };
-        LineGeometry {
-            start_raw,
-            incr_raw: (s.dx.to_bits() as i64, s.dy.to_bits() as i64),
-            n: s.n,
-            avg: s.avg,
-        }
+        LineGeometry { start_raw, incr_raw: (s.dx.to_bits() as i64, s.dy.to_bits() as i64), n: s.n, avg: s.avg }
     }
 
     pub fn start(&self) -> Vector2<f64> {
@@ -342,7 +341,11 @@ mod tests {
     #[test]
     fn scan_space_round_trips_and_composes_with_calibration() {
         let cal = rotated_cal();
-        for t in [task(5000.0, 6000.5, 0.25, 0.0, 100, 4), task(9000.0, 100.0, 0.0, 0.5, 50, 1), task(3000.0, 3000.0, 0.3, -0.2, 200, 8)] {
+        for t in [
+            task(5000.0, 6000.5, 0.25, 0.0, 100, 4),
+            task(9000.0, 100.0, 0.0, 0.5, 50, 1),
+            task(3000.0, 3000.0, 0.3, -0.2, 200, 8),
+        ] {
             let g = LineGeometry::of_task(&t, (0, 0));
             for &(c, w) in &[(0.0, 0.0), (12.34, 0.0), (49.5, 2.0), (-3.0, -1.5)] {
                 let p = Point2::new(c, w);

@@ -79,7 +79,13 @@ pub struct CrlbOptions {
 
 impl Default for CrlbOptions {
     fn default() -> Self {
-        CrlbOptions { derivative_step_nm: 0.5, inter_pixel: true, pixel_quantisation: true, lag_cutoff: 1e-9, max_lag: 4096 }
+        CrlbOptions {
+            derivative_step_nm: 0.5,
+            inter_pixel: true,
+            pixel_quantisation: true,
+            lag_cutoff: 1e-9,
+            max_lag: 4096,
+        }
     }
 }
 
@@ -251,7 +257,8 @@ mod tests {
 
     fn geom(n: u32, avg: u32) -> LineGeometry {
         // x line over 2 n LSB (not necessarily an exact increment: the bound uses the exact codes).
-        let t = ScanTask::line((6000.0, 8192.0), (6000.0 + 2.0 * n as f64, 8192.0), n, avg, 0, 0, 0, MODE_TRACK).unwrap();
+        let t =
+            ScanTask::line((6000.0, 8192.0), (6000.0 + 2.0 * n as f64, 8192.0), n, avg, 0, 0, 0, MODE_TRACK).unwrap();
         LineGeometry::of_task(&t, (0, 0))
     }
 

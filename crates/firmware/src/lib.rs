@@ -62,9 +62,10 @@ pub use config::{SettingsError, TrackerConfig, CLOCK_HZ, PIPELINE_SLACK_CYCLES};
 pub use coords::{Axis, Calibration, CalibrationError, LineGeometry};
 pub use crlb::{cog_sigma_linearised, line_crlb, CrlbError, CrlbOptions, DetectorModel, FnModel, LineCrlb};
 pub use rotation::{
-    solve_square, CoreAction, Edge, RotPose, RotationConfig, RotationEvent, RotationLost, RotationStatus, RotationTracker,
+    solve_square, CoreAction, Edge, RotPose, RotationConfig, RotationEvent, RotationLost, RotationStatus,
+    RotationTracker,
 };
 pub use tracker::{
-    Event, FirmwareError, LineMeasurement, PatternId, PatternStatus, PlannedLine, PositionUpdate, Tracker, TrackerStats,
-    MAX_PATTERNS,
+    Event, FirmwareError, LineMeasurement, PatternId, PatternStatus, PlannedLine, PositionUpdate, Tracker,
+    TrackerStats, MAX_PATTERNS,
 };

@@ -117,10 +117,18 @@ pub struct PositionUpdate {
 #[allow(clippy::large_enum_variant)]
 pub enum Event {
     /// A priming pair set the thresholds (no position).
-    Primed { pattern: PatternId, available_cycle: u64, thresholds: [u16; 2] },
+    Primed {
+        pattern: PatternId,
+        available_cycle: u64,
+        thresholds: [u16; 2],
+    },
     Position(PositionUpdate),
     /// The pattern is lost; no position.
-    Lost { pattern: PatternId, cycle: u64, reason: LostReason },
+    Lost {
+        pattern: PatternId,
+        cycle: u64,
+        reason: LostReason,
+    },
 }
 
 /// Counters of a tracker's run.
@@ -142,7 +150,9 @@ impl TrackerStats {
     /// Achieved pair (update) rate between the first and the last issue (Hz), if at least two pairs went out.
     pub fn achieved_rate_hz(&self) -> Option<f64> {
         match (self.first_issue, self.last_issue) {
-            (Some(a), Some(b)) if b > a && self.pairs >= 2 => Some((self.pairs - 1) as f64 * crate::CLOCK_HZ / (b - a) as f64),
+            (Some(a), Some(b)) if b > a && self.pairs >= 2 => {
+                Some((self.pairs - 1) as f64 * crate::CLOCK_HZ / (b - a) as f64)
+            }
             _ => None,
         }
     }
@@ -182,7 +192,11 @@ impl Tracker {
     pub fn new(cfg: TrackerConfig, cal: Calibration, beam_delay: u32) -> Result<Tracker, SettingsError> {
         cfg.validate(&cal)?;
         if beam_delay > 63 {
-            return Err(SettingsError { field: "beam_delay", value: beam_delay.to_string(), allowed: "0 ..= 63 samples".into() });
+            return Err(SettingsError {
+                field: "beam_delay",
+                value: beam_delay.to_string(),
+                allowed: "0 ..= 63 samples".into(),
+            });
         }
         Ok(Tracker {
             cfg,
@@ -217,7 +231,11 @@ impl Tracker {
             return Err(FirmwareError::TooManyPatterns);
         }
         self.check_inside(initial_nm)?;
-        self.patterns.push(PatternState { position_nm: initial_nm, thresholds: [0; 2], status: PatternStatus::Priming });
+        self.patterns.push(PatternState {
+            position_nm: initial_nm,
+            thresholds: [0; 2],
+            status: PatternStatus::Priming,
+        });
         Ok(PatternId(self.patterns.len() - 1))
     }
 
@@ -314,7 +332,8 @@ impl Tracker {
         if d_raw_y != 0 {
             s.y += 0.5;
         }
-        let oof = |what: &str, v: f64| LostReason::OutOfField(format!("{what} = {v:.3} LSB is outside 0 ..= 16383.99993896"));
+        let oof =
+            |what: &str, v: f64| LostReason::OutOfField(format!("{what} = {v:.3} LSB is outside 0 ..= 16383.99993896"));
         for (what, v) in [("start.x", s.x), ("start.y", s.y)] {
             if !(0.0..16384.0).contains(&v) {
                 return Err(oof(what, v));
@@ -385,7 +404,8 @@ impl Tracker {
                     self.stats.pairs += 1;
                     self.stats.first_issue.get_or_insert(now);
                     self.stats.last_issue = Some(now);
-                    self.phase = Phase::Scanning { pattern: p, issued: now, lines, recs: Vec::with_capacity(2), priming };
+                    self.phase =
+                        Phase::Scanning { pattern: p, issued: now, lines, recs: Vec::with_capacity(2), priming };
                     return vec![lines[0].task, lines[1].task];
                 }
                 Err(reason) => {
@@ -407,7 +427,10 @@ impl Tracker {
         if rec.id != lines[k].id {
             return Err(FirmwareError::UnexpectedResult {
                 got: rec.id,
-                expected: format!("the {:?} line of pattern {} (id {}) was expected", lines[k].axis, pattern, lines[k].id),
+                expected: format!(
+                    "the {:?} line of pattern {} (id {}) was expected",
+                    lines[k].axis, pattern, lines[k].id
+                ),
             });
         }
         recs.push((now, rec));
@@ -547,7 +570,8 @@ mod tests {
         assert_eq!(t.position(p), Some(u2.position_nm));
         // The lines of the next pair are centred on the new position.
         let tasks = t.poll(t.next_issue_cycle().unwrap());
-        let gx = LineGeometry { start_raw: (tasks[0].x, tasks[0].y), incr_raw: (tasks[0].dx_raw(), 0), n: 256, avg: 32 };
+        let gx =
+            LineGeometry { start_raw: (tasks[0].x, tasks[0].y), incr_raw: (tasks[0].dx_raw(), 0), n: 256, avg: 32 };
         let mid = gx.pixel_to_nm(127.5, &cal());
         assert!((mid.x - u2.position_nm.x).abs() < 0.01 && (mid.y - u2.position_nm.y).abs() < NM_PER_LSB);
     }
@@ -576,9 +600,18 @@ mod tests {
                 e => panic!("expected Lost, got {e:?}"),
             }
         };
-        assert!(matches!(lost_with(ResultRecord { sv: 0, sw: 0, ..rec(0, 0) }), LostReason::NoPixelAboveThreshold { axis: Axis::X, threshold: 5000 }));
-        assert!(matches!(lost_with(ResultRecord { pmin: 3000, pmax: 3500, ..rec(0, 1275) }), LostReason::LowContrast { contrast: 500, .. }));
-        assert!(matches!(lost_with(ResultRecord { nabove: 1, ..rec(0, 1275) }), LostReason::TooFewAbove { nabove: 1, .. }));
+        assert!(matches!(
+            lost_with(ResultRecord { sv: 0, sw: 0, ..rec(0, 0) }),
+            LostReason::NoPixelAboveThreshold { axis: Axis::X, threshold: 5000 }
+        ));
+        assert!(matches!(
+            lost_with(ResultRecord { pmin: 3000, pmax: 3500, ..rec(0, 1275) }),
+            LostReason::LowContrast { contrast: 500, .. }
+        ));
+        assert!(matches!(
+            lost_with(ResultRecord { nabove: 1, ..rec(0, 1275) }),
+            LostReason::TooFewAbove { nabove: 1, .. }
+        ));
         // 50 pixels = 703 nm > 600 nm.
         match lost_with(rec(0, 1775)) {
             LostReason::JumpBeyondRange { axis: Axis::X, jump_nm, range_nm } => {

@@ -166,7 +166,11 @@ impl Inputs {
     /// The same inputs with every field masked to its port width.
     pub fn masked(&self) -> Inputs {
         fn m32(v: u32, w: u32) -> u32 {
-            if w >= 32 { v } else { v & ((1u32 << w) - 1) }
+            if w >= 32 {
+                v
+            } else {
+                v & ((1u32 << w) - 1)
+            }
         }
         Inputs {
             task_x: m32(self.task_x, 28),
@@ -255,7 +259,12 @@ pub struct Pixel {
 
 impl Pixel {
     pub fn from_outputs(o: &Outputs) -> Option<Pixel> {
-        (o.pix_valid != 0).then_some(Pixel { value: o.pix_value, index: o.pix_index, id: o.pix_id, last: o.pix_last != 0 })
+        (o.pix_valid != 0).then_some(Pixel {
+            value: o.pix_value,
+            index: o.pix_index,
+            id: o.pix_id,
+            last: o.pix_last != 0,
+        })
     }
 }
 

@@ -3,7 +3,9 @@
 //! register formats and the *bound* of the transform's quantisation, which is all the API needs to reject a
 //! path that would leave the DAC range.
 
-use crate::ports::{REG_XF_COMMIT, REG_XF_CX, REG_XF_CY, REG_XF_M00, REG_XF_M01, REG_XF_M10, REG_XF_M11, REG_XF_OX, REG_XF_OY, XF_ONE};
+use crate::ports::{
+    REG_XF_COMMIT, REG_XF_CX, REG_XF_CY, REG_XF_M00, REG_XF_M01, REG_XF_M10, REG_XF_M11, REG_XF_OX, REG_XF_OY, XF_ONE,
+};
 use crate::task::TaskError;
 
 /// Smallest and largest signed 2.16 coefficient (raw).

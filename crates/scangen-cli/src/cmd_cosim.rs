@@ -4,9 +4,9 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use clap::Args;
+use scan_testbench::source::SyntheticSource;
 use scan_testbench::stimulus::StreamConfig;
 use scan_testbench::{drive_random, Cosim, RunInfo};
-use scan_testbench::source::SyntheticSource;
 
 #[derive(Args)]
 pub struct CosimArgs {
@@ -58,13 +58,28 @@ pub fn run(a: CosimArgs) -> Result<i32, Box<dyn std::error::Error>> {
         });
         println!("{}", serde_json::to_string_pretty(&j)?);
     } else {
-        println!("scangen cosim: seed {}, {} cycles ({:.3} ms of hardware time at 25 MHz)", a.seed, stats.cycles, stats.cycles as f64 / 25e3);
-        println!("  tasks accepted     {:>12}  (invalid {}, forced overflow {})", stats.tasks, stats.invalid_tasks, stats.overflow_tasks);
+        println!(
+            "scangen cosim: seed {}, {} cycles ({:.3} ms of hardware time at 25 MHz)",
+            a.seed,
+            stats.cycles,
+            stats.cycles as f64 / 25e3
+        );
+        println!(
+            "  tasks accepted     {:>12}  (invalid {}, forced overflow {})",
+            stats.tasks, stats.invalid_tasks, stats.overflow_tasks
+        );
         println!("  results popped     {:>12}", stats.results);
         println!("  pixels popped      {:>12}", stats.pixels);
         println!("  resets             {:>12}", stats.resets);
         let o = stats.final_outputs;
-        println!("  final err flags    {:>12}  (sat {}, pixdrop {}, badtask {}, cfgerr {})", format!("{:04b}", o.err), o.cnt_sat, o.cnt_pixdrop, o.cnt_badtask, o.cnt_cfgerr);
+        println!(
+            "  final err flags    {:>12}  (sat {}, pixdrop {}, badtask {}, cfgerr {})",
+            format!("{:04b}", o.err),
+            o.cnt_sat,
+            o.cnt_pixdrop,
+            o.cnt_badtask,
+            o.cnt_cfgerr
+        );
         println!("  mismatching cycles {:>12}", report.mismatching_cycles);
         println!("  speed              {:>12.0} cycles/s (RTL + golden + compare + stimulus)", rate);
         if let Some(p) = &a.vcd {

@@ -6,7 +6,9 @@ use clap::Args;
 use plotters::prelude::*;
 use scan_experiments::crlb::{self, CrlbConfig, CrlbResult};
 
-use crate::cmd_plot::{cell, NumList, init_fonts, lockstep_exit, num, positive_list, stats_json, stats_lines, write_csv, CommonArgs};
+use crate::cmd_plot::{
+    cell, init_fonts, lockstep_exit, num, positive_list, stats_json, stats_lines, write_csv, CommonArgs, NumList,
+};
 
 #[derive(Args)]
 pub struct CrlbArgs {
@@ -49,11 +51,34 @@ pub fn run(a: CrlbArgs) -> Result<i32, Box<dyn Error>> {
     write_csv(
         &csv,
         &[
-            "current_pa", "primaries_per_sample", "contrast", "crlb_x_nm", "crlb_y_nm", "crlb_diag_x_nm", "oracle_x_nm", "oracle_y_nm",
-            "oracle_gain_x", "oracle_gain_y",
-            "cog_mc_x_nm", "cog_mc_y_nm", "cog_linearised_x_nm", "cog_linearised_y_nm", "measured_x_nm", "measured_y_nm",
-            "bias_x_nm", "bias_y_nm", "efficiency_x", "efficiency_y", "closed_loop_x_nm", "closed_loop_y_nm",
-            "efficiency_closed_x", "efficiency_closed_y", "threshold_x", "threshold_y", "updates", "lost",
+            "current_pa",
+            "primaries_per_sample",
+            "contrast",
+            "crlb_x_nm",
+            "crlb_y_nm",
+            "crlb_diag_x_nm",
+            "oracle_x_nm",
+            "oracle_y_nm",
+            "oracle_gain_x",
+            "oracle_gain_y",
+            "cog_mc_x_nm",
+            "cog_mc_y_nm",
+            "cog_linearised_x_nm",
+            "cog_linearised_y_nm",
+            "measured_x_nm",
+            "measured_y_nm",
+            "bias_x_nm",
+            "bias_y_nm",
+            "efficiency_x",
+            "efficiency_y",
+            "closed_loop_x_nm",
+            "closed_loop_y_nm",
+            "efficiency_closed_x",
+            "efficiency_closed_y",
+            "threshold_x",
+            "threshold_y",
+            "updates",
+            "lost",
         ],
         r.points.iter().map(|p| {
             vec![
@@ -88,7 +113,12 @@ pub fn run(a: CrlbArgs) -> Result<i32, Box<dyn Error>> {
             ]
         }),
     )?;
-    plot(&png, &r, &cfg, &format!("Cramer-Rao bound vs measured noise of one line scan: {} preset, seed {}", c.preset().name(), c.seed))?;
+    plot(
+        &png,
+        &r,
+        &cfg,
+        &format!("Cramer-Rao bound vs measured noise of one line scan: {} preset, seed {}", c.preset().name(), c.seed),
+    )?;
     if c.json {
         let pts: Vec<_> = r
             .points
@@ -119,7 +149,18 @@ pub fn run(a: CrlbArgs) -> Result<i32, Box<dyn Error>> {
         println!("  (x line; y in the CSV)  sigma in nm; efficiency = CRLB / measured variance");
         println!(
             "  {:>7} {:>6} {:>8} {:>8} {:>6} {:>8} {:>9} {:>9} {:>10} {:>9} {:>10} {:>5}",
-            "I (pA)", "e/smp", "CRLB", "oracle", "gain", "CoG MC", "measured", "bias", "efficiency", "closed", "eff closed", "lost"
+            "I (pA)",
+            "e/smp",
+            "CRLB",
+            "oracle",
+            "gain",
+            "CoG MC",
+            "measured",
+            "bias",
+            "efficiency",
+            "closed",
+            "eff closed",
+            "lost"
         );
         for p in &r.points {
             println!(
@@ -138,10 +179,16 @@ pub fn run(a: CrlbArgs) -> Result<i32, Box<dyn Error>> {
                 p.lost
             );
         }
-        println!("  CRLB: bound from the SEM's noise-free model; oracle: linearised ML from the co-simulated pixel stream");
-        println!("  (attains the bound if the model describes the data; gain: its response to a 2 nm move, 1 if the model's");
+        println!(
+            "  CRLB: bound from the SEM's noise-free model; oracle: linearised ML from the co-simulated pixel stream"
+        );
+        println!(
+            "  (attains the bound if the model describes the data; gain: its response to a 2 nm move, 1 if the model's"
+        );
         println!("  slope is right); CoG MC: the thresholded CoG on the Gaussian model;");
-        println!("  measured: repeated scans centred on the truth; closed: tracking (lines follow the last measurement).");
+        println!(
+            "  measured: repeated scans centred on the truth; closed: tracking (lines follow the last measurement)."
+        );
         println!("{}", stats_lines(&r.stats));
         println!("  wrote {} and {}", csv.display(), png.display());
     }
@@ -170,7 +217,8 @@ fn plot(path: &std::path::Path, r: &CrlbResult, cfg: &CrlbConfig, title: &str) -
     let (upper, lower) = rest.split_vertically(680);
     let font = ("sans-serif", 16);
     let desc = ("sans-serif", 18);
-    let (imin, imax) = r.points.iter().fold((f64::INFINITY, 0.0f64), |(a, b), p| (a.min(p.current_pa), b.max(p.current_pa)));
+    let (imin, imax) =
+        r.points.iter().fold((f64::INFINITY, 0.0f64), |(a, b), p| (a.min(p.current_pa), b.max(p.current_pa)));
     let xr = (imin / 1.4)..(imax * 1.4);
     let ys: Vec<f64> = r
         .points
@@ -186,7 +234,13 @@ fn plot(path: &std::path::Path, r: &CrlbResult, cfg: &CrlbConfig, title: &str) -
         .x_label_area_size(50)
         .y_label_area_size(75)
         .build_cartesian_2d(xr.clone().log_scale(), (ylo..yhi).log_scale())?;
-    ch.configure_mesh().x_desc("probe current (pA)").y_desc("sigma (nm)").x_label_formatter(&|v| format!("{v}")).label_style(font).axis_desc_style(desc).draw()?;
+    ch.configure_mesh()
+        .x_desc("probe current (pA)")
+        .y_desc("sigma (nm)")
+        .x_label_formatter(&|v| format!("{v}"))
+        .label_style(font)
+        .axis_desc_style(desc)
+        .draw()?;
     let x = |p: &crlb::CrlbPoint| p.current_pa;
     let black = BLACK;
     let blue = RGBColor(31, 119, 180);
@@ -196,9 +250,14 @@ fn plot(path: &std::path::Path, r: &CrlbResult, cfg: &CrlbConfig, title: &str) -
     ch.draw_series(LineSeries::new(r.points.iter().map(|p| (x(p), p.crlb_nm[0])), black.stroke_width(3)))?
         .label("Cramer-Rao bound (model)")
         .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], black.stroke_width(3)));
-    ch.draw_series(r.points.iter().filter(|p| p.oracle_nm[0].is_finite()).map(|p| TriangleMarker::new((x(p), p.oracle_nm[0]), 7, blue.filled())))?
-        .label("oracle linearised ML on co-simulated pixels")
-        .legend(move |(x, y)| TriangleMarker::new((x + 11, y), 6, blue.filled()));
+    ch.draw_series(
+        r.points
+            .iter()
+            .filter(|p| p.oracle_nm[0].is_finite())
+            .map(|p| TriangleMarker::new((x(p), p.oracle_nm[0]), 7, blue.filled())),
+    )?
+    .label("oracle linearised ML on co-simulated pixels")
+    .legend(move |(x, y)| TriangleMarker::new((x + 11, y), 6, blue.filled()));
     ch.draw_series(LineSeries::new(
         r.points.iter().filter(|p| p.cog_mc_nm[0].is_finite()).map(|p| (x(p), p.cog_mc_nm[0])),
         green.stroke_width(2),
@@ -211,7 +270,12 @@ fn plot(path: &std::path::Path, r: &CrlbResult, cfg: &CrlbConfig, title: &str) -
     ch.draw_series(r.points.iter().map(|p| Cross::new((x(p), p.closed_loop_nm[0]), 6, purple.stroke_width(2))))?
         .label("CoG measured: closed-loop tracking")
         .legend(move |(x, y)| Cross::new((x + 11, y), 5, purple.stroke_width(2)));
-    ch.configure_series_labels().position(SeriesLabelPosition::UpperRight).background_style(WHITE.mix(0.85)).border_style(BLACK).label_font(font).draw()?;
+    ch.configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(font)
+        .draw()?;
 
     let es: Vec<f64> = r
         .points
@@ -227,7 +291,13 @@ fn plot(path: &std::path::Path, r: &CrlbResult, cfg: &CrlbConfig, title: &str) -
         .x_label_area_size(50)
         .y_label_area_size(75)
         .build_cartesian_2d(xr.log_scale(), (elo..ehi).log_scale())?;
-    ch.configure_mesh().x_desc("probe current (pA)").y_desc("efficiency").x_label_formatter(&|v| format!("{v}")).label_style(font).axis_desc_style(desc).draw()?;
+    ch.configure_mesh()
+        .x_desc("probe current (pA)")
+        .y_desc("efficiency")
+        .x_label_formatter(&|v| format!("{v}"))
+        .label_style(font)
+        .axis_desc_style(desc)
+        .draw()?;
     ch.draw_series(LineSeries::new([(imin / 1.4, 1.0), (imax * 1.4, 1.0)], black.stroke_width(1)))?;
     ch.draw_series(
         r.points
@@ -240,10 +310,17 @@ fn plot(path: &std::path::Path, r: &CrlbResult, cfg: &CrlbConfig, title: &str) -
     ch.draw_series(r.points.iter().map(|p| Circle::new((x(p), p.efficiency[0]), 6, orange.filled())))?
         .label("CoG, repeated scans")
         .legend(move |(x, y)| Circle::new((x + 11, y), 5, orange.filled()));
-    ch.draw_series(r.points.iter().map(|p| Cross::new((x(p), p.efficiency_closed_loop[0]), 6, purple.stroke_width(2))))?
-        .label("CoG, closed loop")
-        .legend(move |(x, y)| Cross::new((x + 11, y), 5, purple.stroke_width(2)));
-    ch.configure_series_labels().position(SeriesLabelPosition::MiddleRight).background_style(WHITE.mix(0.85)).border_style(BLACK).label_font(font).draw()?;
+    ch.draw_series(
+        r.points.iter().map(|p| Cross::new((x(p), p.efficiency_closed_loop[0]), 6, purple.stroke_width(2))),
+    )?
+    .label("CoG, closed loop")
+    .legend(move |(x, y)| Cross::new((x + 11, y), 5, purple.stroke_width(2)));
+    ch.configure_series_labels()
+        .position(SeriesLabelPosition::MiddleRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(font)
+        .draw()?;
     root.present()?;
     Ok(())
 }

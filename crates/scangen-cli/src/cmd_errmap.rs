@@ -7,7 +7,9 @@ use plotters::prelude::*;
 use plotters::style::colors::colormaps::ViridisRGB;
 use scan_experiments::errmap::{self, ErrmapConfig, ErrmapResult};
 
-use crate::cmd_plot::{cell, init_fonts, lockstep_exit, num, positive_f64, stats_json, stats_lines, write_csv, CommonArgs};
+use crate::cmd_plot::{
+    cell, init_fonts, lockstep_exit, num, positive_f64, stats_json, stats_lines, write_csv, CommonArgs,
+};
 
 fn odd_grid(s: &str) -> Result<usize, String> {
     let v: usize = s.parse().map_err(|e| format!("`{s}`: {e}"))?;
@@ -100,7 +102,19 @@ pub fn run(a: ErrmapArgs) -> Result<i32, Box<dyn Error>> {
     let png = dir.join("errmap.png");
     write_csv(
         &csv,
-        &["off_x_nm", "off_y_nm", "meas_x_nm", "meas_y_nm", "err_x_nm", "err_y_nm", "err_nm", "err_centroid_nm", "noise_x_nm", "noise_y_nm", "lost"],
+        &[
+            "off_x_nm",
+            "off_y_nm",
+            "meas_x_nm",
+            "meas_y_nm",
+            "err_x_nm",
+            "err_y_nm",
+            "err_nm",
+            "err_centroid_nm",
+            "noise_x_nm",
+            "noise_y_nm",
+            "lost",
+        ],
         r.points.iter().map(|p| {
             let (mx, my) = p.measured_nm.unwrap_or((f64::NAN, f64::NAN));
             vec![
@@ -118,11 +132,8 @@ pub fn run(a: ErrmapArgs) -> Result<i32, Box<dyn Error>> {
             ]
         }),
     )?;
-    let title = format!(
-        "CoG error over scan offsets (paper Fig. 4): particle, {} preset, seed {}",
-        c.preset().name(),
-        c.seed
-    );
+    let title =
+        format!("CoG error over scan offsets (paper Fig. 4): particle, {} preset, seed {}", c.preset().name(), c.seed);
     plot(&png, &r, &cfg, &title, a.vmax_nm)?;
     let (ex, ey, e0) = r.err_at_centre_nm;
     if c.json {
@@ -139,7 +150,12 @@ pub fn run(a: ErrmapArgs) -> Result<i32, Box<dyn Error>> {
         });
         println!("{}", serde_json::to_string_pretty(&j)?);
     } else {
-        println!("scangen errmap: {} preset, seed {}, particle deviation {} nm", c.preset().name(), c.seed, cfg.particle.deviation_nm);
+        println!(
+            "scangen errmap: {} preset, seed {}, particle deviation {} nm",
+            c.preset().name(),
+            c.seed,
+            cfg.particle.deviation_nm
+        );
         println!(
             "  grid {} x {} offsets, step {} nm (+-{} nm), {} measured pairs per offset (after a priming pair), line {} nm / {} pixels ({:.2} nm)",
             cfg.grid,
@@ -159,7 +175,10 @@ pub fn run(a: ErrmapArgs) -> Result<i32, Box<dyn Error>> {
             "  against the particle's area centroid ({:.1}, {:.1}) nm instead of its pose: {:.1} nm",
             r.centroid_nm.0, r.centroid_nm.1, r.max_err_centroid_inside_nm
         );
-        println!("  RMS |error| inside: {:.1} nm; error at zero offset ({ex:.1}, {ey:.1}) nm, |{e0:.1}| nm", r.rms_err_inside_nm);
+        println!(
+            "  RMS |error| inside: {:.1} nm; error at zero offset ({ex:.1}, {ey:.1}) nm, |{e0:.1}| nm",
+            r.rms_err_inside_nm
+        );
         println!(
             "  noise of one pair (RMS over the offsets inside): x {:.1} nm, y {:.1} nm; lost inside {} / total {}",
             r.noise_inside_nm.0, r.noise_inside_nm.1, r.lost_inside, r.lost_total
@@ -170,7 +189,13 @@ pub fn run(a: ErrmapArgs) -> Result<i32, Box<dyn Error>> {
     Ok(lockstep_exit(&r.stats))
 }
 
-fn plot(path: &std::path::Path, r: &ErrmapResult, cfg: &ErrmapConfig, title: &str, vmax: f64) -> Result<(), Box<dyn Error>> {
+fn plot(
+    path: &std::path::Path,
+    r: &ErrmapResult,
+    cfg: &ErrmapConfig,
+    title: &str,
+    vmax: f64,
+) -> Result<(), Box<dyn Error>> {
     init_fonts();
     let root = BitMapBackend::new(path, (1060, 900)).into_drawing_area();
     root.fill(&WHITE)?;

@@ -81,7 +81,10 @@ pub fn run(a: ScanArgs) -> Result<i32, Box<dyn std::error::Error>> {
         println!("{}", serde_json::to_string_pretty(&j)?);
     } else {
         if let Some(r) = rec {
-            println!("result: id {} sv {} sw {} pmin {} pmax {} count {} nabove {} flags {:03b}", r.id, r.sv, r.sw, r.pmin, r.pmax, r.count, r.nabove, r.flags);
+            println!(
+                "result: id {} sv {} sw {} pmin {} pmax {} count {} nabove {} flags {:03b}",
+                r.id, r.sv, r.sw, r.pmin, r.pmax, r.count, r.nabove, r.flags
+            );
             match r.cog() {
                 Some(c) => {
                     let dx = (a.to.0 - a.from.0) / a.n as f64;

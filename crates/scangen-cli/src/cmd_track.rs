@@ -6,7 +6,10 @@ use clap::Args;
 use plotters::prelude::*;
 use scan_experiments::track::{self, TrackConfig, TrackResult};
 
-use crate::cmd_plot::{cell, NumList, finite_f64, init_fonts, lockstep_exit, num, positive_f64, positive_list, stats_json, stats_lines, write_csv, CommonArgs};
+use crate::cmd_plot::{
+    cell, finite_f64, init_fonts, lockstep_exit, num, positive_f64, positive_list, stats_json, stats_lines, write_csv,
+    CommonArgs, NumList,
+};
 
 #[derive(Args)]
 pub struct TrackArgs {
@@ -46,7 +49,18 @@ pub fn run(a: TrackArgs) -> Result<i32, Box<dyn Error>> {
     let png = dir.join("track.png");
     write_csv(
         &csv,
-        &["t_s", "pattern", "meas_x_nm", "meas_y_nm", "true_x_nm", "true_y_nm", "err_x_nm", "err_y_nm", "latency_err_x_nm", "latency_err_y_nm"],
+        &[
+            "t_s",
+            "pattern",
+            "meas_x_nm",
+            "meas_y_nm",
+            "true_x_nm",
+            "true_y_nm",
+            "err_x_nm",
+            "err_y_nm",
+            "latency_err_x_nm",
+            "latency_err_y_nm",
+        ],
         r.trace.iter().map(|p| {
             vec![
                 format!("{:.6}", p.t_s),
@@ -137,7 +151,9 @@ pub fn run(a: TrackArgs) -> Result<i32, Box<dyn Error>> {
             }
             match (r.max_tracked_um_s, r.min_failed_um_s) {
                 (Some(v), Some(f)) => println!("  highest tracked velocity: {v:.1} um/s (lost at {f:.1} um/s)"),
-                (Some(v), None) => println!("  highest tracked velocity: >= {v:.1} um/s (every sweep velocity tracked)"),
+                (Some(v), None) => {
+                    println!("  highest tracked velocity: >= {v:.1} um/s (every sweep velocity tracked)")
+                }
                 (None, _) => println!("  no sweep velocity was tracked"),
             }
         }
@@ -173,17 +189,28 @@ fn plot(path: &std::path::Path, r: &TrackResult, cfg: &TrackConfig, title: &str)
 
     // (a) Position of the moving ring vs time.
     let mv: Vec<_> = r.trace.iter().filter(|p| p.pattern == 1).collect();
-    let (lo, hi) = range_of(mv.iter().flat_map(|p| [p.measured_nm.0, p.measured_nm.1, p.truth_nm.0, p.truth_nm.1]).map(|v| v / 1000.0));
+    let (lo, hi) = range_of(
+        mv.iter().flat_map(|p| [p.measured_nm.0, p.measured_nm.1, p.truth_nm.0, p.truth_nm.1]).map(|v| v / 1000.0),
+    );
     let mut ch = ChartBuilder::on(&panels[0])
         .caption(
-            format!("(a) moving ring, {} µm/s at {}°: measured (dots) and true (line) position", cfg.velocity_um_s, cfg.direction_deg),
+            format!(
+                "(a) moving ring, {} µm/s at {}°: measured (dots) and true (line) position",
+                cfg.velocity_um_s, cfg.direction_deg
+            ),
             ("sans-serif", 19),
         )
         .margin(12)
         .x_label_area_size(45)
         .y_label_area_size(70)
         .build_cartesian_2d(0.0..t_end * 1000.0, lo..hi)?;
-    ch.configure_mesh().x_desc("time (ms)").y_desc("position (µm)").x_label_formatter(&|v| format!("{v:.0}")).label_style(font).axis_desc_style(desc).draw()?;
+    ch.configure_mesh()
+        .x_desc("time (ms)")
+        .y_desc("position (µm)")
+        .x_label_formatter(&|v| format!("{v:.0}"))
+        .label_style(font)
+        .axis_desc_style(desc)
+        .draw()?;
     let blue = RGBColor(31, 119, 180);
     let orange = RGBColor(230, 110, 20);
     ch.draw_series(LineSeries::new(mv.iter().map(|p| (p.t_s * 1000.0, p.truth_nm.0 / 1000.0)), blue.stroke_width(1)))?
@@ -192,13 +219,21 @@ fn plot(path: &std::path::Path, r: &TrackResult, cfg: &TrackConfig, title: &str)
     ch.draw_series(mv.iter().map(|p| Circle::new((p.t_s * 1000.0, p.measured_nm.0 / 1000.0), 2, blue.filled())))?
         .label("x measured")
         .legend(move |(x, y)| Circle::new((x + 10, y), 3, blue.filled()));
-    ch.draw_series(LineSeries::new(mv.iter().map(|p| (p.t_s * 1000.0, p.truth_nm.1 / 1000.0)), orange.stroke_width(1)))?
-        .label("y true")
-        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], orange));
+    ch.draw_series(LineSeries::new(
+        mv.iter().map(|p| (p.t_s * 1000.0, p.truth_nm.1 / 1000.0)),
+        orange.stroke_width(1),
+    ))?
+    .label("y true")
+    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], orange));
     ch.draw_series(mv.iter().map(|p| Circle::new((p.t_s * 1000.0, p.measured_nm.1 / 1000.0), 2, orange.filled())))?
         .label("y measured")
         .legend(move |(x, y)| Circle::new((x + 10, y), 3, orange.filled()));
-    ch.configure_series_labels().position(SeriesLabelPosition::UpperLeft).background_style(WHITE.mix(0.85)).border_style(BLACK).label_font(font).draw()?;
+    ch.configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(font)
+        .draw()?;
 
     // (b) Error vs time, both rings.
     let (elo, ehi) = range_of(r.trace.iter().flat_map(|p| [p.err_nm.0, p.err_nm.1]));
@@ -216,7 +251,14 @@ fn plot(path: &std::path::Path, r: &TrackResult, cfg: &TrackConfig, title: &str)
         .x_label_area_size(45)
         .y_label_area_size(70)
         .build_cartesian_2d(0.0..t_end * 1000.0, -e..e)?;
-    ch.configure_mesh().x_desc("time (ms)").y_desc("error (nm)").x_label_formatter(&|v| format!("{v:.0}")).y_label_formatter(&|v| format!("{:.0}", v.round() + 0.0)).label_style(font).axis_desc_style(desc).draw()?;
+    ch.configure_mesh()
+        .x_desc("time (ms)")
+        .y_desc("error (nm)")
+        .x_label_formatter(&|v| format!("{v:.0}"))
+        .y_label_formatter(&|v| format!("{:.0}", v.round() + 0.0))
+        .label_style(font)
+        .axis_desc_style(desc)
+        .draw()?;
     let series: [(usize, bool, RGBColor, &str); 4] = [
         (0, false, RGBColor(31, 119, 180), "stationary x"),
         (0, true, RGBColor(44, 160, 44), "stationary y"),
@@ -233,13 +275,20 @@ fn plot(path: &std::path::Path, r: &TrackResult, cfg: &TrackConfig, title: &str)
         .label(name)
         .legend(move |(x, y)| Circle::new((x + 10, y), 3, col.filled()));
     }
-    ch.configure_series_labels().position(SeriesLabelPosition::UpperRight).background_style(WHITE.mix(0.85)).border_style(BLACK).label_font(font).draw()?;
+    ch.configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(font)
+        .draw()?;
 
     // (c) Velocity sweep.
     let range = cfg.tracker.tracking_range_nm;
     let vmax = r.sweep.iter().map(|s| s.velocity_um_s).fold(100.0, f64::max) * 1.08;
     let caption = match (r.max_tracked_um_s, r.min_failed_um_s) {
-        (Some(v), Some(f)) => format!("(c) velocity sweep, one ring at 1 kHz: highest tracked {v:.0} µm/s (lost at {f:.0} µm/s)"),
+        (Some(v), Some(f)) => {
+            format!("(c) velocity sweep, one ring at 1 kHz: highest tracked {v:.0} µm/s (lost at {f:.0} µm/s)")
+        }
         (Some(v), None) => format!("(c) velocity sweep, one ring at 1 kHz: all tracked up to {v:.0} µm/s"),
         (None, _) => "(c) velocity sweep: none tracked".to_string(),
     };
@@ -249,17 +298,36 @@ fn plot(path: &std::path::Path, r: &TrackResult, cfg: &TrackConfig, title: &str)
         .x_label_area_size(45)
         .y_label_area_size(70)
         .build_cartesian_2d(0.0..vmax, 0.0..range * 1.15)?;
-    ch.configure_mesh().x_desc("velocity (µm/s)").y_desc("max |error| (nm)").x_label_formatter(&|v| format!("{v:.0}")).y_label_formatter(&|v| format!("{v:.0}")).label_style(font).axis_desc_style(desc).draw()?;
+    ch.configure_mesh()
+        .x_desc("velocity (µm/s)")
+        .y_desc("max |error| (nm)")
+        .x_label_formatter(&|v| format!("{v:.0}"))
+        .y_label_formatter(&|v| format!("{v:.0}"))
+        .label_style(font)
+        .axis_desc_style(desc)
+        .draw()?;
     ch.draw_series(LineSeries::new([(0.0, range), (vmax, range)], RED.stroke_width(2)))?
         .label(format!("tracking range {range} nm"))
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED.stroke_width(2)));
-    ch.draw_series(r.sweep.iter().filter(|s| s.tracked).map(|s| Circle::new((s.velocity_um_s, s.max_err_nm), 5, blue.filled())))?
-        .label("tracked: max |error|")
-        .legend(move |(x, y)| Circle::new((x + 10, y), 4, blue.filled()));
-    ch.draw_series(r.sweep.iter().filter(|s| !s.tracked).map(|s| Cross::new((s.velocity_um_s, range * 1.07), 7, RED.stroke_width(3))))?
-        .label("lost")
-        .legend(|(x, y)| Cross::new((x + 10, y), 5, RED.stroke_width(2)));
-    ch.configure_series_labels().position(SeriesLabelPosition::UpperLeft).background_style(WHITE.mix(0.85)).border_style(BLACK).label_font(font).draw()?;
+    ch.draw_series(
+        r.sweep.iter().filter(|s| s.tracked).map(|s| Circle::new((s.velocity_um_s, s.max_err_nm), 5, blue.filled())),
+    )?
+    .label("tracked: max |error|")
+    .legend(move |(x, y)| Circle::new((x + 10, y), 4, blue.filled()));
+    ch.draw_series(
+        r.sweep
+            .iter()
+            .filter(|s| !s.tracked)
+            .map(|s| Cross::new((s.velocity_um_s, range * 1.07), 7, RED.stroke_width(3))),
+    )?
+    .label("lost")
+    .legend(|(x, y)| Cross::new((x + 10, y), 5, RED.stroke_width(2)));
+    ch.configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(font)
+        .draw()?;
     root.present()?;
     Ok(())
 }

@@ -14,7 +14,11 @@ mod cmd_track;
 use clap::{Parser, Subcommand};
 
 #[derive(Parser)]
-#[command(name = "scangen", version, about = "Cycle-accurate co-simulation of the SEM scan generator: RTL (Verilator) in lockstep with the Rust golden model")]
+#[command(
+    name = "scangen",
+    version,
+    about = "Cycle-accurate co-simulation of the SEM scan generator: RTL (Verilator) in lockstep with the Rust golden model"
+)]
 struct Cli {
     #[command(subcommand)]
     cmd: Cmd,

@@ -3,9 +3,7 @@
 //!
 //! `cargo run -p sem-sim --release --example line_profile -- ring [tungsten|noisy|clean]`
 
-use sem_sim::{
-    CrossPattern, ParticlePattern, PatternSpec, PlacedPattern, Pose, RingPattern, Sem, SemConfig,
-};
+use sem_sim::{CrossPattern, ParticlePattern, PatternSpec, PlacedPattern, Pose, RingPattern, Sem, SemConfig};
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();

@@ -428,9 +428,21 @@ impl ProfileTable {
 pub(crate) enum Shape {
     /// Ring whose table is indexed by r^2 (no square root).
     RingR2,
-    Ring { rc: f64 },
-    Particle { r0: f64, amp: f64, dir_u: f64, dir_v: f64, cos_w: f64, inv_one_minus_cos_w: f64 },
-    Cross { half_len: f64, half_w: f64 },
+    Ring {
+        rc: f64,
+    },
+    Particle {
+        r0: f64,
+        amp: f64,
+        dir_u: f64,
+        dir_v: f64,
+        cos_w: f64,
+        inv_one_minus_cos_w: f64,
+    },
+    Cross {
+        half_len: f64,
+        half_w: f64,
+    },
 }
 
 /// A pattern ready for per-sample evaluation.

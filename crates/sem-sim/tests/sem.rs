@@ -396,7 +396,13 @@ fn square_scan_measures_cross_position_and_angle() {
     let ts: Vec<f64> = (0..=2400).map(|i| -a + i as f64 * 0.5).collect();
     let threshold = 3500.0;
     let line = |f: &dyn Fn(f64) -> (f64, f64)| {
-        let values: Vec<f64> = ts.iter().map(|&t| { let (px, py) = f(t); sem.expected_signal_at(px, py) }).collect();
+        let values: Vec<f64> = ts
+            .iter()
+            .map(|&t| {
+                let (px, py) = f(t);
+                sem.expected_signal_at(px, py)
+            })
+            .collect();
         cog(&ts, &values, threshold)
     };
     // Square centred on the origin (the previous estimate), not on the true centre.
@@ -477,8 +483,7 @@ fn config_errors_name_the_field_and_range() {
     assert_eq!(bad(&|c| c.background_yield = -0.1).field, "background_yield");
     assert_eq!(bad(&|c| c.drift_x_nm_per_s = f64::NAN).field, "drift_x_nm_per_s");
     let e = bad(&|c| {
-        c.patterns[0].spec =
-            PatternSpec::Ring(RingPattern { column_diameter_nm: 2500.0, ..RingPattern::default() })
+        c.patterns[0].spec = PatternSpec::Ring(RingPattern { column_diameter_nm: 2500.0, ..RingPattern::default() })
     });
     assert_eq!(e.field, "patterns[0].ring.column_diameter_nm");
     assert!(e.to_string().contains("outer_diameter_nm"), "{e}");
@@ -491,7 +496,10 @@ fn config_errors_name_the_field_and_range() {
     assert_eq!(sem.brightness(), 0.55);
     assert_eq!(sem.set_pattern_angle(PatternId(0), f64::NAN).unwrap_err().field, "patterns[0].pose.angle_rad");
     let e = sem
-        .add_pattern(PatternSpec::Particle(ParticlePattern { diameter_nm: -1.0, ..Default::default() }), Pose::default())
+        .add_pattern(
+            PatternSpec::Particle(ParticlePattern { diameter_nm: -1.0, ..Default::default() }),
+            Pose::default(),
+        )
         .unwrap_err();
     assert_eq!(e.field, "patterns[1].particle.diameter_nm");
     assert_eq!(sem.pattern_count(), 1);
