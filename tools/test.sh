@@ -14,6 +14,13 @@ sh tools/deps.sh
 step "RTL lint (verilator --lint-only -Wall)"
 make lint
 
+step "Rust formatting (rustfmt.toml)"
+if cargo fmt --version >/dev/null 2>&1; then
+    cargo fmt --all -- --check
+else
+    echo "rustfmt not installed (rustup component add rustfmt): formatting check skipped"
+fi
+
 step "cargo test --release --workspace"
 cargo test --release --workspace
 
