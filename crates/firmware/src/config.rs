@@ -35,7 +35,12 @@ pub struct TrackerConfig {
     /// the simulated SEM (tau = 320 ns), so a 2.5 um jump has settled to 0.7 LSB. Range 0 ..= 65535.
     pub settle_cycles: u32,
     /// Threshold rule fraction alpha: T = pmin + alpha (pmax - pmin) of the previous scan of the same pattern
-    /// and axis. Default 0.5. Range 0 ..< 1 (alpha = 1 leaves no pixel above T).
+    /// and axis. Range 0 ..< 1 (alpha = 1 leaves no pixel above T). Default 0.25: on the FIB ring the darkest
+    /// pixel is the trench and the brightest the column's edge, so 0.25 puts T between the background and the
+    /// column top (tungsten preset: trench 1877, background 3177, column 4063, walls up to ~8500 LSB gives
+    /// T ~ 3530) and the whole column, not only its two bright walls, weighs in the centre of gravity. Measured
+    /// with `scangen track --golden-only --alpha A` (seed 1): stationary noise x/y 30.9/28.9 nm at 0.5,
+    /// 12.6/13.7 at 0.3, 11.2/9.4 at 0.25, 19.5/18.8 at 0.2 (T reaches the background and its noise passes).
     pub alpha: f64,
     /// Lost if pmax - pmin of a line is below this (LSB). Default 1500: above the noise range of a patternless
     /// line for the tungsten preset (256 pixels of 32 samples on the background: pixel sigma ~160 LSB, range
@@ -63,7 +68,7 @@ impl Default for TrackerConfig {
             pixels: 256,
             avg: 32,
             settle_cycles: 64,
-            alpha: 0.5,
+            alpha: 0.25,
             min_contrast_lsb: 1500,
             min_above: 2,
             tracking_range_nm: 600.0,
