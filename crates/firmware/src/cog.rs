@@ -7,8 +7,9 @@
 //! **Threshold rule** (paper Section II-A, "T can be determined based on the previous pattern scan"): the next
 //! scan of the same pattern and axis uses
 //! `T' = round(pmin + alpha (pmax - pmin))`, clamped to 0 ..= 16383, from this scan's darkest and brightest
-//! pixel; `alpha` in [0, 1) (default 1/2: halfway between the darkest and the brightest pixel, which for the ring
-//! keeps only the bright column walls and for the particle only its bright rim, and follows brightness changes).
+//! pixel; `alpha` in [0, 1) (default 1/4, see `TrackerConfig::alpha`: on the ring it lies between background and
+//! column top, so the whole column passes; 1/2 would keep only the bright column walls), and follows brightness
+//! changes.
 //!
 //! **Lost** (checked in this order; a lost record never yields a position):
 //! 1. `sv = 0`: no pixel above the threshold ([`LostReason::NoPixelAboveThreshold`]);

@@ -114,7 +114,7 @@ pub struct CommonArgs {
     /// Samples per pixel A (a power of two, 1 ..= 16384; default 32).
     #[arg(long)]
     pub avg: Option<u32>,
-    /// Threshold rule T = pmin + alpha (pmax - pmin), alpha in 0 ..< 1 (default 0.5).
+    /// Threshold rule T = pmin + alpha (pmax - pmin), alpha in 0 ..< 1 (tracker default 0.25).
     #[arg(long, value_parser = parse_alpha)]
     pub alpha: Option<f64>,
     /// Target update period per line pair (us; default 1000 = 1 kHz).
