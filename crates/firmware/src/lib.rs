@@ -44,7 +44,8 @@
 //! let rec = |id| ResultRecord { id, sw: 1, sv: 1, pmin: 1000, pmax: 9000, count: 256, nabove: 10, flags: 0 };
 //! fw.on_result(20_000, rec(0)).unwrap();
 //! fw.on_result(20_100, rec(1)).unwrap();
-//! assert!(matches!(fw.drain_events().next(), Some(Event::Primed { thresholds: [5000, 5000], .. })));
+//! // Next threshold T = pmin + alpha (pmax - pmin) with the default alpha = 1/4: 1000 + 8000 / 4.
+//! assert!(matches!(fw.drain_events().next(), Some(Event::Primed { thresholds: [3000, 3000], .. })));
 //! // The next pair is due 1 ms after the first, or 100 us after the last result if that is later.
 //! assert_eq!(fw.next_issue_cycle(), Some(25_000));
 //! # let _ = p;

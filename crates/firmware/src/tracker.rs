@@ -522,8 +522,10 @@ mod tests {
         Calibration::isotropic(NM_PER_LSB, 8192.0).unwrap()
     }
 
+    /// The expectations below are worked out by hand for alpha = 1/2 (T halfway between pmin and pmax), pinned
+    /// here so that they do not follow the default.
     fn tracker() -> Tracker {
-        Tracker::new(TrackerConfig::default(), cal(), 9).unwrap()
+        Tracker::new(TrackerConfig { alpha: 0.5, ..TrackerConfig::default() }, cal(), 9).unwrap()
     }
 
     /// A record whose CoG is pixel `c` (in tenths), with good contrast.
