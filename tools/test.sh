@@ -22,7 +22,7 @@ else
 fi
 
 step "cargo test --release --workspace"
-cargo test --release --workspace
+cargo test --release --workspace --no-fail-fast
 
 step "mutation check: the suite must fail on each broken RTL"
 python3 tools/mutants.py
