@@ -166,6 +166,21 @@ impl CommonArgs {
 }
 
 /// A number for a CSV cell (empty for NaN).
+/// The range of the finite values of `v`, padded by `pad_frac` of its width on both sides (at least 1e-6), or
+/// `empty` when there is no finite value: the axis range of a plot.
+pub fn padded_range(v: impl Iterator<Item = f64>, pad_frac: f64, empty: (f64, f64)) -> (f64, f64) {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for x in v.filter(|x| x.is_finite()) {
+        lo = lo.min(x);
+        hi = hi.max(x);
+    }
+    if !lo.is_finite() {
+        return empty;
+    }
+    let pad = ((hi - lo) * pad_frac).max(1e-6);
+    (lo - pad, hi + pad)
+}
+
 pub fn cell(v: f64) -> String {
     if v.is_nan() {
         String::new()

@@ -15,7 +15,7 @@ use scan_experiments::square::{self, PathSpec, SquareConfig, SquareObserver, Squ
 use scan_experiments::Preset;
 
 use crate::cmd_plot::{
-    cell, init_fonts, lockstep_exit, num, positive_f64, stats_json, stats_lines, write_csv, PresetArg,
+    cell, init_fonts, lockstep_exit, num, padded_range, positive_f64, stats_json, stats_lines, write_csv, PresetArg,
 };
 
 /// Exit code when the pattern was lost (the run is incomplete).
@@ -507,16 +507,7 @@ fn trace_dt(r: &SquareResult) -> f64 {
 }
 
 fn range_of(v: impl Iterator<Item = f64>, pad_frac: f64) -> (f64, f64) {
-    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    for x in v.filter(|x| x.is_finite()) {
-        lo = lo.min(x);
-        hi = hi.max(x);
-    }
-    if !lo.is_finite() {
-        return (0.0, 1.0);
-    }
-    let pad = ((hi - lo) * pad_frac).max(1e-6);
-    (lo - pad, hi + pad)
+    padded_range(v, pad_frac, (0.0, 1.0))
 }
 
 /// Fig. 9 and more: (a) x and y over time with the set points, (b) the path in the plane, (c) the deviation

@@ -7,8 +7,8 @@ use plotters::prelude::*;
 use scan_experiments::track::{self, TrackConfig, TrackResult};
 
 use crate::cmd_plot::{
-    cell, finite_f64, init_fonts, lockstep_exit, num, positive_f64, positive_list, stats_json, stats_lines, write_csv,
-    CommonArgs, NumList,
+    cell, finite_f64, init_fonts, lockstep_exit, num, padded_range, positive_f64, positive_list, stats_json,
+    stats_lines, write_csv, CommonArgs, NumList,
 };
 
 #[derive(Args)]
@@ -164,16 +164,7 @@ pub fn run(a: TrackArgs) -> Result<i32, Box<dyn Error>> {
 }
 
 fn range_of(v: impl Iterator<Item = f64>) -> (f64, f64) {
-    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    for x in v.filter(|x| x.is_finite()) {
-        lo = lo.min(x);
-        hi = hi.max(x);
-    }
-    if !lo.is_finite() {
-        return (0.0, 1.0);
-    }
-    let pad = ((hi - lo) * 0.05).max(1e-6);
-    (lo - pad, hi + pad)
+    padded_range(v, 0.05, (0.0, 1.0))
 }
 
 fn plot(path: &std::path::Path, r: &TrackResult, cfg: &TrackConfig, title: &str) -> Result<(), Box<dyn Error>> {
