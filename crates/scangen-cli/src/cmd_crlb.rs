@@ -7,7 +7,8 @@ use plotters::prelude::*;
 use scan_experiments::crlb::{self, CrlbConfig, CrlbResult};
 
 use crate::cmd_plot::{
-    cell, init_fonts, lockstep_exit, num, positive_list, stats_json, stats_lines, write_csv, CommonArgs, NumList,
+    cell, init_fonts, legend, lockstep_exit, num, positive_list, stats_json, stats_lines, write_csv, CommonArgs,
+    NumList,
 };
 
 #[derive(Args)]
@@ -270,12 +271,7 @@ fn plot(path: &std::path::Path, r: &CrlbResult, cfg: &CrlbConfig, title: &str) -
     ch.draw_series(r.points.iter().map(|p| Cross::new((x(p), p.closed_loop_nm[0]), 6, purple.stroke_width(2))))?
         .label("CoG measured: closed-loop tracking")
         .legend(move |(x, y)| Cross::new((x + 11, y), 5, purple.stroke_width(2)));
-    ch.configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(font)
-        .draw()?;
+    legend(&mut ch, SeriesLabelPosition::UpperRight, font)?;
 
     let es: Vec<f64> = r
         .points
@@ -315,12 +311,7 @@ fn plot(path: &std::path::Path, r: &CrlbResult, cfg: &CrlbConfig, title: &str) -
     )?
     .label("CoG, closed loop")
     .legend(move |(x, y)| Cross::new((x + 11, y), 5, purple.stroke_width(2)));
-    ch.configure_series_labels()
-        .position(SeriesLabelPosition::MiddleRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(font)
-        .draw()?;
+    legend(&mut ch, SeriesLabelPosition::MiddleRight, font)?;
     root.present()?;
     Ok(())
 }

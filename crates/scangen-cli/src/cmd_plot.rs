@@ -166,6 +166,27 @@ impl CommonArgs {
 }
 
 /// A number for a CSV cell (empty for NaN).
+/// The legend box every figure uses: white, translucent, black border, at `pos`.
+pub fn legend<'a, DB, CT>(
+    ch: &mut plotters::chart::ChartContext<'a, DB, CT>,
+    pos: plotters::chart::SeriesLabelPosition,
+    font: (&str, u32),
+) -> Result<(), Box<dyn std::error::Error>>
+where
+    DB: plotters::prelude::DrawingBackend + 'a,
+    DB::ErrorType: 'static,
+    CT: plotters::coord::CoordTranslate,
+{
+    use plotters::style::{Color, BLACK, WHITE};
+    ch.configure_series_labels()
+        .position(pos)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(font)
+        .draw()?;
+    Ok(())
+}
+
 /// The range of the finite values of `v`, padded by `pad_frac` of its width on both sides (at least 1e-6), or
 /// `empty` when there is no finite value: the axis range of a plot.
 pub fn padded_range(v: impl Iterator<Item = f64>, pad_frac: f64, empty: (f64, f64)) -> (f64, f64) {

@@ -9,7 +9,7 @@ use plotters::prelude::*;
 use scan_experiments::rotate::{self, RotateConfig, RotateResult};
 
 use crate::cmd_plot::{
-    cell, finite_f64, init_fonts, lockstep_exit, num, padded_range, positive_f64, positive_list, stats_json,
+    cell, finite_f64, init_fonts, legend, lockstep_exit, num, padded_range, positive_f64, positive_list, stats_json,
     stats_lines, write_csv, NumList, PresetArg,
 };
 
@@ -389,12 +389,7 @@ fn plot(path: &Path, r: &RotateResult, cfg: &RotateConfig, title: &str) -> Resul
     )?
     .label(if every > 1 { format!("tracked (every {every}th pose)") } else { "tracked".into() })
     .legend(move |(x, y)| Circle::new((x + 10, y), 3, orange.filled()));
-    ch.configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(font)
-        .draw()?;
+    legend(&mut ch, SeriesLabelPosition::UpperLeft, font)?;
 
     // (b) Angle error.
     let e = sym(r.trace.iter().map(|p| p.angle_err_mrad)).max(1.0);
@@ -424,12 +419,7 @@ fn plot(path: &Path, r: &RotateResult, cfg: &RotateConfig, title: &str) -> Resul
     ch.draw_series(r.trace.iter().map(|p| Circle::new((p.t_s * 1000.0, p.angle_err_mrad), 2, blue.filled())))?
         .label("angle error")
         .legend(move |(x, y)| Circle::new((x + 10, y), 3, blue.filled()));
-    ch.configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(font)
-        .draw()?;
+    legend(&mut ch, SeriesLabelPosition::UpperRight, font)?;
 
     // (c) Position error.
     let e = sym(r.trace.iter().flat_map(|p| [p.err_nm.0, p.err_nm.1])).max(1.0);
@@ -459,12 +449,7 @@ fn plot(path: &Path, r: &RotateResult, cfg: &RotateConfig, title: &str) -> Resul
     ch.draw_series(r.trace.iter().map(|p| Circle::new((p.t_s * 1000.0, p.err_nm.1), 2, green.filled())))?
         .label("y")
         .legend(move |(x, y)| Circle::new((x + 10, y), 3, green.filled()));
-    ch.configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(font)
-        .draw()?;
+    legend(&mut ch, SeriesLabelPosition::UpperRight, font)?;
 
     // (d) Rate sweep: how far the square lagged the pattern, and the largest angle error, per rate, against the
     // rotation range (the square follows the last measured angle, so the lag grows with the rate).
@@ -511,12 +496,7 @@ fn plot(path: &Path, r: &RotateResult, cfg: &RotateConfig, title: &str) -> Resul
     )?
     .label("lost")
     .legend(|(x, y)| Cross::new((x + 10, y), 5, RED.stroke_width(2)));
-    ch.configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(font)
-        .draw()?;
+    legend(&mut ch, SeriesLabelPosition::UpperLeft, font)?;
     root.present()?;
     Ok(())
 }

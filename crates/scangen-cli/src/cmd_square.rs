@@ -15,7 +15,8 @@ use scan_experiments::square::{self, PathSpec, SquareConfig, SquareObserver, Squ
 use scan_experiments::Preset;
 
 use crate::cmd_plot::{
-    cell, init_fonts, lockstep_exit, num, padded_range, positive_f64, stats_json, stats_lines, write_csv, PresetArg,
+    cell, init_fonts, legend, lockstep_exit, num, padded_range, positive_f64, stats_json, stats_lines, write_csv,
+    PresetArg,
 };
 
 /// Exit code when the pattern was lost (the run is incomplete).
@@ -572,12 +573,7 @@ fn plot(path: &Path, r: &SquareResult, cfg: &SquareConfig, title: &str) -> Resul
         .label(format!("{name} set point"))
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(1)));
     }
-    ch.configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(font)
-        .draw()?;
+    legend(&mut ch, SeriesLabelPosition::UpperRight, font)?;
 
     // (b) the path in the plane.
     let verts = cfg.path.vertices();
@@ -644,12 +640,7 @@ fn plot(path: &Path, r: &SquareResult, cfg: &SquareConfig, title: &str) -> Resul
     ch.draw_series(r.series.iter().map(|p| Circle::new((ms(p.t_s), p.tracked_deviation_nm), 2, orange.filled())))?
         .label("tracked")
         .legend(move |(x, y)| Circle::new((x + 10, y), 3, orange.filled()));
-    ch.configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(font)
-        .draw()?;
+    legend(&mut ch, SeriesLabelPosition::UpperRight, font)?;
 
     // (d) brightness/contrast: p_max and p_min relative to the set points.
     let bc = &r.bc;
@@ -712,12 +703,7 @@ fn plot(path: &Path, r: &SquareResult, cfg: &SquareConfig, title: &str) -> Resul
     ))?
     .label("p_min, untracked drift")
     .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], green.mix(0.6)));
-    ch.configure_series_labels()
-        .position(SeriesLabelPosition::LowerLeft)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(font)
-        .draw()?;
+    legend(&mut ch, SeriesLabelPosition::LowerLeft, font)?;
     root.present()?;
     Ok(())
 }

@@ -7,7 +7,7 @@ use plotters::prelude::*;
 use scan_experiments::track::{self, TrackConfig, TrackResult};
 
 use crate::cmd_plot::{
-    cell, finite_f64, init_fonts, lockstep_exit, num, padded_range, positive_f64, positive_list, stats_json,
+    cell, finite_f64, init_fonts, legend, lockstep_exit, num, padded_range, positive_f64, positive_list, stats_json,
     stats_lines, write_csv, CommonArgs, NumList,
 };
 
@@ -219,12 +219,7 @@ fn plot(path: &std::path::Path, r: &TrackResult, cfg: &TrackConfig, title: &str)
     ch.draw_series(mv.iter().map(|p| Circle::new((p.t_s * 1000.0, p.measured_nm.1 / 1000.0), 2, orange.filled())))?
         .label("y measured")
         .legend(move |(x, y)| Circle::new((x + 10, y), 3, orange.filled()));
-    ch.configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(font)
-        .draw()?;
+    legend(&mut ch, SeriesLabelPosition::UpperLeft, font)?;
 
     // (b) Error vs time, both rings.
     let (elo, ehi) = range_of(r.trace.iter().flat_map(|p| [p.err_nm.0, p.err_nm.1]));
@@ -266,12 +261,7 @@ fn plot(path: &std::path::Path, r: &TrackResult, cfg: &TrackConfig, title: &str)
         .label(name)
         .legend(move |(x, y)| Circle::new((x + 10, y), 3, col.filled()));
     }
-    ch.configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(font)
-        .draw()?;
+    legend(&mut ch, SeriesLabelPosition::UpperRight, font)?;
 
     // (c) Velocity sweep.
     let range = cfg.tracker.tracking_range_nm;
@@ -313,12 +303,7 @@ fn plot(path: &std::path::Path, r: &TrackResult, cfg: &TrackConfig, title: &str)
     )?
     .label("lost")
     .legend(|(x, y)| Cross::new((x + 10, y), 5, RED.stroke_width(2)));
-    ch.configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(font)
-        .draw()?;
+    legend(&mut ch, SeriesLabelPosition::UpperLeft, font)?;
     root.present()?;
     Ok(())
 }
