@@ -72,7 +72,8 @@ pub struct Lockstep<D: ScanCoreModel, R: ScanCoreModel> {
     listed: Vec<Mismatch>,
     mismatching_ports: u64,
     mismatching_cycles: u64,
-    history: VecDeque<Snap>,
+    /// The last [`WINDOW`] clean cycles: inputs and the (equal) outputs of both models, stored once.
+    history: VecDeque<(u64, Inputs, Outputs)>,
     window: Vec<Snap>,
     window_open: bool,
     vcd_dir: Option<PathBuf>,
@@ -122,7 +123,7 @@ impl<D: ScanCoreModel, R: ScanCoreModel> Lockstep<D, R> {
             if self.history.len() == WINDOW {
                 self.history.pop_front();
             }
-            self.history.push_back(Snap { cycle: self.cycle, inputs: *inputs, dut: d, reference: r });
+            self.history.push_back((self.cycle, *inputs, d));
         }
         self.cycle += 1;
         d
@@ -142,7 +143,12 @@ impl<D: ScanCoreModel, R: ScanCoreModel> Lockstep<D, R> {
         }
         if self.window.is_empty() && !self.window_open {
             self.window_open = true;
-            self.window.extend(self.history.drain(..));
+            self.window.extend(self.history.drain(..).map(|(cycle, inputs, o)| Snap {
+                cycle,
+                inputs,
+                dut: o,
+                reference: o,
+            }));
         }
         self.push_window(inputs, d, r);
     }
