@@ -3,19 +3,20 @@
 //!
 //! All mismatches are collected with their cycle numbers (the first [`MAX_LISTED`] in full, the rest counted).
 //! On failure the [`Report`] names the first divergent cycle, port and both values, the seed and a command that
-//! replays the run, and a VCD window of [`WINDOW`] cycles either side of the first divergence is written with the
-//! inputs and both models' outputs.
+//! replays the run, and a bounded waveform ([`window`]) is written with the inputs and both models' outputs:
+//! [`WINDOW`] cycles either side of the first divergence plus at most [`window::LATER_WINDOWS`] later windows,
+//! a size cap, and a GTKWave save file pairing `rtl.X` with `golden.X`.
 
-use std::collections::VecDeque;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use scan_iface::{Inputs, Outputs, ScanCoreModel, INPUT_PORTS, OUTPUT_PORTS};
 
+pub mod window;
+pub use window::{WaveSummary, Windows, WINDOW};
+
 /// Mismatches listed in full in a report (all are counted).
 pub const MAX_LISTED: usize = 32;
-/// Cycles kept either side of the first mismatch in the waveform window.
-pub const WINDOW: usize = 64;
 
 /// One output port that differed at one cycle.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -37,14 +38,6 @@ pub struct RunInfo {
     pub seed: u64,
     /// A shell command that replays this run.
     pub replay: String,
-}
-
-#[derive(Clone, Copy)]
-struct Snap {
-    cycle: u64,
-    inputs: Inputs,
-    dut: Outputs,
-    reference: Outputs,
 }
 
 /// A stand-in reference for runs without a second model (e.g. the golden model alone, for speed): it is never
@@ -72,10 +65,8 @@ pub struct Lockstep<D: ScanCoreModel, R: ScanCoreModel> {
     listed: Vec<Mismatch>,
     mismatching_ports: u64,
     mismatching_cycles: u64,
-    /// The last [`WINDOW`] clean cycles: inputs and the (equal) outputs of both models, stored once.
-    history: VecDeque<(u64, Inputs, Outputs)>,
-    window: Vec<Snap>,
-    window_open: bool,
+    /// The mismatch waveform windows (bounded, see [`window`]).
+    windows: Windows,
     vcd_dir: Option<PathBuf>,
 }
 
@@ -90,9 +81,7 @@ impl<D: ScanCoreModel, R: ScanCoreModel> Lockstep<D, R> {
             listed: Vec::new(),
             mismatching_ports: 0,
             mismatching_cycles: 0,
-            history: VecDeque::with_capacity(WINDOW + 1),
-            window: Vec::new(),
-            window_open: false,
+            windows: Windows::new(),
             vcd_dir: Some(default_vcd_dir()),
         }
     }
@@ -117,13 +106,8 @@ impl<D: ScanCoreModel, R: ScanCoreModel> Lockstep<D, R> {
         let r = self.reference.step(inputs);
         if d != r {
             self.record(inputs, &d, &r);
-        } else if self.window_open {
-            self.push_window(inputs, &d, &r);
         } else {
-            if self.history.len() == WINDOW {
-                self.history.pop_front();
-            }
-            self.history.push_back((self.cycle, *inputs, d));
+            self.windows.clean(self.cycle, inputs, &d);
         }
         self.cycle += 1;
         d
@@ -141,23 +125,12 @@ impl<D: ScanCoreModel, R: ScanCoreModel> Lockstep<D, R> {
                 }
             }
         }
-        if self.window.is_empty() && !self.window_open {
-            self.window_open = true;
-            self.window.extend(self.history.drain(..).map(|(cycle, inputs, o)| Snap {
-                cycle,
-                inputs,
-                dut: o,
-                reference: o,
-            }));
-        }
-        self.push_window(inputs, d, r);
+        self.windows.mismatch(self.cycle, inputs, d, r);
     }
 
-    fn push_window(&mut self, inputs: &Inputs, d: &Outputs, r: &Outputs) {
-        self.window.push(Snap { cycle: self.cycle, inputs: *inputs, dut: *d, reference: *r });
-        if self.window.len() > 2 * WINDOW {
-            self.window_open = false;
-        }
+    /// The mismatch waveform windows collected so far (bounded whatever the run length).
+    pub fn windows(&self) -> &Windows {
+        &self.windows
     }
 
     /// Edges applied so far.
@@ -180,18 +153,26 @@ impl<D: ScanCoreModel, R: ScanCoreModel> Lockstep<D, R> {
         self.mismatching_cycles == 0
     }
 
-    /// End the run: write the waveform window if there was a mismatch, and return the report.
+    /// End the run: write the waveform windows if there was a mismatch, and return the report.
     pub fn finish(&mut self) -> Report {
         let mut vcd = None;
-        if !self.window.is_empty() {
-            if let Some(dir) = &self.vcd_dir {
-                let first = self.listed[0].cycle;
-                let path = dir.join(format!("{}-seed{}-cycle{}.vcd", sanitize(&self.info.name), self.info.seed, first));
-                vcd = Some(match write_window(&path, &self.window) {
-                    Ok(()) => Ok(path),
-                    Err(e) => Err(format!("{}: {e}", path.display())),
-                });
+        let mut wave = None;
+        if let (Some(dir), Some(first)) = (&self.vcd_dir, self.listed.first()) {
+            let path =
+                dir.join(format!("{}-seed{}-cycle{}.vcd", sanitize(&self.info.name), self.info.seed, first.cycle));
+            let mut ports: Vec<&str> = Vec::new();
+            for m in &self.listed {
+                if !ports.contains(&m.port) {
+                    ports.push(m.port);
+                }
             }
+            vcd = Some(match window::write(&path, self.windows.windows(), &ports) {
+                Ok(s) => {
+                    wave = Some(s);
+                    Ok(path)
+                }
+                Err(e) => Err(format!("{}: {e}", path.display())),
+            });
         }
         Report {
             info: self.info.clone(),
@@ -199,8 +180,11 @@ impl<D: ScanCoreModel, R: ScanCoreModel> Lockstep<D, R> {
             mismatching_cycles: self.mismatching_cycles,
             mismatching_ports: self.mismatching_ports,
             listed: self.listed.clone(),
-            first_inputs: self.window.iter().find(|s| s.dut != s.reference).map(|s| s.inputs),
+            first_inputs: self.windows.first_mismatch().map(|s| s.inputs),
+            windows: self.windows.windows().len(),
+            uncaptured_mismatches: self.windows.uncaptured(),
             vcd,
+            wave,
         }
     }
 }
@@ -226,8 +210,14 @@ pub struct Report {
     pub mismatching_ports: u64,
     pub listed: Vec<Mismatch>,
     first_inputs: Option<Inputs>,
-    /// The waveform window, if one was written (or why it could not be).
+    /// Waveform windows collected (the first mismatch's and later ones).
+    pub windows: usize,
+    /// Mismatching cycles outside every window (not in the waveform).
+    pub uncaptured_mismatches: u64,
+    /// The waveform, if one was written (or why it could not be).
     pub vcd: Option<Result<PathBuf, String>>,
+    /// What was written: the GTKWave save file, cycles, bytes, cycles cut by the size cap.
+    pub wave: Option<WaveSummary>,
 }
 
 impl Report {
@@ -284,54 +274,25 @@ impl std::fmt::Display for Report {
         }
         writeln!(f, "seed: {}", self.info.seed)?;
         writeln!(f, "replay: {}", self.info.replay)?;
-        match &self.vcd {
-            Some(Ok(p)) => writeln!(f, "waveform (inputs, rtl.*, golden.*, +-{WINDOW} cycles): {}", p.display()),
-            Some(Err(e)) => writeln!(f, "waveform could not be written: {e}"),
-            None => writeln!(f, "waveform: none requested"),
+        match (&self.vcd, &self.wave) {
+            (Some(Ok(p)), Some(w)) => {
+                writeln!(
+                    f,
+                    "waveform (inputs, rtl.*, golden.*; {} window(s) of +-{WINDOW} cycles, {} cycles, {} bytes): {}",
+                    w.windows,
+                    w.cycles,
+                    w.bytes,
+                    p.display()
+                )?;
+                writeln!(f, "gtkwave save file (rtl.X next to golden.X): {}", w.gtkw.display())?;
+                if w.truncated_cycles != 0 {
+                    writeln!(f, "waveform size cap reached: {} window cycles not written", w.truncated_cycles)?;
+                }
+            }
+            (Some(Ok(p)), None) => writeln!(f, "waveform: {}", p.display())?,
+            (Some(Err(e)), _) => writeln!(f, "waveform could not be written: {e}")?,
+            (None, _) => writeln!(f, "waveform: none requested")?,
         }
+        writeln!(f, "mismatching cycles not captured in any waveform window: {}", self.uncaptured_mismatches)
     }
-}
-
-fn write_window(path: &Path, snaps: &[Snap]) -> std::io::Result<()> {
-    use vcd::{TimescaleUnit, Value};
-    if let Some(d) = path.parent() {
-        std::fs::create_dir_all(d)?;
-    }
-    let file = std::io::BufWriter::new(std::fs::File::create(path)?);
-    let mut w = vcd::Writer::new(file);
-    w.timescale(20, TimescaleUnit::NS)?;
-    w.add_module("lockstep")?;
-    let clk = w.add_wire(1, "clk")?;
-    let cyc = w.add_wire(64, "cycle")?;
-    let mism = w.add_wire(1, "mismatch")?;
-    w.add_module("inputs")?;
-    let ins: Vec<_> = INPUT_PORTS.iter().map(|(n, wd, _)| w.add_wire(*wd, n)).collect::<Result<_, _>>()?;
-    w.upscope()?;
-    w.add_module("rtl")?;
-    let rtl: Vec<_> = OUTPUT_PORTS.iter().map(|p| w.add_wire(p.width, p.name)).collect::<Result<_, _>>()?;
-    w.upscope()?;
-    w.add_module("golden")?;
-    let gold: Vec<_> = OUTPUT_PORTS.iter().map(|p| w.add_wire(p.width, p.name)).collect::<Result<_, _>>()?;
-    w.upscope()?;
-    w.upscope()?;
-    w.enddefinitions()?;
-    let bits =
-        |v: u64, width: u32| (0..width).rev().map(move |b| if (v >> b) & 1 == 1 { Value::V1 } else { Value::V0 });
-    for s in snaps {
-        // The edge of cycle c is at time 2c+1 (in 20 ns half periods); inputs are set before it, outputs after.
-        w.timestamp(2 * s.cycle)?;
-        w.change_scalar(clk, Value::V0)?;
-        for ((_, wd, get), id) in INPUT_PORTS.iter().zip(&ins) {
-            w.change_vector(*id, bits(get(&s.inputs), *wd))?;
-        }
-        w.timestamp(2 * s.cycle + 1)?;
-        w.change_scalar(clk, Value::V1)?;
-        w.change_vector(cyc, bits(s.cycle, 64))?;
-        w.change_scalar(mism, if s.dut != s.reference { Value::V1 } else { Value::V0 })?;
-        for (p, (a, b)) in OUTPUT_PORTS.iter().zip(rtl.iter().zip(&gold)) {
-            w.change_vector(*a, bits((p.get)(&s.dut), p.width))?;
-            w.change_vector(*b, bits((p.get)(&s.reference), p.width))?;
-        }
-    }
-    w.flush()
 }
