@@ -29,44 +29,23 @@
 //!
 //! # Readings of the spec
 //!
-//! Where `rtl/SPEC.md` leaves room, the model takes the reading that is most consistent with the rest of it; each
-//! is marked `SPEC READING` at the place it is implemented:
+//! Where `rtl/SPEC.md` left room, the reading this model takes is written into SPEC.md itself (version 1.3
+//! folded in the fourteen "SPEC READING"s this crate used to list; SPEC section 13 names them), and the code
+//! cites the section that now says it:
 //!
-//! 1. An invalid task with TRACK set must pass the credit check to be popped (section 4 says so), but it does not
-//!    take a credit: it produces no record, so it never enters `pending` (otherwise the credit would leak).
-//! 2. `DELAY` accepts the write iff the whole 32-bit `reg_wdata` is < 64 (not only `wdata[5:0]`) and `busy_o`
-//!    after the previous edge was 0.
-//! 3. A saturating final step that becomes sample 0 of a continue task (popped at L+1) sets `SAT` in the
-//!    *continue task's* record (that position is one of its samples). A final step followed by nothing, or by an
-//!    invalid task, counts in `err_o[0]`/`cnt_sat_o` but flags no record. A final step replaced by a jump is not
-//!    taken, so it cannot saturate.
-//! 4. A mode-0 task is a "popped valid task", so it keeps `busy_o` high until its line is complete at f+4.
-//! 5. `RAIL` looks at every captured ADC code of the line (all N*A samples, not the averaged pixels).
-//! 6. `pmin`/`pmax` are over the averaged pixel values p_i.
-//! 7. A register write at a reset edge is ignored (reset wins over everything), transform writes and commits
-//!    included.
-//!
-//! Section 12 (beam transform):
-//!
-//! 8. `ERR_CLEAR` is as section 8 states it, unchanged by section 12: `wdata[3:0]` clear SAT, PIXDROP, BADTASK,
-//!    CFGERR; `wdata[31:4]` must be 0, so a write with bit 4 (`XFSAT`) set is refused with a CFGERR, and XFSAT
-//!    and `cnt_xfsat_o` are cleared only by reset.
-//! 9. An XFSAT event happens at the edge after which the clamped code is *on the DAC* (three edges after the
-//!    position entered the register), once per such edge, whatever the beam engine is doing: a resting position
-//!    (or a settle position, or a final step) that maps outside the range counts on every edge it is shown.
-//! 10. The record flag XFSAT is set iff one of the line's *samples* (the positions paired with ADC codes) was
-//!     clamped on the DAC; settle positions and the final step are not samples and flag nothing (as for SAT).
-//!     Sample 0 of a continue task popped at L+1 is its predecessor's final step and flags the continue line.
-//! 11. `u = m00*qx + m01*qy` is exact. The spec widths give 36 bits per product; the sum needs 37 bits in one
-//!     corner only (m00 = m01 = -2.0 and qx = qy = -16384, i.e. c at the top and p = 0: u = 2^35, +65536 LSB),
-//!     which the model saturates high (16383). A 36-bit adder would wrap it to -65536 and show 0.
-//! 12. "The set is used from the position after this edge on": the register value after the commit edge c is
-//!     transformed with the new set and is on the DAC after c+3; the DAC after c+2 is the old set's transform of
-//!     the register after c-1. The commit copies the shadow registers as they were before edge c.
-//! 13. "Ready for a task" (section 4) keeps the beam engine's own timing (register, not DAC): section 12 leaves
-//!     pops, steps and credits unchanged, and redefines "shown" only for sections 5 and 6.
-//! 14. The write rules look at the whole 32-bit `reg_wdata` (sign extension of 18 or 16 bits; `wdata < 2^28`);
-//!     the stored field is the low 18/28/16 bits. `XF_*` writes and commits never make the core busy.
+//! * an invalid TRACK task needs a credit to be popped but takes none: section 4;
+//! * `DELAY` and every other register rule judge the whole 32-bit `reg_wdata`: sections 8 and 12;
+//! * a saturating final step flags the following continue task's line, or no line: section 5;
+//! * a mode-0 task keeps `busy_o` until its line is complete: sections 4 and 7;
+//! * `RAIL` looks at every captured code, `pmin`/`pmax` at the averaged pixels: section 6;
+//! * reset wins over everything, register writes and commits included: section 1;
+//! * `ERR_CLEAR` clears `wdata[4:0]`, `XFSAT` and `cnt_xfsat_o` included: section 8;
+//! * `XFSAT` events on every edge a clamped code is on the DAC; the record flag only for samples: section 12;
+//! * the exact 37-bit sum `u` (the corner u = 2^35 saturates high): section 12;
+//! * commit timing (the position held after the commit edge is the first with the new set): section 12,
+//!   diagram 5 of section 10;
+//! * pops, steps and credits run on held positions, not on the DAC: sections 1, 4 and 12;
+//! * transform writes and commits never make the core busy: sections 7 and 12.
 //!
 //! # Beam transform (section 12)
 //!
@@ -368,7 +347,7 @@ impl Golden {
         *self = Golden::with_depths(self.task_depth, self.res_depth, self.pix_depth);
     }
 
-    /// `busy_o` as a function of the current state (section 7).
+    /// `busy_o` as a function of the current state (section 7; mode-0 lines count, section 4).
     #[inline]
     fn busy(&self) -> bool {
         self.beam.state != BeamState::Idle || self.tasks.len() != 0 || self.open_lines != 0
@@ -409,7 +388,8 @@ impl Golden {
         }
     }
 
-    /// Start executing valid task `t` (popped at this edge): allocate its line, take its credit.
+    /// Start executing valid task `t` (popped at this edge): allocate its line, take its credit if TRACK
+    /// (section 4).
     /// The caller has already set the position (jump, or the final step / current position for a continue task).
     #[inline]
     fn start_line(&mut self, t: &HwTask) {
@@ -433,11 +413,13 @@ impl Golden {
     fn collect(&mut self, tag: Tag, adc: u16, e: u32) {
         let slot = tag.slot;
         let l = &mut self.lines[slot as usize];
+        // RAIL looks at every captured code, not at the averaged pixel (SPEC section 6).
         if adc == 0 || adc == CODE_MAX {
             l.flags |= RFLAG_RAIL;
         }
         if tag.xfsat {
-            // The sample was on the DAC clamped (four or more edges ago; the record is pushed later still).
+            // The sample was on the DAC clamped (four or more edges ago; the record is pushed later still; SPEC
+            // section 12, saturation).
             l.flags |= RFLAG_XFSAT;
         }
         let amask = (1u32 << l.avg) - 1;
@@ -448,7 +430,7 @@ impl Golden {
         if tag.k & amask != amask {
             return;
         }
-        // Pixel i complete at f = e.
+        // Pixel i complete at f = e; p_i = floor(sum / A); pmin/pmax over the p_i (SPEC section 6).
         let p = (self.pix_sum >> l.avg) as u16;
         let i = (tag.k >> l.avg) as u16;
         let t = p.saturating_sub(l.thresh); // t(p) = p - T if p >= T else 0
@@ -501,7 +483,7 @@ impl ScanCoreModel for Golden {
     fn step(&mut self, raw: &Inputs) -> Outputs {
         let i = raw.masked();
         if i.rst != 0 {
-            // SPEC READING 7: reset wins over every other input, register writes included.
+            // SPEC section 1: reset wins over every other input, register writes and commits included.
             self.reset();
             return self.compute_outputs();
         }
@@ -524,7 +506,7 @@ impl ScanCoreModel for Golden {
         if i.reg_we != 0 {
             match i.reg_addr {
                 REG_DELAY => {
-                    // SPEC READING 2: the whole 32-bit wdata must be < 64.
+                    // SPEC section 8: the whole 32-bit wdata must be < 64, and busy_o 0 before the edge.
                     if !busy_pre && i.reg_wdata < 64 {
                         delay_new = i.reg_wdata as u8;
                     } else {
@@ -532,7 +514,7 @@ impl ScanCoreModel for Golden {
                     }
                 }
                 REG_ERR_CLEAR => {
-                    // Section 8: wdata[4:0] clear SAT..XFSAT, wdata[31:5] must be 0.
+                    // SPEC section 8: wdata[4:0] clear SAT, PIXDROP, BADTASK, CFGERR, XFSAT; wdata[31:5] must be 0.
                     if i.reg_wdata >> ERR_CLEAR_BITS == 0 {
                         clear = i.reg_wdata as u8;
                     } else {
@@ -541,14 +523,15 @@ impl ScanCoreModel for Golden {
                 }
                 REG_XF_COMMIT => {
                     if i.reg_wdata == 1 {
-                        // All eight at once, as they were before this edge; used from the position after this
-                        // edge on (SPEC READING 12: the transform below already uses it).
+                        // All eight at once, as they were before this edge; used from the position held after
+                        // this edge on (SPEC section 12, commit timing: the transform below already uses it).
                         self.xf_active = self.xf_shadow;
                     } else {
                         ev |= ERR_CFGERR;
                     }
                 }
-                // XF_M00 ..= XF_OY: shadow registers, accepted busy or not; 0xB..0xF: reserved.
+                // XF_M00 ..= XF_OY: shadow registers, accepted busy or not (SPEC section 12); 0xB..0xF: reserved
+                // (SPEC section 8).
                 a => match self.xf_shadow.write(a, i.reg_wdata) {
                     Ok(true) => {}
                     Ok(false) | Err(()) => ev |= ERR_CFGERR,
@@ -556,7 +539,7 @@ impl ScanCoreModel for Golden {
             }
         }
 
-        // Stream pops (FWFT; the valid seen by the consumer is the one after the previous edge).
+        // Stream pops (FWFT; the valid seen by the consumer is the one after the previous edge; SPEC sections 1, 6).
         if res_len_pre != 0 && i.res_ready != 0 {
             self.res.pop();
         }
@@ -564,7 +547,8 @@ impl ScanCoreModel for Golden {
             self.pix.pop();
         }
 
-        // Pixel push at f+1: room is judged on the occupancy before the edge (a pop now does not make room).
+        // Pixel push at f+1: room is judged on the occupancy before the edge (a pop now does not make room;
+        // SPEC section 6, pixel stream).
         if let Some((px, slot)) = self.pix_sched.take() {
             if pix_len_pre < self.pix_depth {
                 self.pix.push(px);
@@ -574,7 +558,8 @@ impl ScanCoreModel for Golden {
             }
         }
 
-        // Line completion at f+4: the record of a TRACK line enters the result FIFO (never full: credit).
+        // Line completion at f+4: the record of a TRACK line enters the result FIFO (never full: credit; SPEC
+        // sections 4 and 6).
         if let Some(slot) = self.done[(e as usize) & (DONE_SLOTS - 1)].take() {
             let l = &self.lines[slot as usize];
             if l.mode & MODE_TRACK != 0 {
@@ -594,16 +579,16 @@ impl ScanCoreModel for Golden {
             self.open_lines -= 1;
         }
 
-        // Capture: the sample on the DAC after edge e-1-D (in the position register after edge e-4-D) takes the
-        // ADC code presented before this edge.
+        // Capture (SPEC sections 6 and 12): the sample on the DAC after edge e-1-D (held in the position register
+        // after edge e-4-D) takes the ADC code presented before this edge.
         let hslot = (e.wrapping_sub(XF_LATENCY as u32 + 1 + delay_pre) as usize) & (HIST_SLOTS - 1);
         let tag = std::mem::take(&mut self.hist[hslot]);
         if tag.valid {
             self.collect(tag, i.adc, e);
         }
 
-        // Task FIFO pop (section 4), decided on the state before the edge (SPEC READING 13: "the sample shown"
-        // there is the register's, not the DAC's).
+        // Task FIFO pop (SPEC section 4), decided on the state before the edge; "ready for a task" looks at the
+        // held sample, not the one on the DAC (SPEC sections 1, 4, 12).
         let ready = match self.beam.state {
             BeamState::Idle => true,
             BeamState::Scan => self.beam.k + 1 == self.beam.m,
@@ -612,24 +597,24 @@ impl ScanCoreModel for Golden {
         let mut popped: Option<HwTask> = None;
         if ready && task_len_pre != 0 {
             let head = *self.tasks.front().expect("non-empty");
-            // The credit check applies to every head task with TRACK set, valid or not.
+            // The credit check applies to every head task with TRACK set, valid or not (SPEC section 4).
             let credit = head.mode & MODE_TRACK == 0 || pending_pre + res_len_pre < self.res_depth;
             if credit {
                 self.tasks.pop();
                 if task_is_valid(&head) {
                     popped = Some(head);
                 } else {
-                    // SPEC READING 1: popped, flagged, but no line and no credit taken.
+                    // SPEC section 4: popped, flagged, but no line and no credit taken.
                     ev |= ERR_BADTASK;
                 }
             }
         }
-        // Task FIFO push: task_ready_o after the previous edge.
+        // Task FIFO push: task_ready_o after the previous edge (SPEC sections 1, 4).
         if i.task_valid != 0 && task_len_pre < self.task_depth {
             self.tasks.push(task_from_inputs(&i));
         }
 
-        // Beam engine (section 5).
+        // Beam engine (SPEC section 5).
         let mut shown = false;
         match self.beam.state {
             BeamState::Settle { left } => {
@@ -669,7 +654,7 @@ impl ScanCoreModel for Golden {
                         let sat = finishing && self.beam.advance();
                         self.start_line(&t);
                         if sat {
-                            // SPEC READING 3: the saturated position is sample 0 of the continue task.
+                            // SPEC section 5: the saturated position is sample 0 of the continue task.
                             ev |= ERR_SAT;
                             self.lines[self.beam.slot as usize].flags |= RFLAG_SAT;
                         }
@@ -678,7 +663,8 @@ impl ScanCoreModel for Golden {
                     }
                     None => {
                         if finishing {
-                            // Final step, followed by nothing: counted, but no record gets SAT.
+                            // Final step, followed by nothing (or an invalid task): counted, but no record gets
+                            // SAT (SPEC section 5).
                             if self.beam.advance() {
                                 ev |= ERR_SAT;
                             }
@@ -689,9 +675,9 @@ impl ScanCoreModel for Golden {
             }
         }
 
-        // Beam transform (section 12): the new position with the set active after this edge enters the DAC
+        // Beam transform (SPEC section 12): the new position with the set active after this edge enters the DAC
         // pipeline; the entry written three edges ago goes onto the DAC, and a clamped code there is an event
-        // (SPEC READING 9: at the DAC edge, on every edge it is shown; SPEC READING 10: only a sample's clamp
+        // (SPEC section 12, saturation: at the DAC edge, on every edge it is shown; only a sample's clamp
         // reaches its line's record, through its delay-line tag).
         let code = self.xf_active.apply((self.beam.x, self.beam.y));
         self.pipe[(e as usize) & (PIPE_SLOTS - 1)] = code;
@@ -701,7 +687,7 @@ impl ScanCoreModel for Golden {
         self.hist[(e as usize) & (HIST_SLOTS - 1)] =
             Tag { valid: shown, slot: self.beam.slot, xfsat: code.clamped, k: if shown { self.beam.k } else { 0 } };
 
-        // Sticky flags and saturating counters: the clear first, then this edge's events.
+        // Sticky flags and saturating counters: the clear first, then this edge's events (SPEC section 7).
         if clear | ev != 0 {
             self.err = (self.err & !clear) | ev;
             for b in 0..5 {

@@ -638,7 +638,7 @@ fn invalid_task_at_line_end_lets_the_final_step_happen() {
 
 #[test]
 fn invalid_track_task_waits_for_a_credit_but_takes_none() {
-    // SPEC READING 1. T1..T4 TRACK take the credits (records at 9..12); T5 invalid with TRACK waits at the head;
+    // SPEC section 4 (an invalid TRACK task takes no credit). T1..T4 TRACK take the credits (records at 9..12); T5 invalid with TRACK waits at the head;
     // the result pop at edge 12 gives a credit, T5 is popped at 13 (BADTASK), and since it took no credit T6
     // (TRACK, x = 6000) is popped at 14 (pending 0 + res_count 3 < 4), on the DAC after 17.
     let t = |i: u16| HwTask { id: i as u8, ..task(1000.0 * i as f64, 0.5, 1, 0, 0) };
@@ -666,7 +666,7 @@ fn invalid_track_task_waits_for_a_credit_but_takes_none() {
 fn delay_register_write_rules() {
     let mut s = Sim::new(0);
     s.step(write(REG_DELAY, 64)); // 0: refused
-    s.step(write(REG_DELAY, 0x100)); // 1: refused (SPEC READING 2: whole wdata must be < 64)
+    s.step(write(REG_DELAY, 0x100)); // 1: refused (SPEC section 8: the whole wdata must be < 64)
     s.step(write(REG_DELAY, 63)); // 2: accepted
     s.step(write(REG_DELAY, 0)); // 3: accepted
     assert_eq!(s.col(0..=3, |o| o.delay), [0, 0, 63, 0]);
@@ -819,7 +819,7 @@ fn mode_zero_moves_the_beam_and_emits_nothing() {
     s.run_to(13, |_| Inputs { adc: 0, ..base() });
     assert_eq!(s.col(3..=7, |o| o.dac_x), [100, 101, 102, 103, 103]);
     assert!(s.col(-1..=13, |o| (o.res_valid, o.pix_valid)).iter().all(|&v| v == (0, 0)));
-    // Last sample on the DAC after 5, f = 6, line complete at 10 (SPEC READING 4).
+    // Last sample on the DAC after 5, f = 6, line complete at 10 (SPEC sections 4 and 7: a mode-0 line keeps busy_o).
     assert_eq!(s.col(8..=11, |o| o.busy), [1, 1, 0, 0]);
 }
 
@@ -1033,7 +1033,8 @@ mod props {
                         REG_XF_CX | REG_XF_CY => w & POS_MAX_RAW,
                         REG_XF_OX | REG_XF_OY => w as i16 as i32 as u32,
                         REG_XF_COMMIT => 1,
-                        _ => w % 8,
+                        // DELAY 0..31; ERR_CLEAR of any of the five flags (SPEC section 8).
+                        _ => w % 32,
                     }
                 };
                 let i = Inputs {
@@ -1079,7 +1080,7 @@ mod props {
                 }
                 // Section 12: the DAC shows the transform of the register three edges ago with the set active then
                 // (0 from the reset pipeline for three edges after a reset), and a clamped code on the DAC is one
-                // XFSAT event. SPEC READING 8: ERR_CLEAR cannot clear XFSAT; only reset does.
+                // XFSAT event; a legal ERR_CLEAR with bit 4 set clears the flag and counter first (SPEC section 8).
                 t += 1;
                 since_reset = if i.rst == 1 { 0 } else { since_reset + 1 };
                 regs[t % 4] = (g.position(), g.xf_active());
@@ -1091,8 +1092,13 @@ mod props {
                 };
                 prop_assert_eq!((o.dac_x, o.dac_y), (shown.x, shown.y), "DAC = transform of the register 3 edges ago");
                 if i.rst == 0 {
-                    prop_assert_eq!(o.cnt_xfsat, prev.cnt_xfsat.saturating_add(shown.clamped as u16));
-                    prop_assert_eq!(o.err & ERR_XFSAT, (prev.err | if shown.clamped { ERR_XFSAT } else { 0 }) & ERR_XFSAT);
+                    let clear_xf = i.reg_we == 1
+                        && i.reg_addr & 0xf == REG_ERR_CLEAR
+                        && i.reg_wdata >> 5 == 0
+                        && i.reg_wdata & ERR_XFSAT as u32 != 0;
+                    let (cnt0, err0) = if clear_xf { (0, 0) } else { (prev.cnt_xfsat, prev.err & ERR_XFSAT) };
+                    prop_assert_eq!(o.cnt_xfsat, cnt0.saturating_add(shown.clamped as u16));
+                    prop_assert_eq!(o.err & ERR_XFSAT, (err0 | if shown.clamped { ERR_XFSAT } else { 0 }) & ERR_XFSAT);
                 }
                 if i.rst == 1 {
                     prop_assert_eq!(o, reset_outputs());

@@ -155,7 +155,7 @@ impl XfSet {
 
     /// A shadow-register write (section 12) into this set: `Ok(true)` if `addr` is `XF_M00 ..= XF_OY` and `wdata`
     /// passes its rule (the field is stored), `Err(())` if it fails its rule (nothing changes, a `CFGERR`),
-    /// `Ok(false)` for any other address. SPEC READING 14: the rules look at all 32 bits of `wdata`.
+    /// `Ok(false)` for any other address. The rules look at all 32 bits of `wdata` (SPEC section 12, registers).
     #[inline]
     pub(crate) fn write(&mut self, addr: u8, wdata: u32) -> Result<bool, ()> {
         match addr {
@@ -209,8 +209,8 @@ impl XfSet {
     }
 
     /// The unclamped codes `(ox + floor(u / 2^19), oy + floor(v / 2^19))`, exact (no intermediate rounding or
-    /// wrap: every product is exact in 36 bits and the sums in 64; SPEC READING 11: the one sum that needs 37
-    /// bits, u = 2^35 at m00 = m01 = -2.0, qx = qy = -16384, is +65536 LSB, not wrapped).
+    /// wrap: every product is exact in 36 bits and the sums in 64; the one sum that needs 37 bits, u = 2^35 at
+    /// m00 = m01 = -2.0, qx = qy = -16384, is +65536 LSB, not wrapped: SPEC section 12, "the sums are exact").
     #[inline(always)]
     pub fn unclamped(&self, p: (U18F14, U18F14)) -> (i64, i64) {
         let (qx, qy) = self.q(p);
