@@ -8,8 +8,14 @@
 // For every sample held in the position registers it presents a sample tag (which pixel of which line, the
 // line's parameters, whether the position saturated). The beam transform (beam_xform) puts the position on the
 // DAC 3 edges later and carries the tag along; the sample delay line then pairs it with the ADC code D+1 edges
-// after that. "Shown" in this file means "held in the position registers" (SPEC.md section 12: the engine's
-// own timing, pops, steps and credits, is that of sections 4 and 5 without the transform latency).
+// after that. "Shown" in this file means what SPEC.md section 1 calls *held* (in the position registers;
+// section 12: the engine's own timing, pops, steps and credits, is that of sections 4 and 5 without the
+// transform latency).
+//
+// SPEC.md (version 1.3) sections implemented here: 1 (held positions, reset), 4 (pop rules, the credit check on
+// every TRACK head task, invalid tasks popped and counted, mode 0), 5 (jump, settle, samples, final step,
+// continue tasks, saturation and the SAT event / record flag, including a saturating final step that is sample
+// 0 of a continue task), 9 (reset state), 10 (diagrams 1 and 4, position rows).
 //
 // States: IDLE (no task), SETTLE (after a jump, before sample 0), SCAN (a sample is held). Every output is a
 // function of the registers only (Moore), except the pop / event strobes, which are next-state information for

@@ -29,6 +29,10 @@
 //
 // Reset: shadow and active sets are the identity (m00 = m11 = 1.0, the rest 0) and the pipeline holds position
 // 0 transformed by it, so the DAC shows 0.
+//
+// SPEC.md (version 1.3) sections implemented here: 12 (datapath, exact sums, saturation and the XFSAT event on
+// every edge a clamped code is on the DAC, latency 3, the write rules on all 32 wdata bits, commit timing),
+// 1 (a reset edge ignores register writes), 9 (reset state), 10 (diagram 5).
 `default_nettype none
 `timescale 1ns/1ps
 

@@ -11,6 +11,11 @@
 //   edge f+4 : (outside)     - the record of a finished TRACK line is pushed into the result FIFO; the line is
 //                              complete (line_done_o is 1 before this edge).
 // Lines may follow each other with no gap: every accumulator restarts on the first sample / first pixel.
+//
+// SPEC.md (version 1.3) sections implemented here: 6 (averaging p_i = floor(sum / A), the per-line record:
+// s_w < 2^41, s_v, pmin / pmax of the averaged pixels, nabove, flags SAT / PIXDROP / RAIL over every captured
+// code / XFSAT; the pixel push at f+1 judged on the occupancy before the edge; the record at f+4; line
+// completion), 12 (XFSAT record flag only for samples), 10 (diagrams 1 to 3).
 `default_nettype none
 `timescale 1ns/1ps
 

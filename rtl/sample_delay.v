@@ -9,6 +9,10 @@
 // D only changes while nothing is in flight, but the buffer still holds tags written before the change, which
 // the new read distance could hand out a second time. age_q counts the edges since the last accepted DELAY
 // write (saturating at 63); an entry is trusted only if it was written after that write, i.e. age_q >= D.
+//
+// SPEC.md (version 1.3) sections implemented here: 6 (beam delay: the sample shown after edge e pairs with
+// adc_i before edge e+1+D), 8 (DELAY accepted only while not busy, so D is constant while anything is in
+// flight), 12 ("shown" is on the DAC, 3 edges after held), 10 (diagram 2).
 `default_nettype none
 `timescale 1ns/1ps
 

@@ -10,6 +10,10 @@
 //   status_regs: DELAY / ERR_CLEAR registers, sticky flags and counters; beam_xform: registers 0x2 .. 0xA.
 // Bookkeeping here: the result credit (pending + result occupancy) and the number of popped valid lines not yet
 // complete, which together with the engine state and the task FIFO make busy_o.
+//
+// SPEC.md (version 1.3) sections implemented here: 3 (ports and depth parameters), 4 (the credit scheme: a
+// TRACK task takes a credit, an invalid one none), 7 (busy_o, mode-0 lines included), 9 (reset state); the
+// submodules cite theirs.
 `default_nettype none
 `timescale 1ns/1ps
 

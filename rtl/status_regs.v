@@ -9,6 +9,10 @@
 // A refused write changes nothing and is a CFGERR event. Flags: bit 0 SAT, 1 PIXDROP, 2 BADTASK, 3 CFGERR,
 // 4 XFSAT. A clear and an event of the same kind at the same edge: the clear applies first (flag 1, counter 1
 // after it).
+//
+// SPEC.md (version 1.3) sections implemented here: 7 (five sticky flags, saturating counters), 8 (DELAY and
+// ERR_CLEAR rules on the whole 32-bit wdata, reserved addresses, a refused write is one CFGERR), 12 (XFSAT flag
+// and counter; transform writes are accepted by beam_xform), 1 and 9 (reset wins, reset state).
 `default_nettype none
 `timescale 1ns/1ps
 

@@ -5,6 +5,10 @@
 // before the edge: a pop at the same edge does not make room (SPEC.md sections 4 and 6). Push and pop at the same
 // edge are both performed. The storage has no reset (it maps to distributed RAM); only pointers and the
 // occupancy are reset.
+//
+// SPEC.md (version 1.3) sections implemented here: 3 (depths, powers of two in 2..64), 4 (task FIFO, task_ready_o
+// = occupancy < TASK_DEPTH), 6 (FWFT result and pixel FIFOs; a pop does not make room for a push at the same
+// edge), 9 (empty after reset).
 `default_nettype none
 `timescale 1ns/1ps
 

@@ -15,7 +15,7 @@ pub const AVG_LOG2_MAX: u8 = 14;
 /// Largest beam delay D.
 pub const DELAY_MAX: u8 = 63;
 
-/// Default FIFO depths (the Verilator build and the golden model use these).
+/// Default FIFO depths (SPEC section 3; the Verilator build and the golden model use these).
 pub const TASK_DEPTH: usize = 4;
 pub const RES_DEPTH: usize = 4;
 pub const PIX_DEPTH: usize = 16;
@@ -25,20 +25,21 @@ pub const MODE_TRACK: u8 = 0b01;
 /// Mode bit: emit the pixel stream.
 pub const MODE_IMAGE: u8 = 0b10;
 
-/// Result record flag bits (`res_flags_o`).
+/// Result record flag bits (`res_flags_o`, 4 bits; SPEC sections 6 and 12).
 pub const RFLAG_SAT: u8 = 1 << 0;
 pub const RFLAG_PIXDROP: u8 = 1 << 1;
 pub const RFLAG_RAIL: u8 = 1 << 2;
 pub const RFLAG_XFSAT: u8 = 1 << 3;
 
-/// Sticky error flag bits (`err_o`), also the bit positions of an `ERR_CLEAR` write.
+/// Sticky error flag bits (`err_o`, 5 bits; SPEC section 7), also the bit positions of an `ERR_CLEAR` write
+/// (SPEC section 8: `wdata[4:0]`, XFSAT included).
 pub const ERR_SAT: u8 = 1 << 0;
 pub const ERR_PIXDROP: u8 = 1 << 1;
 pub const ERR_BADTASK: u8 = 1 << 2;
 pub const ERR_CFGERR: u8 = 1 << 3;
 pub const ERR_XFSAT: u8 = 1 << 4;
 
-/// Register addresses (`reg_addr_i`).
+/// Register addresses (`reg_addr_i`; SPEC section 8, the transform registers section 12; 0xB..0xF are reserved).
 pub const REG_DELAY: u8 = 0x0;
 pub const REG_ERR_CLEAR: u8 = 0x1;
 /// Beam transform shadow registers (SPEC section 12) and the commit that applies them atomically.
@@ -132,7 +133,7 @@ impl std::fmt::Debug for PortDesc {
 
 macro_rules! ports {
     ($( $name:ident : $w:expr ),* $(,)?) => {
-        /// Every output port of `scan_core`, in port-list order.
+        /// Every output port of `scan_core` with its SPEC section 3 width, in port-list order.
         pub const OUTPUT_PORTS: &[PortDesc] = &[
             $( PortDesc { name: concat!(stringify!($name), "_o"), width: $w, get: |o: &Outputs| o.$name as u64 } ),*
         ];
@@ -149,7 +150,7 @@ ports! {
 
 macro_rules! in_ports {
     ($( $name:ident : $w:expr ),* $(,)?) => {
-        /// Every input port of `scan_core` except the clock, with its width.
+        /// Every input port of `scan_core` except the clock, with its SPEC section 3 width.
         pub const INPUT_PORTS: &[(&str, u32, fn(&Inputs) -> u64)] = &[
             $( (concat!(stringify!($name), "_i"), $w, |i: &Inputs| i.$name as u64) ),*
         ];
