@@ -138,7 +138,8 @@ enum BeamState {
     Idle,
     /// After a jump, before sample 0; `left` more settle edges follow this one.
     Settle { left: u16 },
-    /// Sample `k` of the current task is shown.
+    /// Sample `k` of the current task is held (SPEC section 1: in the position register; on the DAC 3 edges
+    /// later).
     Scan,
 }
 
@@ -150,7 +151,7 @@ struct Beam {
     y: U18F14,
     dx: I18F14,
     dy: I18F14,
-    /// Number of the sample shown (valid in `Scan`).
+    /// Number of the sample held (valid in `Scan`).
     k: u32,
     /// Samples of the current task, M = N*A.
     m: u32,
@@ -254,7 +255,8 @@ pub struct Golden {
     /// Popped valid TRACK tasks whose record is not yet in the result FIFO (section 4, credit scheme).
     pending: usize,
 
-    /// Delay line: `hist[e % 128]` is the sample shown after edge e, taken when its ADC code is captured.
+    /// Delay line: `hist[e % 128]` is the sample held after edge e (shown after e+3), taken when its ADC code is
+    /// captured at e+3+1+D (SPEC sections 6 and 12).
     hist: [Tag; HIST_SLOTS],
     /// Running sum of the ADC codes of the pixel being collected.
     pix_sum: u32,
@@ -615,12 +617,12 @@ impl ScanCoreModel for Golden {
         }
 
         // Beam engine (SPEC section 5).
-        let mut shown = false;
+        let mut held = false;
         match self.beam.state {
             BeamState::Settle { left } => {
                 if left == 0 {
                     self.beam.state = BeamState::Scan; // sample 0 = S, already in the position register
-                    shown = true;
+                    held = true;
                 } else {
                     self.beam.state = BeamState::Settle { left: left - 1 };
                 }
@@ -631,9 +633,9 @@ impl ScanCoreModel for Golden {
                     ev |= ERR_SAT;
                     self.lines[self.beam.slot as usize].flags |= RFLAG_SAT;
                 }
-                shown = true;
+                held = true;
             }
-            // IDLE, or SCAN with the last sample shown: ready for a task.
+            // IDLE, or SCAN with the last sample held: ready for a task (SPEC section 4).
             _ => {
                 let finishing = self.beam.state == BeamState::Scan;
                 match popped {
@@ -644,7 +646,7 @@ impl ScanCoreModel for Golden {
                         self.start_line(&t);
                         if t.settle == 0 {
                             self.beam.state = BeamState::Scan;
-                            shown = true;
+                            held = true;
                         } else {
                             self.beam.state = BeamState::Settle { left: t.settle - 1 };
                         }
@@ -659,7 +661,7 @@ impl ScanCoreModel for Golden {
                             self.lines[self.beam.slot as usize].flags |= RFLAG_SAT;
                         }
                         self.beam.state = BeamState::Scan;
-                        shown = true;
+                        held = true;
                     }
                     None => {
                         if finishing {
@@ -685,7 +687,7 @@ impl ScanCoreModel for Golden {
             ev |= ERR_XFSAT;
         }
         self.hist[(e as usize) & (HIST_SLOTS - 1)] =
-            Tag { valid: shown, slot: self.beam.slot, xfsat: code.clamped, k: if shown { self.beam.k } else { 0 } };
+            Tag { valid: held, slot: self.beam.slot, xfsat: code.clamped, k: if held { self.beam.k } else { 0 } };
 
         // Sticky flags and saturating counters: the clear first, then this edge's events (SPEC section 7).
         if clear | ev != 0 {
