@@ -108,6 +108,7 @@
 
 #![forbid(unsafe_code)]
 
+mod probe;
 mod ring;
 #[cfg(test)]
 mod tests;
@@ -115,6 +116,7 @@ mod xf;
 pub mod xf_reference;
 
 pub use fixed::types::{I18F14, U18F14};
+pub use probe::{Probe, ProbeState};
 pub use scan_iface::{Inputs, Outputs, ScanCoreModel};
 pub use xf::{XfAcc, XfCode, XfCoef, XfQ, XfSet, XfSetError, XF_COEF_MAX_RAW, XF_COEF_MIN_RAW};
 

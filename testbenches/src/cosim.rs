@@ -5,6 +5,7 @@ use rtl_sim::RtlCore;
 use scan_golden::Golden;
 use scan_iface::{AdcSource, Outputs, ScanCoreModel};
 
+use crate::coverage::Coverage;
 use crate::driver::Driver;
 use crate::lockstep::{Lockstep, Report, RunInfo, Unchecked};
 use crate::source::SyntheticSource;
@@ -52,6 +53,20 @@ impl<S: AdcSource, D: ScanCoreModel, R: ScanCoreModel> Cosim<S, D, R> {
         self.prev
     }
 
+    /// One edge, sampled by the coverage monitor `cov` (which reads the golden model's probe). The plain
+    /// [`Cosim::step`] does not pay for this.
+    #[inline]
+    pub fn step_covered(&mut self, cov: &mut Coverage) -> Outputs
+    where
+        Lockstep<D, R>: GoldenSide,
+    {
+        let i = self.drv.inputs(&self.prev);
+        let pre = self.prev;
+        self.prev = self.ls.step(&i);
+        cov.sample(&i, &pre, &self.prev, self.ls.golden());
+        self.prev
+    }
+
     /// The outputs after the last edge.
     pub fn outputs(&self) -> &Outputs {
         &self.prev
@@ -92,6 +107,23 @@ impl<S: AdcSource, D: ScanCoreModel, R: ScanCoreModel> Cosim<S, D, R> {
     }
 }
 
+/// A lockstep pair one side of which is the golden model (whose probe the coverage monitor reads).
+pub trait GoldenSide {
+    fn golden(&self) -> &Golden;
+}
+
+impl<D: ScanCoreModel> GoldenSide for Lockstep<D, Golden> {
+    fn golden(&self) -> &Golden {
+        &self.reference
+    }
+}
+
+impl GoldenSide for Lockstep<Golden, Unchecked> {
+    fn golden(&self) -> &Golden {
+        &self.dut
+    }
+}
+
 /// Totals of a random run.
 #[derive(Clone, Debug, Default)]
 pub struct RandomRunStats {
@@ -102,15 +134,37 @@ pub struct RandomRunStats {
     pub invalid_tasks: u64,
     pub overflow_tasks: u64,
     pub resets: u64,
+    /// Idle gaps in the task stream, and DELAY writes issued at their start.
+    pub gaps: u64,
+    pub gap_delays: u64,
     pub final_outputs: Outputs,
+}
+
+/// The synthetic source of a random run: seeded, detector lag `seed % 8`, rail codes as `cfg` asks.
+pub fn random_source(cfg: &StreamConfig, seed: u64) -> SyntheticSource {
+    let mut src = SyntheticSource::new(seed, (seed % 8) as usize);
+    src.rail_per_mille = cfg.rail_per_mille;
+    src
 }
 
 /// Run `cycles` edges of a seeded random task stream through RTL and golden model in lockstep.
 pub fn run_random(cfg: StreamConfig, seed: u64, cycles: u64, info: RunInfo) -> (Report, RandomRunStats) {
-    let src = SyntheticSource::new(seed, (seed % 8) as usize);
-    let mut c = Cosim::rtl_vs_golden(src, info);
+    let mut c = Cosim::rtl_vs_golden(random_source(&cfg, seed), info);
     let stats = drive_random(&mut c, cfg, seed, cycles);
     (c.finish(), stats)
+}
+
+/// As [`run_random`], with functional coverage.
+pub fn run_random_covered(
+    cfg: StreamConfig,
+    seed: u64,
+    cycles: u64,
+    info: RunInfo,
+) -> (Report, RandomRunStats, Coverage) {
+    let mut c = Cosim::rtl_vs_golden(random_source(&cfg, seed), info);
+    let mut cov = Coverage::new();
+    let stats = drive_random_covered(&mut c, cfg, seed, cycles, &mut cov);
+    (c.finish(), stats, cov)
 }
 
 /// The random stimulus loop on any pair of models.
@@ -120,16 +174,46 @@ pub fn drive_random<S: AdcSource, D: ScanCoreModel, R: ScanCoreModel>(
     seed: u64,
     cycles: u64,
 ) -> RandomRunStats {
+    drive(c, cfg, seed, cycles, |c| {
+        c.step();
+    })
+}
+
+/// The random stimulus loop with every edge sampled by `cov`.
+pub fn drive_random_covered<S: AdcSource, D: ScanCoreModel, R: ScanCoreModel>(
+    c: &mut Cosim<S, D, R>,
+    cfg: StreamConfig,
+    seed: u64,
+    cycles: u64,
+    cov: &mut Coverage,
+) -> RandomRunStats
+where
+    Lockstep<D, R>: GoldenSide,
+{
+    drive(c, cfg, seed, cycles, |c| {
+        c.step_covered(cov);
+    })
+}
+
+#[inline(always)]
+fn drive<S: AdcSource, D: ScanCoreModel, R: ScanCoreModel>(
+    c: &mut Cosim<S, D, R>,
+    cfg: StreamConfig,
+    seed: u64,
+    cycles: u64,
+    mut step: impl FnMut(&mut Cosim<S, D, R>),
+) -> RandomRunStats {
     c.drv.policy = cfg.policy;
     c.drv.keep_log = false;
     let mut stream = RandomStream::new(cfg, seed);
     let mut resets = 0;
     let start = c.drv.cycle();
     while c.drv.cycle() < start + cycles {
-        if stream.feed(&mut c.drv) {
+        let prev = c.prev;
+        if stream.feed_after(&mut c.drv, Some(&prev)) {
             resets += 1;
         }
-        c.step();
+        step(c);
     }
     RandomRunStats {
         cycles,
@@ -139,6 +223,8 @@ pub fn drive_random<S: AdcSource, D: ScanCoreModel, R: ScanCoreModel>(
         invalid_tasks: stream.n_invalid,
         overflow_tasks: stream.n_overflow,
         resets,
+        gaps: stream.n_gaps,
+        gap_delays: stream.n_gap_delays,
         final_outputs: *c.outputs(),
     }
 }

@@ -85,6 +85,11 @@ impl<S: AdcSource> Driver<S> {
         self.tasks.len()
     }
 
+    /// Register writes still waiting to be issued.
+    pub fn regs_queued(&self) -> usize {
+        self.regs.len()
+    }
+
     /// Queue a register write (writes are issued in order, each at or after its cycle).
     pub fn push_reg(&mut self, w: RegWrite) {
         self.regs.push_back(w);

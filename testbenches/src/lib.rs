@@ -7,17 +7,25 @@
 //! * [`stimulus`]: seeded random task streams;
 //! * [`source`]: synthetic ADC sources behind [`scan_iface::AdcSource`] (the simulated SEM implements the same
 //!   trait);
-//! * [`cosim`]: driver + checker wired together, and the random run shared by tests, CLI and bench.
+//! * [`cosim`]: driver + checker wired together, and the random run shared by tests, CLI and bench;
+//! * [`coverage`]: named functional cover points over what the lockstep sees, and their summary;
+//! * [`regression`]: the default regression (random streams and directed corners) with each stream's points.
 //!
 //! Not here: command-line parsing or file output other than the mismatch waveform.
 
 pub mod cosim;
+pub mod coverage;
 pub mod driver;
 pub mod lockstep;
+pub mod regression;
 pub mod source;
 pub mod stimulus;
 
-pub use cosim::{drive_random, run_random, Cosim, RandomRunStats};
+pub use cosim::{
+    drive_random, drive_random_covered, random_source, run_random, run_random_covered, Cosim, GoldenSide,
+    RandomRunStats,
+};
+pub use coverage::Coverage;
 pub use lockstep::{Lockstep, Mismatch, Report, RunInfo, Unchecked};
 
 /// The seed of a test: `SCAN_SEED` from the environment if set (to replay a failure), else `default`.

@@ -3,8 +3,8 @@
 //! consumer backpressure and resets, to reach every branch of the spec.
 
 use scan_iface::{
-    enc28, AdcSource, BeamPlanner, HwTask, Incr, Pos, ScanTask, Start, TaskSpec, XfRegs, MODE_IMAGE, MODE_TRACK,
-    REG_DELAY, REG_ERR_CLEAR,
+    enc28, AdcSource, BeamPlanner, HwTask, Incr, Outputs, Pos, ScanTask, Start, TaskSpec, XfRegs, MODE_IMAGE,
+    MODE_TRACK, POS_MAX_RAW, REG_DELAY, REG_ERR_CLEAR,
 };
 
 use crate::driver::{Driver, ReadyPolicy, RegWrite};
@@ -22,12 +22,32 @@ pub struct StreamConfig {
     pub image_per_mille: u32,
     /// Raw tasks with N = 0, N > 16384 or avg > 14.
     pub invalid_per_mille: u32,
-    /// Raw tasks whose path leaves the DAC range (the RTL must saturate and flag).
+    /// Raw tasks whose path leaves the DAC range (the RTL must saturate and flag): either or both axes, either
+    /// direction, averaged pixels, half of them followed at once by a raw continue task.
     pub overflow_per_mille: u32,
+    /// Raw valid tasks with mode 0 (executed, emit nothing).
+    pub mode0_per_mille: u32,
+    /// Raw jump tasks anywhere in the range, not checked through the active transform (XFSAT on samples).
+    pub unchecked_per_mille: u32,
+    /// Large tasks: N in 2049 ..= 16384, or A in 256 ..= 16384, with at most `big_max_samples` samples.
+    pub big_per_mille: u32,
+    pub big_max_samples: u32,
+    /// Jumps with a settle of 201 ..= `long_settle_max` cycles (65535 on one in eight when the maximum is 65535).
+    pub long_settle_per_mille: u32,
+    pub long_settle_max: u16,
+    /// After a task, stop feeding until the core is idle, then leave a gap of 1 ..= 40 idle cycles.
+    pub idle_gap_per_mille: u32,
+    /// Share of idle gaps that start with a DELAY write (accepted: the core is idle), per mille.
+    pub gap_delay_per_mille: u32,
+    /// ADC samples stuck at a rail (0 or 16383) in the synthetic source, per mille.
+    pub rail_per_mille: u32,
     /// Register writes per cycle, per mille.
     pub regwrite_per_mille: u32,
-    /// Share of register-write events that program and commit a random rotation/scaling transform, per mille.
+    /// Share of register-write events that program and commit a transform, per mille.
     pub transform_per_mille: u32,
+    /// Share of transform programs with an arbitrary (non-similarity) matrix, centre and offset, per mille; the
+    /// rest are scaled rotations about the middle of the range.
+    pub general_transform_per_mille: u32,
     /// Resets per million cycles.
     pub resets_per_million: u32,
     pub policy: ReadyPolicy,
@@ -43,12 +63,33 @@ impl Default for StreamConfig {
             image_per_mille: 300,
             invalid_per_mille: 20,
             overflow_per_mille: 20,
+            mode0_per_mille: 5,
+            unchecked_per_mille: 0,
+            big_per_mille: 0,
+            big_max_samples: 1 << 16,
+            long_settle_per_mille: 5,
+            long_settle_max: 2000,
+            idle_gap_per_mille: 20,
+            gap_delay_per_mille: 700,
+            rail_per_mille: 1,
             regwrite_per_mille: 2,
             transform_per_mille: 200,
+            general_transform_per_mille: 500,
             resets_per_million: 5,
             policy: ReadyPolicy { res_ready_per_mille: 700, pix_ready_per_mille: 900 },
         }
     }
+}
+
+/// Where the stream is with respect to idle gaps.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Gap {
+    /// Keep two tasks queued.
+    Off,
+    /// Queue nothing until the core is idle.
+    WaitIdle,
+    /// Idle until this cycle.
+    Hold(u64),
 }
 
 /// Generator of random tasks and register writes.
@@ -58,9 +99,17 @@ pub struct RandomStream {
     planner: BeamPlanner,
     /// The next task must jump (after an overflow or a reset the planned beam position is unknown).
     must_jump: bool,
+    /// A non-identity transform is active: jump starts are drawn near its centre so that paths map in range.
+    xf_active: bool,
     next_id: u8,
+    /// A task to queue right behind the last one (a continue task after a forced overflow).
+    follow: Option<HwTask>,
+    gap: Gap,
     pub n_invalid: u64,
     pub n_overflow: u64,
+    /// Idle gaps taken, and DELAY writes issued at their start.
+    pub n_gaps: u64,
+    pub n_gap_delays: u64,
 }
 
 impl RandomStream {
@@ -70,9 +119,14 @@ impl RandomStream {
             rng: XorShift::new(seed),
             planner: BeamPlanner::new(),
             must_jump: true,
+            xf_active: false,
             next_id: 0,
+            follow: None,
+            gap: Gap::Off,
             n_invalid: 0,
             n_overflow: 0,
+            n_gaps: 0,
+            n_gap_delays: 0,
         }
     }
 
@@ -84,6 +138,9 @@ impl RandomStream {
     pub fn on_reset(&mut self) {
         self.planner = BeamPlanner::new(); // the reset restores the identity transform too
         self.must_jump = true;
+        self.xf_active = false;
+        self.follow = None;
+        self.gap = Gap::Off;
     }
 
     /// Pixel count: mostly short lines, sometimes up to `max_n`.
@@ -95,7 +152,15 @@ impl RandomStream {
         }
     }
 
-    /// The next task for the core.
+    fn random_mode(&mut self) -> u8 {
+        match self.rng.below(1000) {
+            r if r < self.cfg.image_per_mille / 3 => MODE_IMAGE,
+            r if r < self.cfg.image_per_mille => MODE_TRACK | MODE_IMAGE,
+            _ => MODE_TRACK,
+        }
+    }
+
+    /// The next task for the core (and maybe one to queue right behind it, see `follow`).
     pub fn next_task(&mut self) -> HwTask {
         self.next_id = self.next_id.wrapping_add(1);
         let id = self.next_id;
@@ -112,19 +177,41 @@ impl RandomStream {
         if self.chance(self.cfg.overflow_per_mille) {
             self.n_overflow += 1;
             self.must_jump = true;
+            return self.overflow_task(id);
+        }
+        if self.chance(self.cfg.mode0_per_mille) {
             let mut t = self.legal_jump_task(id);
-            // Start near an edge and run well past it.
-            let high = self.rng.below(2) == 0;
-            let step = (1 + self.rng.below(4)) << 14; // 1..4 LSB per sample
-            t.x = if high { (16380 << 14) + self.rng.below(1 << 14) } else { (3 << 14) + self.rng.below(1 << 14) };
-            t.dx = enc28(if high { step as i64 } else { -(step as i64) });
-            t.n = 8 + self.rng.below(32) as u16;
-            t.avg = 0;
+            t.mode = 0;
+            self.must_jump = true; // not planned: the beam ends where the planner does not know
             return t;
         }
-        loop {
-            let cont = !self.must_jump && self.chance(self.cfg.continue_per_mille);
-            let spec = self.random_spec(id, cont);
+        if self.chance(self.cfg.unchecked_per_mille) {
+            // Anywhere in the position range, not checked through the active transform: may clamp on the DAC.
+            self.must_jump = true;
+            let mut t = self.legal_jump_task(id);
+            t.x = self.rng.below(1 << 28);
+            t.y = self.rng.below(1 << 28);
+            t.dx = enc28(self.rng.below(257) as i64 - 128);
+            t.dy = enc28(self.rng.below(257) as i64 - 128);
+            t.n = 1 + self.rng.below(32) as u16;
+            t.avg = self.rng.below(3) as u8;
+            return t;
+        }
+        let big = self.chance(self.cfg.big_per_mille);
+        let long_settle = self.chance(self.cfg.long_settle_per_mille);
+        for _ in 0..64 {
+            let cont = !self.must_jump && !long_settle && self.chance(self.cfg.continue_per_mille);
+            let mut spec = self.random_spec(id, cont);
+            if big {
+                self.make_big(&mut spec);
+            }
+            if long_settle {
+                if let Start::Jump { settle, .. } = &mut spec.start {
+                    let max = self.cfg.long_settle_max.max(201) as u32;
+                    *settle =
+                        if max == 65535 && self.rng.below(8) == 0 { 65535 } else { 201 + self.rng.below(max - 200) };
+                }
+            }
             let task = ScanTask::new(spec).expect("random spec is legal by construction");
             if let Ok(hw) = self.planner.plan(&task) {
                 self.must_jump = false;
@@ -132,6 +219,88 @@ impl RandomStream {
             }
             // Path would leave the range from here: try again (the planner did not move).
         }
+        // A transform that leaves little room: jump onto its centre (which maps onto its offset) and rest there.
+        let c = self.planner.transform().centre;
+        let spec = TaskSpec {
+            start: Start::Jump { x: Pos::from_bits(c.0), y: Pos::from_bits(c.1), settle: 0 },
+            dx: Incr::ZERO,
+            dy: Incr::ZERO,
+            n: 1 + self.rng.below(16),
+            avg: 1,
+            thresh: 100,
+            id,
+            mode: MODE_TRACK,
+        };
+        let hw = self.planner.plan(&ScanTask::new(spec).expect("legal")).expect("the centre maps onto the offset");
+        self.must_jump = false;
+        hw
+    }
+
+    /// Turn a spec into a large one: a long line (N > 2048, mostly imaged) or heavy averaging (A >= 256), at
+    /// most `big_max_samples` samples; the increment is rescaled so that the path keeps its length.
+    fn make_big(&mut self, spec: &mut TaskSpec) {
+        let m_old = spec.n as i64 * spec.avg as i64;
+        let budget = self.cfg.big_max_samples.max(1 << 14);
+        if self.rng.below(2) == 0 {
+            spec.n = if self.rng.below(4) == 0 { 16384 } else { 2049 + self.rng.below(16384 - 2049) };
+            spec.avg = 1;
+            if self.rng.below(4) != 0 {
+                spec.mode |= MODE_IMAGE;
+            }
+        } else {
+            let top = (budget.ilog2()).min(14);
+            let a = 8 + self.rng.below(top - 7);
+            spec.avg = 1 << a;
+            spec.n = 1 + self.rng.below((budget >> a).max(1));
+        }
+        let m_new = spec.n as i64 * spec.avg as i64;
+        spec.dx = Incr::from_bits((spec.dx.to_bits() as i64 * m_old / m_new) as i32);
+        spec.dy = Incr::from_bits((spec.dy.to_bits() as i64 * m_old / m_new) as i32);
+    }
+
+    /// A raw task that runs off the DAC range: on x, y or both, towards 0 or the top, starting within a few LSB
+    /// of the edge so that the first saturating step falls on any sample of an averaged pixel. Half of them are
+    /// followed at once by a raw continue task (popped at L+1: its sample 0 is the saturating final step).
+    fn overflow_task(&mut self, id: u8) -> HwTask {
+        let mut t = self.legal_jump_task(id);
+        let axes = self.rng.below(3); // 0: x, 1: y, 2: both (same distance and speed: one event per step)
+        let dist = if self.rng.below(2) == 0 { self.rng.below(4 << 14) } else { self.rng.below(64 << 14) };
+        let step = (1 + self.rng.below(4 << 14)) as i64; // up to 4 LSB per sample
+        let place = |rng: &mut XorShift| {
+            let high = rng.below(2) == 0;
+            if high {
+                (POS_MAX_RAW - dist, enc28(step))
+            } else {
+                (dist, enc28(-step))
+            }
+        };
+        if axes != 1 {
+            (t.x, t.dx) = place(&mut self.rng);
+        }
+        if axes != 0 {
+            (t.y, t.dy) = place(&mut self.rng);
+        }
+        t.avg = self.rng.below(5) as u8;
+        t.n = (4 + self.rng.below(40)) as u16;
+        t.mode = self.random_mode();
+        if self.rng.below(2) == 0 {
+            let d = |rng: &mut XorShift| enc28(rng.below(8 << 14) as i64 - (4 << 14));
+            self.next_id = self.next_id.wrapping_add(1);
+            self.follow = Some(HwTask {
+                x: 0,
+                y: 0,
+                dx: d(&mut self.rng),
+                dy: d(&mut self.rng),
+                n: (1 + self.rng.below(16)) as u16,
+                avg: self.rng.below(3) as u8,
+                settle: 0,
+                thresh: self.rng.below(12000) as u16,
+                id: self.next_id,
+                mode: self.random_mode(),
+                cont: true,
+            });
+        }
+        t
     }
 
     fn random_spec(&mut self, id: u8, cont: bool) -> TaskSpec {
@@ -145,20 +314,23 @@ impl RandomStream {
             Incr::from_bits((num / m as i64) as i32)
         };
         let (dx, dy) = (d(), d());
-        let mut mode = match self.rng.below(1000) {
-            r if r < self.cfg.image_per_mille / 3 => MODE_IMAGE,
-            r if r < self.cfg.image_per_mille => MODE_TRACK | MODE_IMAGE,
-            _ => MODE_TRACK,
-        };
-        if mode == 0 {
-            mode = MODE_TRACK;
-        }
+        let mode = self.random_mode();
         let start = if cont {
             Start::Continue
         } else {
+            let (x, y) = if self.xf_active {
+                // Near the centre of the active transform, which maps onto its offset (inside the range).
+                let c = self.planner.transform().centre;
+                let near = |rng: &mut XorShift, c: u32| {
+                    (c as i64 + rng.below(5000 << 14) as i64 - (2500 << 14)).clamp(0, POS_MAX_RAW as i64) as u32
+                };
+                (near(&mut self.rng, c.0), near(&mut self.rng, c.1))
+            } else {
+                ((2048 << 14) + self.rng.below(12288 << 14), (2048 << 14) + self.rng.below(12288 << 14))
+            };
             Start::Jump {
-                x: Pos::from_bits(2048 << 14) + Pos::from_bits(self.rng.below(12288 << 14)),
-                y: Pos::from_bits(2048 << 14) + Pos::from_bits(self.rng.below(12288 << 14)),
+                x: Pos::from_bits(x),
+                y: Pos::from_bits(y),
                 settle: self.rng.below(self.cfg.max_settle as u32 + 1),
             }
         };
@@ -170,36 +342,99 @@ impl RandomStream {
         ScanTask::new(spec).expect("legal").to_hw()
     }
 
+    /// A transform program: either a scaled rotation about the middle of the range (scale 0.4 .. 0.9), or an
+    /// arbitrary matrix (entries in -0.7 .. 0.7, so any 2500-LSB neighbourhood of the centre maps within 3500
+    /// LSB of the offset) with a random centre and a random offset, both in 3000 .. 13383.
+    fn random_transform(&mut self) -> XfRegs {
+        if self.chance(self.cfg.general_transform_per_mille) {
+            let coef = |rng: &mut XorShift| rng.below(2 * 45875 + 1) as i32 - 45875; // +-0.7 in 2.16
+            let pos = |rng: &mut XorShift| (3000 << 14) + rng.below(10383 << 14);
+            let off = |rng: &mut XorShift| (3000 + rng.below(10384)) as i16;
+            let m = [coef(&mut self.rng), coef(&mut self.rng), coef(&mut self.rng), coef(&mut self.rng)];
+            XfRegs {
+                m,
+                centre: (pos(&mut self.rng), pos(&mut self.rng)),
+                offset: (off(&mut self.rng), off(&mut self.rng)),
+            }
+        } else {
+            let scale = 0.4 + 0.5 * self.rng.below(1 << 16) as f64 / 65536.0;
+            let theta = self.rng.below(1 << 16) as f64 / 65536.0 * std::f64::consts::TAU;
+            XfRegs::similarity(scale, theta, (8192.0, 8192.0), (8192, 8192)).expect("legal transform")
+        }
+    }
+
     /// Random register writes starting at `cycle` (usually none): a single write, or with probability
-    /// `transform_per_mille` a whole transform program (eight shadow writes and the commit). Programmed
-    /// transforms keep the central region inside the DAC range (scale 0.4 .. 0.9 about the centre), and the
-    /// planner checks later tasks through them.
+    /// `transform_per_mille` a whole transform program (eight shadow writes and the commit); the planner checks
+    /// later tasks through it.
     pub fn maybe_regs(&mut self, cycle: u64) -> Vec<RegWrite> {
         if !self.chance(self.cfg.regwrite_per_mille) {
             return Vec::new();
         }
         if self.chance(self.cfg.transform_per_mille) {
-            let scale = 0.4 + 0.5 * self.rng.below(1 << 16) as f64 / 65536.0;
-            let theta = self.rng.below(1 << 16) as f64 / 65536.0 * std::f64::consts::TAU;
-            let xf = XfRegs::similarity(scale, theta, (8192.0, 8192.0), (8192, 8192)).expect("legal transform");
+            let xf = self.random_transform();
             self.planner.set_transform(xf);
+            self.xf_active = xf != XfRegs::identity();
+            // Tasks already queued were planned through the old transform; the beam's planned position is
+            // unchanged, but the next task jumps so that its start is drawn for the new one.
+            self.must_jump = true;
             return xf.writes().iter().map(|&(addr, data)| RegWrite { at_cycle: cycle, addr, data }).collect();
         }
-        let (addr, data) = match self.rng.below(10) {
+        let (addr, data) = match self.rng.below(12) {
             0..=5 => (REG_DELAY, self.rng.below(64)),
             6 => (REG_DELAY, 64 + self.rng.below(1000)),
             7 | 8 => (REG_ERR_CLEAR, self.rng.below(32)),
+            9 => (REG_ERR_CLEAR, self.rng.next_u64() as u32 | 1 << (5 + self.rng.below(27))),
             _ => (2 + self.rng.below(14) as u8, self.rng.next_u64() as u32),
         };
         vec![RegWrite { at_cycle: cycle, addr, data }]
     }
 
-    /// Feed `drv` for its next edge: keep two tasks queued, maybe queue register writes, maybe a reset (which
-    /// drops the queued tasks, whose planned starts are stale then). Returns whether a reset was queued.
+    /// Feed `drv` for its next edge without looking at the core (no idle gaps): see [`RandomStream::feed_after`].
     pub fn feed<S: AdcSource>(&mut self, drv: &mut Driver<S>) -> bool {
+        self.feed_after(drv, None)
+    }
+
+    /// Feed `drv` for its next edge, given the outputs after the previous edge (`None`: no idle gaps): keep two
+    /// tasks queued, or, in an idle gap, queue nothing until the core is idle and then hold it idle for a few
+    /// cycles (starting with a DELAY write, which the idle core accepts); maybe queue register writes; maybe a
+    /// reset (which drops the queued tasks, whose planned starts are stale then). Returns whether a reset was
+    /// queued.
+    pub fn feed_after<S: AdcSource>(&mut self, drv: &mut Driver<S>, prev: Option<&Outputs>) -> bool {
         let e = drv.cycle();
-        if drv.queued() < 2 {
-            drv.push_task(self.next_task());
+        match self.gap {
+            Gap::Off => {
+                if drv.queued() < 2 {
+                    drv.push_task(self.next_task());
+                    if let Some(t) = self.follow.take() {
+                        drv.push_task(t);
+                    }
+                    if prev.is_some() && self.chance(self.cfg.idle_gap_per_mille) {
+                        self.gap = Gap::WaitIdle;
+                    }
+                }
+            }
+            Gap::WaitIdle => {
+                let idle = prev.is_some_and(|o| o.busy == 0);
+                if idle && drv.queued() == 0 && drv.regs_queued() == 0 {
+                    self.n_gaps += 1;
+                    self.gap = Gap::Hold(e + 1 + self.rng.below(40) as u64);
+                    if self.chance(self.cfg.gap_delay_per_mille) {
+                        self.n_gap_delays += 1;
+                        let d = match self.rng.below(10) {
+                            0 | 1 => 0,
+                            2 | 3 => 1,
+                            4 | 5 => 63,
+                            _ => self.rng.below(64),
+                        };
+                        drv.push_reg(RegWrite { at_cycle: e, addr: REG_DELAY, data: d });
+                    }
+                }
+            }
+            Gap::Hold(until) => {
+                if e >= until {
+                    self.gap = Gap::Off;
+                }
+            }
         }
         for w in self.maybe_regs(e) {
             drv.push_reg(w);

@@ -1,0 +1,41 @@
+//! Functional coverage of the default regression (`harness = false`: the summary is printed on every run, not
+//! only on failure). Runs every random stream of `scan_testbench::regression` and the directed corners in
+//! lockstep, prints each point's hits with its SPEC section, and fails unless all runs are clean and every
+//! cover point is hit (100 %).
+
+use scan_testbench::regression::run_all;
+
+fn main() {
+    // `cargo test -- --list` and filters: this binary has one test, named `coverage`.
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    if args.iter().any(|a| a == "--list") {
+        println!("coverage: test");
+        return;
+    }
+    if let Some(f) = args.iter().find(|a| !a.starts_with('-')) {
+        if !"coverage".contains(f.as_str()) {
+            return;
+        }
+    }
+    let t0 = std::time::Instant::now();
+    let (runs, total) = run_all(scan_testbench::cycles_scale());
+    let mut failed = false;
+    for (name, report, cov) in &runs {
+        println!("{name}: {} cycles, clean: {}, {} points hit", report.cycles, report.passed(), cov.summary().hit);
+        if !report.passed() {
+            eprintln!("{report}");
+            failed = true;
+        }
+    }
+    println!("cover points of the default regression ({:.1} s):", t0.elapsed().as_secs_f64());
+    print!("{}", total.report());
+    let s = total.summary();
+    if !s.missed.is_empty() {
+        eprintln!("FAILED: {} cover points missed: {}", s.missed.len(), s.missed.join(", "));
+        failed = true;
+    }
+    if failed {
+        std::process::exit(1);
+    }
+    println!("test result: ok. coverage 100 % ({} of {})", s.hit, s.cover_points);
+}
