@@ -621,6 +621,90 @@ mod tests {
         }
     }
 
+    use crate::lockstep::RunInfo;
+    use crate::source::SequenceSource;
+    use crate::Cosim;
+    use scan_iface::enc28;
+
+    /// Run `tasks` on the golden model alone (the monitor reads the same probe either way) until idle.
+    fn cover(tasks: &[HwTask]) -> Coverage {
+        let mut c = Cosim::golden_only(SequenceSource::new(vec![5000, 3000]), RunInfo::default());
+        let mut cov = Coverage::new();
+        for t in tasks {
+            c.drv.push_task(*t);
+        }
+        for _ in 0..10_000 {
+            c.step_covered(&mut cov);
+        }
+        cov
+    }
+
+    fn task(x: u32, dx: i64, n: u16, avg: u8, settle: u16, cont: bool) -> HwTask {
+        HwTask { x, y: 100 << 14, dx: enc28(dx), dy: 0, n, avg, settle, thresh: 0, id: 1, mode: MODE_TRACK, cont }
+    }
+
+    fn hit(c: &Coverage, name: &str) -> bool {
+        c.count(name).expect("known point") > 0
+    }
+
+    #[test]
+    fn one_plain_task_hits_its_points_and_nothing_else_of_the_engine() {
+        let c = cover(&[task(1000 << 14, 1 << 14, 3, 0, 0, false)]);
+        for p in ["engine.jump_from_idle", "engine.jump_settle_0", "engine.step", "engine.final_step", "task.n.2_16"] {
+            assert!(hit(&c, p), "{p}");
+        }
+        assert_eq!(c.count("engine.step"), Some(2), "N = 3, A = 1: two sample steps");
+        assert_eq!(c.count("engine.final_step"), Some(1));
+        for p in ["engine.settle", "engine.back_to_back_jump", "engine.continue_after_finish", "err.sat.raised"] {
+            assert!(!hit(&c, p), "{p}");
+        }
+    }
+
+    #[test]
+    fn connected_tasks_hit_back_to_back_and_continue() {
+        let c = cover(&[
+            task(1000 << 14, 1 << 14, 2, 0, 5, false),
+            task(2000 << 14, 1 << 14, 2, 0, 0, false),
+            task(0, 1 << 14, 2, 0, 0, true),
+        ]);
+        assert_eq!(c.count("engine.settle"), Some(1));
+        assert_eq!(c.count("engine.back_to_back_jump"), Some(1));
+        assert_eq!(c.count("engine.continue_after_finish"), Some(1));
+        assert_eq!(c.count("engine.final_step"), Some(1), "only the last task's final step is taken");
+    }
+
+    #[test]
+    fn saturation_is_placed_by_axis_direction_and_sample() {
+        // x from 0.5 LSB down 1 LSB per sample, N = 2, A = 4: every step saturates, onto samples 1, 2 (middle),
+        // 3 (last), 4, 5, 6 (the next pixel's first three: middle), 7 (last), then the final step. y never moves.
+        let c = cover(&[task(1 << 13, -(1 << 14), 2, 2, 0, false)]);
+        assert_eq!(c.count("sat.x_low.middle_sample"), Some(5));
+        assert_eq!(c.count("sat.x_low.last_sample"), Some(2));
+        assert_eq!(c.count("sat.final_step"), Some(1));
+        assert_eq!(c.count("cnt.sat.incremented"), Some(8), "one event per saturating step");
+        for p in [
+            "sat.x_high.last_sample",
+            "sat.y_low.middle_sample",
+            "sat.both_axes_one_step",
+            "sat.continue_after_saturating_final_step",
+        ] {
+            assert!(!hit(&c, p), "{p}");
+        }
+    }
+
+    #[test]
+    fn invalid_tasks_are_told_apart() {
+        let mut big = task(0, 0, 1, 0, 0, false);
+        big.n = 20000;
+        let mut avg = task(0, 0, 1, 0, 0, false);
+        avg.avg = 15;
+        let c = cover(&[task(0, 0, 0, 0, 0, false), big, avg]);
+        assert_eq!(c.count("task.invalid.n_0"), Some(1));
+        assert_eq!(c.count("task.invalid.n_over_16384"), Some(1));
+        assert_eq!(c.count("task.invalid.avg_over_14"), Some(1));
+        assert!(!hit(&c, "engine.jump_from_idle"), "an invalid task is not executed");
+    }
+
     #[test]
     fn merge_and_set_count() {
         let mut a = Coverage::new();
