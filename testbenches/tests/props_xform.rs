@@ -31,6 +31,35 @@ fn code_at(tb: &mut Tb, p: (u32, u32)) -> (u16, u16, Outputs) {
     (o.dac_x, o.dac_y, o)
 }
 
+/// SPEC section 12 by hand, for one axis pair: q = floor((p - c) / 2^11) in 2^-3 LSB, u = m_r0 qx + m_r1 qy in
+/// 2^-19 LSB, code = o + floor(u / 2^19); returns the unclamped codes.
+fn xf_by_hand(x: &XfRegs, p: (u32, u32)) -> (i64, i64) {
+    let qx = (p.0 as i64 - x.centre.0 as i64) >> 11;
+    let qy = (p.1 as i64 - x.centre.1 as i64) >> 11;
+    let m = x.m.map(|v| v as i64);
+    (x.offset.0 as i64 + ((m[0] * qx + m[1] * qy) >> 19), x.offset.1 as i64 + ((m[2] * qx + m[3] * qy) >> 19))
+}
+
+fn clamped(v: (i64, i64)) -> bool {
+    !(0..=16383).contains(&v.0) || !(0..=16383).contains(&v.1)
+}
+
+fn sat14(v: (i64, i64)) -> (u16, u16) {
+    (v.0.clamp(0, 16383) as u16, v.1.clamp(0, 16383) as u16)
+}
+
+/// Any register values: full-range coefficients (signed 2.16), centre anywhere (14.14), offset any 16-bit value
+/// (biased towards the range so that not every code clamps).
+fn any_regs() -> impl Strategy<Value = XfRegs> {
+    let coef = XF_COEF_MIN..=XF_COEF_MAX;
+    (
+        [coef.clone(), coef.clone(), coef.clone(), coef],
+        (0u32..1 << 28, 0u32..1 << 28),
+        prop_oneof![(0i16..16384, 0i16..16384), (any::<i16>(), any::<i16>())],
+    )
+        .prop_map(|(m, centre, offset)| XfRegs { m, centre, offset })
+}
+
 fn params() -> impl Strategy<Value = XfParams> {
     (-XF_SCALE_MAX..XF_SCALE_MAX, -10.0f64..10.0, 0.0f64..16383.0, 0.0f64..16383.0, -20000i32..20000, -20000i32..20000)
         .prop_map(|(scale, theta, cx, cy, ox, oy)| XfParams {
@@ -76,9 +105,15 @@ proptest! {
     /// Rotate by theta (scale s), then by -theta (scale 1/s) about the first offset: back within the derived
     /// bound of floor(p).
     #[test]
-    fn rotate_then_back_returns_within_bound(theta in -7.0f64..7.0, scale in 0.51f64..1.5, px in 4000u32..12000, py in 4000u32..12000) {
-        let c1 = (8192.0, 8192.0);
-        let o1 = (8192, 8192);
+    fn rotate_then_back_returns_within_bound(
+        theta in -7.0f64..7.0, scale in 0.51f64..1.5, cx in 2000u32..14000, cy in 2000u32..14000,
+        ox in 4500i32..11800, oy in 4500i32..11800, dx in -2000i32..2000, dy in -2000i32..2000,
+    ) {
+        // Integer centre and offset anywhere (the bound's derivation needs integers), the point within 2000 LSB
+        // of the centre so that its image (within 1.5 sqrt(2) 2000 of the offset) is not clamped.
+        let c1 = (cx as f64, cy as f64);
+        let o1 = (ox, oy);
+        let (px, py) = ((cx as i32 + dx) as u32, (cy as i32 + dy) as u32);
         let fwd = XfParams { scale, theta, centre: c1, offset: o1 };
         let back = XfParams { scale: 1.0 / scale, theta: -theta, centre: (o1.0 as f64, o1.1 as f64), offset: (c1.0 as i32, c1.1 as i32) };
         let p = ((px << 14) | 0x1234, (py << 14) | 0x2345);
@@ -122,15 +157,28 @@ proptest! {
             prev = cur;
         }
         let o = *tb.out(tb.edge() - 1);
-        // The line's record flag: a sample of this line was clamped (the sticky err bit may also come from
-        // the beam resting at the reset position, which this transform maps off the range).
+        // By hand (section 12): which of the 64 samples (k = 0..63) and the final step (k = 64) clamp. Every
+        // code on the DAC is the hand-computed one, clamped.
+        let path = |k: u64| ((hw.x as i64 + k as i64 * hw.dx_raw()) as u32, hw.y);
+        let mut sample_clamps = 0u64;
+        for k in 0..=64u64 {
+            let v = xf_by_hand(&xf, path(k));
+            prop_assert_eq!((tb.out(j + k).dac_x, tb.out(j + k).dac_y), sat14(v), "code of step {}", k);
+            if k < 64 && clamped(v) {
+                sample_clamps += 1;
+            }
+        }
+        let final_clamps = clamped(xf_by_hand(&xf, path(64)));
+        // The line's record flag: some sample of this line was clamped (the sticky err bit may also come from
+        // the beam resting at the reset position, which this transform can map off the range).
         let flagged = tb.c.drv.log.results.last().map(|r| r.1.flags & RFLAG_XFSAT != 0).unwrap_or(false);
-        if verdict.is_ok() {
-            prop_assert!(!flagged, "the API accepted a path that saturated through the transform");
-        }
-        if flagged {
-            prop_assert!(verdict.is_err(), "saturation must have been predicted by the API");
-        }
+        prop_assert_eq!(flagged, sample_clamps > 0);
+        // One XFSAT event per edge that shows a clamped code: over the 64 sample edges exactly the clamped ones.
+        let events = tb.out(j + 63).cnt_xfsat as u64 - tb.out(j - 1).cnt_xfsat as u64;
+        prop_assert_eq!(events, sample_clamps);
+        // The API's check is exact for this path (one term of the sum is constant): it rejects the task iff a
+        // sample or the final step would clamp.
+        prop_assert_eq!(verdict.is_err(), sample_clamps > 0 || final_clamps, "API verdict {:?}", verdict);
         let g = tb.c.ls.reference.outputs();
         prop_assert_eq!((g.err, g.cnt_xfsat), (o.err, o.cnt_xfsat));
         tb.assert_lockstep();
@@ -160,11 +208,23 @@ fn scan_iface_and_golden_reference_encode_the_same_registers() {
 
 #[test]
 fn commit_switches_between_two_consecutive_edges() {
-    // Shadow writes are invisible until the commit; the DAC changes XF_LATENCY edges after the commit edge.
+    // Shadow writes are invisible until the commit; the DAC changes XF_LATENCY edges after the commit edge, both
+    // axes at once, to the code section 12 gives for a general matrix (not a scaled rotation), a fractional
+    // centre and an offset unlike the centre.
     let mut tb = Tb::new("xf_commit_atomic", SequenceSource::new(vec![1000]));
-    let (x0, _, _) = code_at(&mut tb, (5000 << 14, 6000 << 14));
+    let p = (5000 << 14, 6000 << 14);
+    let (x0, _, _) = code_at(&mut tb, p);
     assert_eq!(x0, 5000);
-    let xf = XfRegs::similarity(1.0, 0.0, (0.0, 0.0), (100, -50)).unwrap().writes();
+    let regs = XfRegs {
+        m: [49152, -20480, 81920, 32768], // 0.75, -0.3125, 1.25, 0.5
+        centre: ((5123 << 14) | 0x2000, (7000 << 14) | 0x1000),
+        offset: (300, 1200),
+    };
+    // By hand: p - c = (-123.5, -1000.25) (exact in 2^-3 steps); u = 0.75 (-123.5) - 0.3125 (-1000.25) = 219.95,
+    // v = 1.25 (-123.5) + 0.5 (-1000.25) = -654.5; codes 300 + floor(u) = 519, 1200 + floor(v) = 545.
+    let want = sat14(xf_by_hand(&regs, p));
+    assert_eq!(want, (519, 545), "hand arithmetic");
+    let xf = regs.writes();
     for &(addr, data) in &xf[..8] {
         tb.reg(addr, data);
         tb.step();
@@ -178,8 +238,66 @@ fn commit_switches_between_two_consecutive_edges() {
         assert_eq!((tb.out(e).dac_x, tb.out(e).dac_y), (5000, 6000), "edge {e}: old set");
     }
     let e = commit + XF_LATENCY;
-    assert_eq!((tb.out(e).dac_x, tb.out(e).dac_y), (5100, 5950), "edge {e}: new set, both axes at once");
+    assert_eq!((tb.out(e).dac_x, tb.out(e).dac_y), want, "edge {e}: new set, both axes at once");
     tb.assert_lockstep();
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
+
+    /// Commit an arbitrary transform (any coefficients, centre and offset) at any edge of a scan that itself
+    /// runs under another arbitrary transform: the DAC after edge e shows the transform of the position register
+    /// after e-3 with the set active after e-3 (old before the commit edge, new from it on), as computed by hand
+    /// from section 12; XFSAT counts each edge showing a clamped code and flags the line iff a sample clamped.
+    #[test]
+    fn commit_while_scanning_applies_from_the_next_position(
+        old in any_regs(), new in any_regs(), s in (0u32..1 << 28, 0u32..1 << 28), e_pt in (0u32..1 << 28, 0u32..1 << 28),
+        n in 2u16..48, at in 0u64..56,
+    ) {
+        let mut tb = Tb::new("prop_xf_commit_scanning", SequenceSource::new(vec![1000]));
+        program(&mut tb, &old.writes());
+        for &(addr, data) in &new.writes()[..8] {
+            tb.reg(addr, data);
+            tb.step();
+        }
+        let m = n as i64;
+        let d = ((e_pt.0 as i64 - s.0 as i64) / m, (e_pt.1 as i64 - s.1 as i64) / m);
+        let mut t = raw_task(0.0, 0.0, 0.0, 0.0, n, 0, 0, 0);
+        (t.x, t.y, t.dx, t.dy) = (s.0, s.1, enc28(d.0), enc28(d.1));
+        tb.task(t);
+        let j0 = tb.edge() + 1; // the FIFO is empty and the engine idle: accepted now, popped at the next edge
+        let commit = j0 + at;
+        tb.c.drv.push_reg(scan_testbench::driver::RegWrite { at_cycle: commit, addr: REG_XF_COMMIT, data: 1 });
+        tb.run(m as u64 + at + 16);
+        prop_assert_eq!(tb.accepted(0) + 1, j0);
+        // The position register after edge e (the beam rests at 0 before the pop: nothing moved it since reset).
+        let reg_after = |e: u64| -> (u32, u32) {
+            if e < j0 {
+                (0, 0)
+            } else {
+                let k = (e - j0).min(m as u64) as i64;
+                ((s.0 as i64 + k * d.0) as u32, (s.1 as i64 + k * d.1) as u32)
+            }
+        };
+        let set_after = |e: u64| if e >= commit { &new } else { &old };
+        let (first, last) = (j0, j0 + m as u64 + at + 8);
+        let mut events = 0;
+        let mut sample_clamp = false;
+        for e in first..=last {
+            let v = xf_by_hand(set_after(e - XF_LATENCY), reg_after(e - XF_LATENCY));
+            prop_assert_eq!((tb.out(e).dac_x, tb.out(e).dac_y), sat14(v), "DAC after edge {} (commit at {}, pop at {})", e, commit, j0);
+            events += clamped(v) as u64;
+            let k = e - XF_LATENCY;
+            if k >= j0 && k < j0 + m as u64 {
+                sample_clamp |= clamped(v);
+            }
+        }
+        let counted = tb.out(last).cnt_xfsat as u64 - tb.out(first - 1).cnt_xfsat as u64;
+        prop_assert_eq!(counted, events, "one XFSAT event per edge showing a clamped code");
+        let flags = tb.c.drv.log.results.first().map(|r| r.1.flags & RFLAG_XFSAT != 0);
+        prop_assert_eq!(flags, Some(sample_clamp));
+        tb.assert_lockstep();
+    }
 }
 
 fn dac(tb: &Tb) -> (u16, u16) {
