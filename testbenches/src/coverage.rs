@@ -205,6 +205,10 @@ pub struct Coverage {
     pub edges: u64,
     pre: Probe,
     last_line_delay: Option<u8>,
+    /// Events this edge as the monitor infers them (err_o bit positions), checked against the counters.
+    inferred: u8,
+    /// Edges where the inferred SAT or BADTASK event disagreed with the port counter (must stay 0).
+    disagreements: u64,
 }
 
 impl Default for Coverage {
@@ -224,7 +228,14 @@ pub struct Summary {
 impl Coverage {
     /// A monitor for a core just out of reset.
     pub fn new() -> Coverage {
-        Coverage { hits: vec![0; POINTS.len()], edges: 0, pre: Golden::new().probe(), last_line_delay: None }
+        Coverage {
+            hits: vec![0; POINTS.len()],
+            edges: 0,
+            pre: Golden::new().probe(),
+            last_line_delay: None,
+            inferred: 0,
+            disagreements: 0,
+        }
     }
 
     #[inline]
@@ -255,6 +266,13 @@ impl Coverage {
             *a += b;
         }
         self.edges += other.edges;
+        self.disagreements += other.disagreements;
+    }
+
+    /// Edges at which the SAT or BADTASK event the monitor inferred (from the probe and the inputs) disagreed
+    /// with the port counters: a self-check of the monitor, 0 in every correct run.
+    pub fn monitor_disagreements(&self) -> u64 {
+        self.disagreements
     }
 
     /// Names of the points never hit.
@@ -301,6 +319,7 @@ impl Coverage {
             self.last_line_delay = None;
             return;
         }
+        self.inferred = 0;
         self.sample_tasks_and_engine(&i, pre_o, post_o, &pre, &post);
         self.sample_status(&i, pre_o, post_o);
         self.sample_regs(&i, pre_o, &pre, &post);
@@ -330,6 +349,7 @@ impl Coverage {
         if popped {
             let t = pre.head.expect("a pop needs a head task");
             if task_invalid(&t) {
+                self.inferred |= scan_iface::ERR_BADTASK;
                 if t.n == 0 {
                     self.hit(Cp::InvalidN0);
                 }
@@ -377,6 +397,7 @@ impl Coverage {
         if !sat(axes[0]) && !sat(axes[1]) {
             return;
         }
+        self.inferred |= scan_iface::ERR_SAT;
         if sat(axes[0]) && sat(axes[1]) {
             self.hit(Cp::SatBothAxes);
         }
@@ -490,6 +511,13 @@ impl Coverage {
             // Cleared and counted at one edge: 1 after it, which is neither the old count plus one nor 0.
             if clear & (1 << b) != 0 && c0[b] >= 1 && c1[b] == 1 {
                 self.hit(Cp::ClearWithEvent);
+            }
+            // The monitor's own inference of SAT and BADTASK events (from the probe) against the counters.
+            if (b == 0 || b == 2) && c0[b] < u16::MAX {
+                let port = if clear & (1 << b) != 0 { c1[b] == 1 } else { c1[b] == c0[b] + 1 };
+                if port != (self.inferred & (1 << b) != 0) {
+                    self.disagreements += 1;
+                }
             }
         }
     }
@@ -682,6 +710,7 @@ mod tests {
         assert_eq!(c.count("sat.x_low.last_sample"), Some(2));
         assert_eq!(c.count("sat.final_step"), Some(1));
         assert_eq!(c.count("cnt.sat.incremented"), Some(8), "one event per saturating step");
+        assert_eq!(c.monitor_disagreements(), 0);
         for p in [
             "sat.x_high.last_sample",
             "sat.y_low.middle_sample",
@@ -703,6 +732,7 @@ mod tests {
         assert_eq!(c.count("task.invalid.n_over_16384"), Some(1));
         assert_eq!(c.count("task.invalid.avg_over_14"), Some(1));
         assert!(!hit(&c, "engine.jump_from_idle"), "an invalid task is not executed");
+        assert_eq!(c.monitor_disagreements(), 0);
     }
 
     #[test]

@@ -30,6 +30,11 @@ fn main() {
     println!("cover points of the default regression ({:.1} s):", t0.elapsed().as_secs_f64());
     print!("{}", total.report());
     let s = total.summary();
+    println!("edges sampled: {}; monitor/counter disagreements: {}", total.edges, total.monitor_disagreements());
+    if total.monitor_disagreements() != 0 {
+        eprintln!("FAILED: the monitor's SAT/BADTASK inference disagreed with the port counters");
+        failed = true;
+    }
     if !s.missed.is_empty() {
         eprintln!("FAILED: {} cover points missed: {}", s.missed.len(), s.missed.join(", "));
         failed = true;
