@@ -6,16 +6,31 @@
 use scan_testbench::regression::run_all;
 
 fn main() {
-    // `cargo test -- --list` and filters: this binary has one test, named `coverage`.
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    if args.iter().any(|a| a == "--list") {
+    // The libtest arguments that matter here: this binary has one test, named `coverage`.
+    let mut filters = Vec::new();
+    let (mut exact, mut list, mut ignored) = (false, false, false);
+    let mut args = std::env::args().skip(1);
+    while let Some(a) = args.next() {
+        match a.as_str() {
+            "--list" => list = true,
+            "--exact" => exact = true,
+            "--ignored" => ignored = true,
+            "--test-threads" | "--skip" | "--color" | "--format" | "--logfile" | "-Z" => {
+                args.next();
+            }
+            _ if a.starts_with('-') => {}
+            _ => filters.push(a),
+        }
+    }
+    if list {
         println!("coverage: test");
         return;
     }
-    if let Some(f) = args.iter().find(|a| !a.starts_with('-')) {
-        if !"coverage".contains(f.as_str()) {
-            return;
-        }
+    let selected = filters.is_empty()
+        || filters.iter().any(|f| if exact { f == "coverage" } else { "coverage".contains(f.as_str()) });
+    if ignored || !selected {
+        println!("test result: ok. 0 passed; 0 failed; 0 ignored; 0 measured; 1 filtered out");
+        return;
     }
     let t0 = std::time::Instant::now();
     let (runs, total) = run_all(scan_testbench::cycles_scale());
