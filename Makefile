@@ -23,6 +23,10 @@ YOSYS     ?= yosys
 ISE_DIR   ?=
 XILINX    ?=
 export YOSYS ISE_DIR XILINX
+# Board target of `make synth` / `make bitstream`: xem3010 (default) or ecp5 (ULX3S; tools/ecp5_flow.sh).
+BOARD     ?= xem3010
+# ECP5 device of the ULX3S for BOARD=ecp5: 12k, 25k, 45k or 85k (LFE5U-..F-6BG381C).
+ECP5_PART ?= 85k
 
 HW_BUILD   := build/hw
 RTL_CORE   := $(sort $(wildcard rtl/*.v))
@@ -31,7 +35,7 @@ LINT_VLT   := rtl/lint.vlt
 BOARD_TB   := $(sort $(wildcard testbenches/verilog/board/*.v))
 CORE_TB    := testbenches/verilog/tb_smoke.v
 
-.PHONY: help lint synth bitstream sim-board sim-core clean-hw
+.PHONY: help lint synth bitstream check-board sim-board sim-core clean-hw
 
 help:
 	@echo "Hardware targets (PART=$(PART); PART=xc3s1500-4fg320 for the XEM3010-1500):"
@@ -41,6 +45,10 @@ help:
 	@echo "                  logic-depth estimate in $(HW_BUILD)/resources.txt (fails if the design exceeds PART)"
 	@echo "  make bitstream  synth, then ISE ngdbuild/map/par/trce/bitgen -> $(HW_BUILD)/xem3010_top.bit; without"
 	@echo "                  ISE it stops after synthesis with a message (tools/ise_flow.sh exits 2)"
+	@echo "  make bitstream BOARD=ecp5 [ECP5_PART=85k]  ULX3S (ECP5) open flow: Yosys synth_ecp5, nextpnr-ecp5,"
+	@echo "                  ecppack -> build/ecp5/ulx3s_top.bit, report build/ecp5/resources.txt (routed Fmax"
+	@echo "                  >= 50 MHz required); tools from PyPI into build/venv-ecp5 (tools/ecp5_flow.sh)"
+	@echo "  make synth BOARD=ecp5   only the ECP5 synthesis (build/ecp5/ulx3s_top.json)"
 	@echo "  make sim-core   Icarus self-checking smoke test of scan_core (SPEC timing diagrams, transform)"
 	@echo "  make sim-board  Icarus testbench of the board top: host packets in, result packets out"
 	@echo "  make clean-hw   remove $(HW_BUILD)"
@@ -49,25 +57,39 @@ help:
 $(HW_BUILD):
 	@mkdir -p $@ && { [ -f build/.gitignore ] || printf '*\n' > build/.gitignore; }
 
+# Second board target, the ULX3S (ECP5, open flow): rtl/board_ecp5 + the shared host-link and reset modules.
+RTL_ECP5   := $(sort $(wildcard rtl/board_ecp5/*.v))
+RTL_SHARED := rtl/board/board_rst_sync.v rtl/board/host_rx.v rtl/board/host_tx.v
+
 lint: | $(HW_BUILD)
 	@command -v $(VERILATOR) >/dev/null 2>&1 || { \
 	    echo "lint: error: Verilator not found (Debian/Ubuntu: apt-get install verilator; or set VERILATOR=)" >&2; \
 	    exit 1; }
 	$(VERILATOR) --lint-only -Wall --top-module scan_core $(LINT_VLT) $(RTL_CORE)
 	$(VERILATOR) --lint-only -Wall --top-module xem3010_top $(LINT_VLT) $(RTL_CORE) $(RTL_BOARD)
+	$(VERILATOR) --lint-only -Wall --top-module ulx3s_top $(LINT_VLT) $(RTL_CORE) $(RTL_SHARED) $(RTL_ECP5)
 	@if command -v $(IVERILOG) >/dev/null 2>&1; then \
 	    echo "$(IVERILOG) -g2005 -s xem3010_top -o $(HW_BUILD)/elab.vvp rtl/*.v rtl/board/*.v" && \
-	    $(IVERILOG) -g2005 -s xem3010_top -o $(HW_BUILD)/elab.vvp $(RTL_CORE) $(RTL_BOARD); \
+	    $(IVERILOG) -g2005 -s xem3010_top -o $(HW_BUILD)/elab.vvp $(RTL_CORE) $(RTL_BOARD) && \
+	    echo "$(IVERILOG) -g2005 -s ulx3s_top -o $(HW_BUILD)/elab_ulx3s.vvp rtl/*.v <shared rtl/board> rtl/board_ecp5/*.v" && \
+	    $(IVERILOG) -g2005 -s ulx3s_top -o $(HW_BUILD)/elab_ulx3s.vvp $(RTL_CORE) $(RTL_SHARED) $(RTL_ECP5); \
 	else \
 	    echo "lint: note: iverilog not found, Icarus elaboration skipped (apt-get install iverilog)"; \
 	fi
 	@echo "lint: OK"
 
-synth:
-	tools/synth.sh $(PART)
+synth: check-board
+	@if [ "$(BOARD)" = ecp5 ]; then tools/ecp5_flow.sh $(ECP5_PART) --synth-only; else tools/synth.sh $(PART); fi
 
-bitstream: synth
-	tools/ise_flow.sh $(PART)
+bitstream: check-board
+	@if [ "$(BOARD)" = ecp5 ]; then tools/ecp5_flow.sh $(ECP5_PART); \
+	 else $(MAKE) --no-print-directory synth BOARD=xem3010 && tools/ise_flow.sh $(PART); fi
+
+# BOARD selects the bitstream / synthesis target: xem3010 (default, ISE back end) or ecp5 (ULX3S, open flow).
+check-board:
+	@case "$(BOARD)" in xem3010|ecp5) ;; *) \
+	    echo "make: error: BOARD='$(BOARD)' is not a board of this project; allowed: xem3010 (Opal Kelly" \
+	         "XEM3010, Spartan-3, the default) or ecp5 (ULX3S, Lattice ECP5, open flow)" >&2; exit 2;; esac
 
 sim-core: | $(HW_BUILD)
 	@command -v $(IVERILOG) >/dev/null 2>&1 || { \
@@ -82,7 +104,7 @@ sim-board: | $(HW_BUILD)
 	$(VVP) -n $(HW_BUILD)/tb_xem3010.vvp
 
 clean-hw:
-	rm -rf $(HW_BUILD)
+	rm -rf $(HW_BUILD) build/ecp5
 
 # ------------------------------------------------------------------------------------------------------------
 # Software: tools, tests, the main job, the benchmark (tools/deps.sh, tools/test.sh, crates/scangen-cli)
