@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
-"""Logic-depth / critical-path ESTIMATE of a Yosys-mapped Spartan-3 netlist (no place and route).
+"""Logic-depth / critical-path ESTIMATE of a Yosys-mapped Spartan-3 (or ECP5) netlist (no place and route).
 
 Usage: hw_depth.py [--part xc3s1000-4fg320] [--period 40] [--paths 5] build/hw/xem3010_top.json
+       hw_depth.py --family ecp5 --top ulx3s_top [--period 40] build/ecp5/ulx3s_top.json
 
 There is no open place-and-route tool for Spartan-3, so this is not a timing analysis: it finds the longest
 combinational paths between registers in the mapped netlist (flattened, Xilinx primitives) and converts them to
@@ -23,6 +24,19 @@ Fanout is not modelled (1 ns per connection whatever the load): high-fanout nets
 Why not Yosys's own passes: in Yosys 0.23 `ltp -noff` does not know the Xilinx flip-flop primitives (FDRE ...)
 as registers and reports loops through them, and `sta` has timing arcs only for some 7-series cells (none for
 MUXCY, XORCY, MUXF5/F6, RAM16X1D, MULT18X18), so neither gives a usable figure for this netlist.
+
+--family ecp5 applies the same method (longest register-to-register path, the same fixed 1.00 ns per general-
+routing connection, no fanout) to a synth_ecp5 netlist, so that it can be set beside nextpnr-ecp5's routed figure
+for the same netlist (make bitstream BOARD=ecp5 prints both): that comparison is the only check of this
+method that the project has. The ECP5 element delays are the speed-grade-6 figures nextpnr-ecp5 0.11 (Lattice
+timing data via Project Trellis) reports for these cells on routed paths, read once from one-path designs (a
+registered 18x18 multiply, a 32-bit adder, a 16x4 LUT RAM read) and from this design's critical path:
+
+  element                          delay (ns)
+  TRELLIS_FF clock-to-out          0.52       setup                 0.00   LUT4 (any input)      0.24
+  PFUMX (LUT5 mux)                 0.26       L6MUX21               0.24   DPR16X4 read (RAD)    0.24
+  CCU2C A..D -> COUT               0.45       CIN -> COUT (2 bits)  0.07   CIN / A..D -> S0, S1  0.40 / 0.45
+  MULT18X18D (combinational)       3.93       routing per connection (not carry / LUT -> PFUMX -> L6MUX)  1.00
 
 A path between a rising-edge and a falling-edge register (the FX2 pin stage) gets half the period. Paths from or
 to pins are listed separately: they are constrained by the OFFSET IN/OUT constraints of the UCF, not by the
@@ -50,7 +64,20 @@ PAD_OUT = {"OBUF": {"I"}, "OBUFT": {"I", "T"}, "IOBUF": {"I", "T"}}
 RAM16_READ = {"SPO": re.compile(r"A\d"), "DPO": re.compile(r"DPRA\d")}
 
 
-def ff_edge(t):
+# ECP5 (--family ecp5): element delays of nextpnr-ecp5's speed-grade-6 timing model (see the header).
+E_CKO, E_SU, E_LUT, E_MUX = 0.52, 0.00, 0.24, 0.26
+E_CY_IN, E_CY_CI, E_CY_S_CI, E_CY_S = 0.45, 0.07, 0.40, 0.45
+E_MULT, E_BRAM_CKO = 3.93, 2.80   # DP16KD clock-to-out: not measured here (no block RAM in this design)
+E_MULT_REG = ("REG_INPUTA_CLK", "REG_INPUTB_CLK", "REG_PIPELINE_CLK", "REG_OUTPUT_CLK")
+
+FAMILY = "xc3s"   # set by main(): "xc3s" or "ecp5"
+
+
+def ff_edge(t, cell=None):
+    if FAMILY == "ecp5":
+        if t != "TRELLIS_FF":
+            return None
+        return "fall" if str((cell or {}).get("parameters", {}).get("CLKMUX", "CLK")).strip() == "INV" else "rise"
     if t.endswith("_1") and t[:-2] in FF_BASE:
         return "fall"
     if t in FF_BASE:
@@ -58,8 +85,53 @@ def ff_edge(t):
     return None
 
 
+def ecp5_ff_sync_pins(cell):
+    """Timed inputs of a TRELLIS_FF: DI, M, CE, and LSR unless it is an asynchronous reset."""
+    pins = {"DI", "M", "CE"}
+    if str(cell.get("parameters", {}).get("SRMODE", "LSR_OVER_CE")).strip() != "ASYNC":
+        pins.add("LSR")
+    return pins
+
+
+def ecp5_mult_registered(cell):
+    return any(str(cell.get("parameters", {}).get(k, "NONE")).strip() not in ("NONE", "")
+               for k in E_MULT_REG)
+
+
+def ecp5_dedicated(dtype, dport, stype, sport):
+    if dtype == "CCU2C" and dport == "COUT" and stype == "CCU2C" and sport == "CIN":
+        return True
+    if dtype == "LUT4" and stype == "PFUMX" and sport in ("ALUT", "BLUT"):
+        return True
+    if dtype == "PFUMX" and stype == "L6MUX21" and sport in ("D0", "D1"):
+        return True
+    return False
+
+
+def ecp5_comb_arcs(t, inputs, out, cell):
+    if t == "LUT4":
+        return [(p, E_LUT) for p in inputs]
+    if t in ("PFUMX", "L6MUX21"):
+        return [(p, E_MUX) for p in inputs]
+    if t == "CCU2C":
+        half0 = {"A0", "B0", "C0", "D0"}
+        if out == "S0":
+            return [(p, E_CY_S if p in half0 else E_CY_S_CI) for p in inputs if p in half0 or p == "CIN"]
+        if out == "S1":
+            return [(p, E_CY_S_CI if p in ("CIN",) else E_CY_S if p[-1] == "1" else E_CY_IN + E_CY_S_CI)
+                    for p in inputs]
+        return [(p, E_CY_CI if p == "CIN" else E_CY_IN) for p in inputs]   # COUT
+    if t == "MULT18X18D" and not ecp5_mult_registered(cell):
+        return [(p, E_MULT) for p in inputs if re.fullmatch(r"(A|B)\d+|SIGNED(A|B)", p)]
+    if t == "TRELLIS_DPR16X4" and out == "DO":
+        return [(p, E_LUT) for p in inputs if p == "RAD"]
+    return None
+
+
 def dedicated(dtype, dport, stype, sport):
     """Connections on dedicated slice wiring: no general routing delay."""
+    if FAMILY == "ecp5":
+        return ecp5_dedicated(dtype, dport, stype, sport)
     if dtype == "MUXCY" and dport == "O" and sport == "CI" and stype in ("MUXCY", "XORCY"):
         return True
     if (dtype in LUTS or dtype == "RAM16X1D") and stype == "MUXF5" and sport in ("I0", "I1"):
@@ -71,8 +143,10 @@ def dedicated(dtype, dport, stype, sport):
     return False
 
 
-def comb_arcs(t, inputs, out):
+def comb_arcs(t, inputs, out, cell=None):
     """(input port, delay) arcs into output port `out` of a combinational cell type, or None."""
+    if FAMILY == "ecp5":
+        return ecp5_comb_arcs(t, inputs, out, cell or {})
     if t in LUTS or t == "INV":
         return [(p, T_LUT) for p in inputs]
     if t in MUXF:
@@ -95,6 +169,7 @@ def comb_arcs(t, inputs, out):
 class Netlist:
     def __init__(self, mod):
         self.cells = mod["cells"]
+        self.ports = mod["ports"]
         self.names = {}
         for name, n in mod["netnames"].items():
             if n.get("hide_name", 0):
@@ -141,9 +216,15 @@ def source_of(nl, b):
     if cname == "<port>":
         return ("pad", 0.0, f"pin {port}")
     t = nl.cells[cname]["type"]
-    e = ff_edge(t)
+    e = ff_edge(t, nl.cells[cname])
     if e:
-        return (e, T_CKO, "register")
+        return (e, E_CKO if FAMILY == "ecp5" else T_CKO, "register")
+    if FAMILY == "ecp5":
+        if t == "DP16KD":
+            return ("rise", E_BRAM_CKO, "block RAM")
+        if t == "MULT18X18D" and ecp5_mult_registered(nl.cells[cname]):
+            return ("rise", E_CKO + E_MULT / 2, "registered multiplier")
+        return None
     if t in PAD_IN and port == PAD_IN[t]:
         return ("pad", T_IBUF, "input pad")
     if t in CLOCK_CELLS:
@@ -183,7 +264,7 @@ def analyse(nl, cls):
             cname, port = nl.driver[b]
             cell = nl.cells[cname]
             ins = inputs_of(cname)
-            arcs = comb_arcs(cell["type"], list(ins), port)
+            arcs = comb_arcs(cell["type"], list(ins), port, cell)
             if arcs is None:
                 arr[b], levels[b], state[b] = None, (0, 0, 0), 2
                 continue
@@ -210,9 +291,10 @@ def analyse(nl, cls):
                     if best is None or t > best:
                         lut, cy, mul = levels.get(ib, (0, 0, 0))
                         ty = cell["type"]
-                        lut += 1 if (ty in LUTS or ty == "INV" or ty.startswith("RAM16")) else 0
-                        cy += 1 if ty in ("MUXCY", "XORCY") else 0
-                        mul += 1 if ty == "MULT18X18" else 0
+                        lut += 1 if (ty in LUTS or ty == "INV" or ty.startswith("RAM16") or ty == "LUT4" or
+                                     ty == "TRELLIS_DPR16X4") else 0
+                        cy += 1 if ty in ("MUXCY", "XORCY", "CCU2C") else 0
+                        mul += 1 if ty in ("MULT18X18", "MULT18X18D") else 0
                         best, bp, blev = t, ib, (lut, cy, mul)
             arr[b], pred[b], levels[b], state[b] = best, bp, blev, 2
     return arr, pred, levels
@@ -223,12 +305,24 @@ def sinks(nl):
     out = []
     for cname, c in nl.cells.items():
         t = c["type"]
-        e = ff_edge(t)
+        e = ff_edge(t, c)
         for port, bits in c["connections"].items():
             if c.get("port_directions", {}).get(port) != "input":
                 continue
             for b in bits:
                 if not isinstance(b, int):
+                    continue
+                if FAMILY == "ecp5":
+                    if e and port in ecp5_ff_sync_pins(c):
+                        out.append((cname, port, b, "register", e))
+                    elif t == "TRELLIS_DPR16X4" and port in ("DI", "WAD", "WRE"):
+                        out.append((cname, port, b, "LUT RAM write", "rise"))
+                    elif t == "DP16KD" and not port.startswith("CLK"):
+                        out.append((cname, port, b, "block RAM", "rise"))
+                    elif t == "MULT18X18D" and ecp5_mult_registered(c) and not port.startswith("CLK"):
+                        out.append((cname, port, b, "registered multiplier", "rise"))
+                    elif t == "ODDRX1F" and port in ("D0", "D1"):
+                        out.append((cname, port, b, "IOB DDR register", "fall" if port == "D1" else "rise"))
                     continue
                 if e and port in FF_SYNC_PINS:
                     out.append((cname, port, b, "register", e))
@@ -242,6 +336,12 @@ def sinks(nl):
                     out.append((cname, port, b, "IOB DDR register", "fall" if port == "D1" else "rise"))
                 elif t in PAD_OUT and port in PAD_OUT[t]:
                     out.append((cname, port, b, "output pad", "pad"))
+    if FAMILY == "ecp5":   # no pad cells in a synth_ecp5 netlist: the output ports themselves
+        for pname, p in nl.ports.items():
+            if p["direction"] in ("output", "inout"):
+                for b in p["bits"]:
+                    if isinstance(b, int):
+                        out.append(("<port>", pname, b, "output pad", "pad"))
     return out
 
 
@@ -260,12 +360,19 @@ def path_names(nl, pred, b, limit=6):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--family", choices=("xc3s", "ecp5"), default="xc3s",
+                    help="xc3s: Spartan-3 netlist of synth_xilinx (default); ecp5: synth_ecp5 netlist")
     ap.add_argument("--part", default="xc3s1000-4fg320")
     ap.add_argument("--top", default="xem3010_top")
     ap.add_argument("--period", type=float, default=40.0, help="clock period in ns (25 MHz: 40)")
     ap.add_argument("--paths", type=int, default=5, help="register-to-register paths to list")
+    ap.add_argument("--endpoint", action="append", default=[],
+                    help="also print the estimate of the longest path into this cell (e.g. the register that "
+                         "ends nextpnr's routed critical path); may be repeated")
     ap.add_argument("netlist")
     a = ap.parse_args()
+    global FAMILY
+    FAMILY = a.family
     nl_json = json.load(open(a.netlist))
     if a.top not in nl_json["modules"]:
         sys.exit(f"hw_depth: module {a.top} not in {a.netlist}")
@@ -274,6 +381,7 @@ def main():
     grade = speed.group(1) if speed else "?"
 
     results = []   # (slack, est, req, lev, kind, start, names, endname, cls, edge)
+    into = {}      # sink cell -> (est, start, levels) of its longest register-to-register path
     pad_results = []
     snk = sinks(nl)
     for cls in ("rise", "fall", "pad"):
@@ -283,22 +391,32 @@ def main():
                 continue
             d = nl.driver.get(b)
             dtype = nl.cells[d[0]]["type"] if d and d[0] != "<port>" else "<port>"
-            net = 0.0 if d and dedicated(dtype, d[1], nl.cells[cname]["type"], port) else T_NET
+            stype = nl.cells[cname]["type"] if cname != "<port>" else "<port>"
+            net = 0.0 if d and dedicated(dtype, d[1], stype, port) else T_NET
+            t_su = E_SU if FAMILY == "ecp5" else T_SU
             if edge == "pad" or cls == "pad":
-                est = arr[b] + net + (T_OBUF if edge == "pad" else T_SU)
+                est = arr[b] + net + (T_OBUF if edge == "pad" and FAMILY != "ecp5" else 0.0 if edge == "pad"
+                                      else t_su)
                 start, names = path_names(nl, pred, b)
                 pad_results.append((est, levels.get(b, (0, 0, 0)), kind, start, names,
-                                    f"{nl.cells[cname]['type']}.{port}", cls, edge))
+                                    f"{stype}.{port}", cls, edge))
                 continue
-            est = arr[b] + net + T_SU
+            est = arr[b] + net + t_su
             req = a.period if cls == edge else a.period / 2
             start, names = path_names(nl, pred, b)
             results.append((req - est, est, req, levels.get(b, (0, 0, 0)), kind, start, names,
-                            f"{nl.name(b)} -> {nl.cells[cname]['type']}.{port}", cls, edge))
+                            f"{nl.name(b)} -> {stype}.{port}", cls, edge))
+            if cname not in into or est > into[cname][0]:
+                into[cname] = (est, start, levels.get(b, (0, 0, 0)))
 
-    print(f"Logic depth / critical path: ESTIMATE (no place and route; delay model in tools/hw_depth.py,")
-    print(f"speed grade -4 figures{' (part is -' + grade + ')' if grade != '4' else ''}; clock period "
-          f"{a.period:g} ns = {1000.0 / a.period:g} MHz)")
+    if FAMILY == "ecp5":
+        print("Logic depth / critical path: ESTIMATE by the hw_depth.py method (ECP5 element delays of nextpnr's")
+        print(f"speed-grade-6 model, 1 ns per routing connection; clock period {a.period:g} ns = "
+              f"{1000.0 / a.period:g} MHz)")
+    else:
+        print(f"Logic depth / critical path: ESTIMATE (no place and route; delay model in tools/hw_depth.py,")
+        print(f"speed grade -4 figures{' (part is -' + grade + ')' if grade != '4' else ''}; clock period "
+              f"{a.period:g} ns = {1000.0 / a.period:g} MHz)")
     if not results:
         print("no register-to-register paths found")
         return
@@ -323,14 +441,24 @@ def main():
             if names:
                 print(f"{'':33s}via {' | '.join(names)}")
 
-    table(f"longest paths (estimate, LUT = LUT levels, carry = MUXCY/XORCY cells, mult = MULT18X18):",
+    table(f"longest paths (estimate, LUT = LUT levels, carry = "
+          f"{'CCU2C' if FAMILY == 'ecp5' else 'MUXCY/XORCY'} cells, mult = MULT18X18{'D' if FAMILY == 'ecp5' else ''}):",
           longest[:a.paths])
     if worst not in longest[:a.paths]:
         table("smallest slack (half-period paths between rising- and falling-edge registers):", results[:2])
+    for ep in a.endpoint:
+        if ep in into:
+            est, start, (lut, cy, mul) = into[ep]
+            print(f"longest path into {ep} (estimate): {est:.1f} ns, {lut} LUT levels, {cy} carry, {mul} mult, "
+                  f"from {start}")
+        else:
+            print(f"longest path into {ep} (estimate): no register-to-register path ends there")
     if pad_results:
         pad_results.sort(key=lambda r: -r[0])
         est, (lut, cy, mul), kind, start, names, end, cls, edge = pad_results[0]
-        print(f"longest pin path (constrained by OFFSET IN/OUT in xem3010.ucf, not by the period): "
+        where = "not constrained in ulx3s.lpf" if FAMILY == "ecp5" else \
+            "constrained by OFFSET IN/OUT in xem3010.ucf"
+        print(f"longest pin path ({where}, not by the period): "
               f"{est:.1f} ns, {lut} LUT levels: {start} => {end}")
 
 
