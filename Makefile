@@ -35,7 +35,7 @@ LINT_VLT   := rtl/lint.vlt
 BOARD_TB   := $(sort $(wildcard testbenches/verilog/board/*.v))
 CORE_TB    := testbenches/verilog/tb_smoke.v
 
-.PHONY: help lint synth bitstream check-board sim-board sim-core clean-hw
+.PHONY: help lint synth bitstream check-board sim-board sim-core sim-ulx3s clean-hw
 
 help:
 	@echo "Hardware targets (PART=$(PART); PART=xc3s1500-4fg320 for the XEM3010-1500):"
@@ -51,7 +51,8 @@ help:
 	@echo "  make synth BOARD=ecp5   only the ECP5 synthesis (build/ecp5/ulx3s_top.json)"
 	@echo "  make sim-core   Icarus self-checking smoke test of scan_core (SPEC timing diagrams, transform)"
 	@echo "  make sim-board  Icarus testbench of the board top: host packets in, result packets out"
-	@echo "  make clean-hw   remove $(HW_BUILD)"
+	@echo "  make sim-ulx3s  Icarus testbench of the ULX3S top: host packets over the UART model, flow control"
+	@echo "  make clean-hw   remove $(HW_BUILD) and build/ecp5"
 
 # Build directory; build/.gitignore keeps every build output out of git.
 $(HW_BUILD):
@@ -102,6 +103,13 @@ sim-board: | $(HW_BUILD)
 	    echo "sim-board: error: Icarus Verilog not found (Debian/Ubuntu: apt-get install iverilog)" >&2; exit 1; }
 	$(IVERILOG) -g2005 -Wall -s tb_xem3010 -o $(HW_BUILD)/tb_xem3010.vvp $(RTL_CORE) $(RTL_BOARD) $(BOARD_TB)
 	$(VVP) -n $(HW_BUILD)/tb_xem3010.vvp
+
+ECP5_TB := $(sort $(wildcard testbenches/verilog/board_ecp5/*.v))
+sim-ulx3s: | $(HW_BUILD)
+	@command -v $(IVERILOG) >/dev/null 2>&1 || { \
+	    echo "sim-ulx3s: error: Icarus Verilog not found (Debian/Ubuntu: apt-get install iverilog)" >&2; exit 1; }
+	$(IVERILOG) -g2005 -Wall -s tb_ulx3s -o $(HW_BUILD)/tb_ulx3s.vvp $(RTL_CORE) $(RTL_SHARED) $(RTL_ECP5) $(ECP5_TB)
+	$(VVP) -n $(HW_BUILD)/tb_ulx3s.vvp
 
 clean-hw:
 	rm -rf $(HW_BUILD) build/ecp5

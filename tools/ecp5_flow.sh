@@ -112,7 +112,7 @@ if ! "$NEXTPNR_ECP5" "--$ECP5_PART" --package CABGA381 --speed 6 --seed "$SEED" 
         --json "$OUT/$TOP.json" --lpf "$LPF" --textcfg "$OUT/$TOP.config" --report "$OUT/report.json" \
         -l "$OUT/nextpnr.log" -q >"$OUT/nextpnr.stdout" 2>&1; then
     rm -f "$OUT/$TOP.config" "$OUT/report.json"
-    grep -E '^ERROR|^Info: +(TRELLIS|DP16KD|MULT18X18D|DCCA)' "$OUT/nextpnr.log" | head -n 20 >&2 || true
+    grep -E '^ERROR|[0-9]+/ *[0-9]+ +[0-9]+%' "$OUT/nextpnr.log" | head -n 24 >&2 || true   # utilisation too
     if grep -qiE 'than available|exceeds|Unable to place|failed to place' "$OUT/nextpnr.log"; then
         die "the design does not fit ECP5_PART=$ECP5_PART (see the utilisation above and build/ecp5/nextpnr.log); allowed: $PARTS, the 85k has room for everything"
     fi

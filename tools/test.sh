@@ -2,7 +2,7 @@
 # The whole test suite, as CI runs it (`make test`): tools, RTL lint, every Rust test (lockstep directed,
 # random and property tests, Icarus cross-check, golden model, SEM, firmware), the mutation check that proves
 # the lockstep suite fails on broken RTL, synthesis with the resource report, and the bitstream flow's stop
-# without ISE.
+# without ISE; the ECP5 (ULX3S) open flow to a real bitstream, with its bad-input checks.
 set -eu
 cd "$(dirname "$0")/.."
 
@@ -49,5 +49,39 @@ else
     echo "bitstream: failed unexpectedly" >&2
     exit 1
 fi
+
+# ---- ECP5 board target (ULX3S): the open flow to a real bitstream, and its bad-input checks ----------------
+step "ECP5 flow: bad BOARD / ECP5_PART must stop at once with a message, leaving no bitstream"
+mkdir -p build/ecp5
+set +e
+make bitstream BOARD=nosuchboard >build/ecp5/badboard.log 2>&1; rc_board=$?
+echo stale > build/ecp5/ulx3s_top.bit   # a stale bitstream from an earlier run must not survive a failed one
+make bitstream BOARD=ecp5 ECP5_PART=5k >build/ecp5/badpart.log 2>&1; rc_part=$?
+set -e
+cat build/ecp5/badboard.log build/ecp5/badpart.log
+[ "$rc_board" -ne 0 ] && grep -q "BOARD='nosuchboard'.*allowed: xem3010" build/ecp5/badboard.log || {
+    echo "ECP5 flow: unknown BOARD not rejected as expected" >&2; exit 1; }
+[ "$rc_part" -ne 0 ] && grep -q "ECP5_PART='5k'.*allowed: 12k, 25k, 45k, 85k" build/ecp5/badpart.log || {
+    echo "ECP5 flow: unknown ECP5_PART not rejected as expected" >&2; exit 1; }
+[ ! -e build/ecp5/ulx3s_top.bit ] || { echo "ECP5 flow: a failed run left build/ecp5/ulx3s_top.bit" >&2; exit 1; }
+echo "ECP5 flow: bad inputs rejected (exit $rc_board, $rc_part), no bitstream left"
+
+step "ULX3S board top under Icarus: packets over the UART, RTS# flow control, overrun counting, break realignment"
+make sim-ulx3s | tee build/ecp5/sim-ulx3s.log
+grep -q "tb_ulx3s: PASS" build/ecp5/sim-ulx3s.log || { echo "tb_ulx3s failed" >&2; exit 1; }
+
+step "ECP5 flow: make bitstream BOARD=ecp5 (tools from PyPI, synth_ecp5, nextpnr-ecp5, ecppack)"
+t0=$(date +%s)
+make bitstream BOARD=ecp5
+[ -s build/ecp5/ulx3s_top.bit ] || { echo "ECP5 flow: no bitstream" >&2; exit 1; }
+# The flow itself fails below 50 MHz; check nextpnr's own figure here once more, independently of its report.
+python3 - <<'PY'
+import json, sys
+fmax = json.load(open("build/ecp5/report.json"))["fmax"]
+worst = min(f["achieved"] for f in fmax.values())
+print(f"ECP5 flow: nextpnr routed Fmax {worst:.2f} MHz (required >= 50 MHz)")
+sys.exit(0 if fmax and worst >= 50.0 else 1)
+PY
+echo "ECP5 flow: $(wc -c < build/ecp5/ulx3s_top.bit) byte bitstream, $(( $(date +%s) - t0 )) s"
 
 step "all tests passed"
