@@ -112,9 +112,10 @@ if ! "$NEXTPNR_ECP5" "--$ECP5_PART" --package CABGA381 --speed 6 --seed "$SEED" 
         --json "$OUT/$TOP.json" --lpf "$LPF" --textcfg "$OUT/$TOP.config" --report "$OUT/report.json" \
         -l "$OUT/nextpnr.log" -q >"$OUT/nextpnr.stdout" 2>&1; then
     rm -f "$OUT/$TOP.config" "$OUT/report.json"
-    grep -E '^ERROR|[0-9]+/ *[0-9]+ +[0-9]+%' "$OUT/nextpnr.log" | head -n 24 >&2 || true   # utilisation too
+    grep -E '^ERROR|(TRELLIS_COMB|TRELLIS_FF|TRELLIS_RAMW|DP16KD|MULT18X18D|TRELLIS_IO):' "$OUT/nextpnr.log" \
+        | head -n 12 >&2 || true   # the error and the utilisation of the main resources
     if grep -qiE 'than available|exceeds|Unable to place|failed to place' "$OUT/nextpnr.log"; then
-        die "the design does not fit ECP5_PART=$ECP5_PART (see the utilisation above and build/ecp5/nextpnr.log); allowed: $PARTS, the 85k has room for everything"
+        die "the design does not fit ECP5_PART=$ECP5_PART (see the utilisation above and build/ecp5/nextpnr.log); allowed: $PARTS (the 85k is the largest)"
     fi
     die "nextpnr-ecp5 failed (placement, routing or the 25 MHz timing constraint; build/ecp5/nextpnr.log)"
 fi
