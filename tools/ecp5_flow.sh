@@ -54,9 +54,9 @@ case " $PARTS " in
     *" $ECP5_PART "*) ;;
     *) die "ECP5_PART='$ECP5_PART' is not a ULX3S device; allowed: 12k, 25k, 45k, 85k (LFE5U-12F/25F/45F/85F, CABGA381)" ;;
 esac
-case "$FMAX_MIN" in
-    ''|*[!0-9.]*) die "ECP5_FMAX_MIN='$FMAX_MIN' is not a frequency in MHz (a positive number, default 50)" ;;
-esac
+if ! printf '%s\n' "$FMAX_MIN" | grep -Eq '^[0-9]+(\.[0-9]+)?$' || [ "$(echo "$FMAX_MIN" | tr -d '0.')" = "" ]; then
+    die "ECP5_FMAX_MIN='$FMAX_MIN' is not a frequency in MHz (a positive number, default 50)"
+fi
 case "$SEED" in
     ''|*[!0-9]*) die "ECP5_SEED='$SEED' is not a non-negative integer" ;;
 esac

@@ -29,8 +29,9 @@ MUXCY, XORCY, MUXF5/F6, RAM16X1D, MULT18X18), so neither gives a usable figure f
 routing connection, no fanout) to a synth_ecp5 netlist, so that it can be set beside nextpnr-ecp5's routed figure
 for the same netlist (make bitstream BOARD=ecp5 prints both): that comparison is the only check of this
 method that the project has. The ECP5 element delays are the speed-grade-6 figures nextpnr-ecp5 0.11 (Lattice
-timing data via Project Trellis) reports for these cells on routed paths, read once from one-path designs (a
-registered 18x18 multiply, a 32-bit adder, a 16x4 LUT RAM read) and from this design's critical path:
+timing data via Project Trellis) reports for these cells on routed paths: tools/ecp5_cell_delays.sh routes
+one-path designs (a registered 18x18 multiply, a 32-bit adder, a 16x4 LUT RAM read) and prints them; LUT4,
+PFUMX and L6MUX21 are also on this design's critical path (build/ecp5/nextpnr.log):
 
   element                          delay (ns)
   TRELLIS_FF clock-to-out          0.52       setup                 0.00   LUT4 (any input)      0.24
