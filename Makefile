@@ -8,6 +8,7 @@ SHELL := /bin/sh
 
 # ------------------------------------------------------------------------------------------------------------
 # Hardware: lint, synthesis, bitstream for the Opal Kelly XEM3010 (rtl/board, tools/synth.sh, tools/ise_flow.sh)
+# and for the ULX3S, ECP5 (BOARD=ecp5: rtl/board_ecp5, tools/ecp5_flow.sh)
 # ------------------------------------------------------------------------------------------------------------
 
 # FPGA part: xc3s1000-4fg320 (XEM3010-1000) or xc3s1500-4fg320 (XEM3010-1500).

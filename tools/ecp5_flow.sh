@@ -86,6 +86,10 @@ for t in "$YOSYS_ECP5" "$NEXTPNR_ECP5" "$ECPPACK"; do
     command -v "$t" >/dev/null 2>&1 || die "$t not found or not executable"
 done
 t_tools=$(now)
+# The first run of a YoWASP tool compiles its WebAssembly (cached afterwards): let nextpnr's compile run on the
+# second core while Yosys synthesises.
+"$NEXTPNR_ECP5" --version >/dev/null 2>&1 &
+warm_pid=$!
 
 # --- synthesis ---------------------------------------------------------------------------------------------
 # The core (rtl/*.v) unchanged, the shared host-link and reset modules of rtl/board, the ULX3S board directory.
@@ -101,11 +105,13 @@ t_synth=$(now)
 echo "bitstream: wrote build/ecp5/$TOP.json ($(grep -c 'Warning' "$OUT/yosys.log" || true) Yosys warnings, build/ecp5/yosys.log), $((t_synth - t_tools)) s"
 python3 tools/lpf_check.py "$LPF" "$OUT/$TOP.json" --top "$TOP" || die "the LPF does not match the top's ports"
 if [ "$SYNTH_ONLY" -eq 1 ]; then
+    wait "$warm_pid" || true
     echo "bitstream: --synth-only: stopping after synthesis"
     exit 0
 fi
 
 # --- place and route ---------------------------------------------------------------------------------------
+wait "$warm_pid" || true
 NPR_VERSION="$("$NEXTPNR_ECP5" --version 2>&1 | grep -o 'nextpnr-[0-9][^ )]*' | head -n 1)"
 echo "bitstream: $NPR_VERSION --$ECP5_PART --package CABGA381 --speed 6 --seed $SEED (log: build/ecp5/nextpnr.log)"
 if ! "$NEXTPNR_ECP5" "--$ECP5_PART" --package CABGA381 --speed 6 --seed "$SEED" \
