@@ -34,6 +34,9 @@ pub enum VisionError {
         #[source]
         source: image::ImageError,
     },
+    /// An NCC map handed to [`peaks_from_map`](crate::peaks_from_map) holds NaN or an infinity.
+    #[error("NCC map value at ({x}, {y}) is {value}: every score must be a finite number (normally in [-1, 1])")]
+    NonFiniteScore { x: u32, y: u32, value: f32 },
     /// A [`MatchConfig`](crate::MatchConfig) field is out of range.
     #[error("MatchConfig.{field} = {value} is out of range: allowed {allowed}")]
     InvalidConfig { field: &'static str, value: String, allowed: &'static str },

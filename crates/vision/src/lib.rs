@@ -136,6 +136,31 @@ pub fn ncc_map(image: &Gray16, template: &Gray16) -> Result<NccImage, VisionErro
     Ok(NccImage::from_raw(m.w as u32, m.h as u32, data).expect("map buffer has w * h scores"))
 }
 
+/// The found / not-found decision of [`match_template`] applied to an NCC map computed elsewhere (e.g. by
+/// [`ncc_map`], or by another library for comparison), for a `template_w x template_h` template. The map's
+/// values should be scores in [-1, 1], larger = better.
+pub fn peaks_from_map(
+    map: &NccImage,
+    template_w: u32,
+    template_h: u32,
+    cfg: &MatchConfig,
+) -> Result<MatchResult, VisionError> {
+    cfg.validate()?;
+    if map.width() == 0 || map.height() == 0 {
+        return Err(VisionError::Empty { what: "NCC map", width: map.width(), height: map.height() });
+    }
+    if let Some(i) = map.as_raw().iter().position(|v| !v.is_finite()) {
+        let (x, y) = (i as u32 % map.width(), i as u32 / map.width());
+        return Err(VisionError::NonFiniteScore { x, y, value: map.as_raw()[i] });
+    }
+    let m = ncc::NccMap {
+        w: map.width() as usize,
+        h: map.height() as usize,
+        data: map.as_raw().iter().map(|&v| v as f64).collect(),
+    };
+    Ok(decide(&m, cfg.exclusion_radius(template_w, template_h), cfg))
+}
+
 /// Finds `template` in `image`: best and second peak, ratio, and the found / not-found decision.
 pub fn match_template(image: &Gray16, template: &Gray16, cfg: &MatchConfig) -> Result<MatchResult, VisionError> {
     cfg.validate()?;

@@ -49,3 +49,198 @@ fn integer_shifts_are_recovered_exactly() {
         assert!((r.best.x - x0 as f64).abs() < 0.05 && (r.best.y - y0 as f64).abs() < 0.05, "{:?}", r.best);
     }
 }
+
+/// Rings template rendered with its centre at (24, 24) in a 48 x 48 frame.
+fn rings_template() -> Gray16 {
+    render(48, 48, 10000.0, &[Object { shape: RINGS, cx: 24.0, cy: 24.0, amplitude: 8000.0 }], 0.0, 0)
+}
+
+#[test]
+fn sub_pixel_shifts_are_recovered_within_0_15_px() {
+    // Fractional offsets over the whole unit square (10 x 10 grid, including 0.5 where the integer peak is
+    // ambiguous), noise std 300 against an amplitude of 8000. The bound 0.15 px is the parabola's model bias
+    // (<= 0.06 px for these peaks, measured noise-free by `cargo run --release -p scan-vision --example
+    // subpixel`) plus the noise term (~0.03 px rms), with margin; it is 1.5 % of a 10 nm pixel budget at
+    // 100 nm, i.e. far inside the line-scan capture range.
+    let tpl = rings_template();
+    let mut worst = 0.0f64;
+    for i in 0..10 {
+        for j in 0..10 {
+            let (x0, y0) = (60.0 + i as f64 / 10.0, 75.0 + j as f64 / 10.0);
+            let obj = Object { shape: RINGS, cx: x0 + 24.0, cy: y0 + 24.0, amplitude: 8000.0 };
+            let img = render(180, 180, 10000.0, &[obj], 300.0, 1000 + (10 * i + j) as u64);
+            let r = match_template(&img, &tpl, &MatchConfig::default()).unwrap();
+            assert!(r.found, "offset ({x0}, {y0}): {:?}", r.reason);
+            let e = (r.best.x - x0).abs().max((r.best.y - y0).abs());
+            worst = worst.max(e);
+        }
+    }
+    assert!(worst <= 0.15, "worst sub-pixel error {worst:.4} px > 0.15 px");
+    // And the refinement must actually do something: integer-only localisation errs by up to 0.5 px.
+    assert!(worst < 0.4);
+}
+
+#[test]
+fn sub_pixel_gripper_outline_within_0_15_px() {
+    // The low-magnification case: a gripper-like outline, template cut around the jaw tips.
+    let g = Shape::Gripper { len: 60.0, gap: 14.0, thick: 12.0, edge: 1.2 };
+    let tpl = render(64, 64, 9000.0, &[Object { shape: g, cx: 20.0, cy: 32.0, amplitude: 9000.0 }], 0.0, 0);
+    let mut worst = 0.0f64;
+    for (k, &(fx, fy)) in
+        [(0.0, 0.0), (0.3, 0.7), (0.5, 0.5), (0.8, 0.1), (0.15, 0.45), (0.65, 0.95)].iter().enumerate()
+    {
+        let (x0, y0) = (101.0 + fx, 57.0 + fy);
+        let obj = Object { shape: g, cx: x0 + 20.0, cy: y0 + 32.0, amplitude: 9000.0 };
+        let img = render(256, 200, 9000.0, &[obj], 600.0, 2000 + k as u64);
+        let r = match_template(&img, &tpl, &MatchConfig::default()).unwrap();
+        assert!(r.found, "{:?}", r.reason);
+        worst = worst.max((r.best.x - x0).abs().max((r.best.y - y0).abs()));
+    }
+    assert!(worst <= 0.15, "worst sub-pixel error {worst:.4} px > 0.15 px");
+}
+
+#[test]
+fn noise_only_image_is_not_found() {
+    let tpl = rings_template();
+    for seed in 0..4 {
+        let img = render(200, 200, 10000.0, &[], 300.0, 300 + seed);
+        let r = match_template(&img, &tpl, &MatchConfig::default()).unwrap();
+        assert!(!r.found, "seed {seed}: locked on noise: {:?}", r.best);
+        let reason = r.reason.unwrap();
+        assert!(reason.contains("below min_score"), "{reason}");
+        assert!(r.best.score < 0.3, "noise NCC {}", r.best.score);
+    }
+}
+
+#[test]
+fn scene_without_the_object_is_not_found() {
+    // Particles and a gripper outline, but no ring pattern.
+    let objects = [
+        Object { shape: Shape::Blob { sigma: 4.0 }, cx: 50.0, cy: 60.0, amplitude: 8000.0 },
+        Object { shape: Shape::Blob { sigma: 8.0 }, cx: 150.0, cy: 140.0, amplitude: 6000.0 },
+        Object {
+            shape: Shape::Gripper { len: 80.0, gap: 20.0, thick: 14.0, edge: 1.0 },
+            cx: 120.0,
+            cy: 60.0,
+            amplitude: 9000.0,
+        },
+    ];
+    let img = render(220, 200, 10000.0, &objects, 300.0, 77);
+    let r = match_template(&img, &rings_template(), &MatchConfig::default()).unwrap();
+    assert!(!r.found, "locked on clutter: {:?}", r.best);
+    assert!(r.reason.unwrap().contains("below min_score"));
+}
+
+#[test]
+fn flat_image_scores_zero_everywhere_and_is_not_found() {
+    let img = Gray16::from_pixel(100, 80, scan_vision::image::Luma([20000]));
+    let tpl = rings_template();
+    let map = ncc_map(&img, &tpl).unwrap();
+    assert!(map.as_raw().iter().all(|&v| v == 0.0));
+    let r = match_template(&img, &tpl, &MatchConfig::default()).unwrap();
+    assert!(!r.found);
+    assert_eq!(r.best.score, 0.0);
+}
+
+#[test]
+fn object_next_to_a_flat_saturated_region_is_found() {
+    // Left half saturated (65535, zero variance), object in the right half.
+    let mut img = render(
+        200,
+        120,
+        10000.0,
+        &[Object { shape: RINGS, cx: 150.0 + 24.0, cy: 30.0 + 24.0, amplitude: 8000.0 }],
+        300.0,
+        5,
+    );
+    for y in 0..120 {
+        for x in 0..90 {
+            img.put_pixel(x, y, scan_vision::image::Luma([65535]));
+        }
+    }
+    let r = match_template(&img, &rings_template(), &MatchConfig::default()).unwrap();
+    assert!(r.found, "{:?}", r.reason);
+    assert!((r.best.x - 150.0).abs() < 0.15 && (r.best.y - 30.0).abs() < 0.15, "{:?}", r.best);
+    assert!(r.ratio.is_finite());
+}
+
+#[test]
+fn distractor_loses_to_the_real_object_with_the_ratio_of_their_ncc() {
+    // Real: 3 rings r = 6. Look-alike: 2 rings r = 7, wider. Both at integer positions, noise-free, so the
+    // expected scores are the definition evaluated at the two positions.
+    let tpl = rings_template();
+    let (rx, ry) = (30u32, 120u32);
+    let (dx, dy) = (140u32, 40u32);
+    let objects = [
+        Object { shape: RINGS, cx: rx as f64 + 24.0, cy: ry as f64 + 24.0, amplitude: 8000.0 },
+        Object {
+            shape: Shape::Rings { r: 7.0, w: 1.8, count: 2 },
+            cx: dx as f64 + 24.0,
+            cy: dy as f64 + 24.0,
+            amplitude: 8000.0,
+        },
+    ];
+    let img = render(220, 200, 10000.0, &objects, 0.0, 0);
+    let r = match_template(&img, &tpl, &MatchConfig::default()).unwrap();
+    assert!(r.found, "{:?}", r.reason);
+    assert!((r.best.x - rx as f64).abs() < 0.05 && (r.best.y - ry as f64).abs() < 0.05, "{:?}", r.best);
+    let second = r.second.expect("distractor is a second peak");
+    // The look-alike's rings (7, 14 px) do not match the template's (6, 12, 18 px), so its best alignment is
+    // not necessarily concentric: one template ring laid over one distractor ring. The second peak must lie on
+    // the distractor (within its inner ring radius, 7 px), not elsewhere.
+    let off = ((second.x - dx as f64).powi(2) + (second.y - dy as f64).powi(2)).sqrt();
+    assert!(off <= 7.0, "second peak {second:?} is {off:.1} px from the distractor");
+    let real = ncc_direct(&img, &tpl, rx, ry);
+    let look = ncc_direct(&img, &tpl, second.x.round() as u32, second.y.round() as u32);
+    assert!(look < real);
+    let expected = (real / look) as f32;
+    assert!((r.ratio - expected).abs() < 1e-3 * expected, "ratio {} vs definition {expected}", r.ratio);
+    assert!(r.ratio > 1.1 && r.ratio < 3.0, "ratio {}", r.ratio);
+}
+
+#[test]
+fn exact_duplicate_is_ambiguous() {
+    let tpl = rings_template();
+    let objects = [
+        Object { shape: RINGS, cx: 40.0 + 24.0, cy: 50.0 + 24.0, amplitude: 8000.0 },
+        Object { shape: RINGS, cx: 150.0 + 24.0, cy: 110.0 + 24.0, amplitude: 8000.0 },
+    ];
+    // Noise-free: the two peaks are identical, ratio exactly 1.
+    let img = render(230, 200, 10000.0, &objects, 0.0, 0);
+    let r = match_template(&img, &tpl, &MatchConfig::default()).unwrap();
+    assert!(!r.found);
+    assert!((r.ratio - 1.0).abs() < 1e-5, "ratio {}", r.ratio);
+    assert!(r.reason.as_deref().unwrap().starts_with("ambiguous"), "{:?}", r.reason);
+    // With noise: the duplicate still must not be taken for a unique match.
+    for seed in 0..3 {
+        let img = render(230, 200, 10000.0, &objects, 300.0, 40 + seed);
+        let r = match_template(&img, &tpl, &MatchConfig::default()).unwrap();
+        assert!(!r.found, "seed {seed}: ratio {}", r.ratio);
+        assert!(r.ratio < 1.05, "seed {seed}: ratio {}", r.ratio);
+        let s = r.second.unwrap();
+        let positions = [(r.best.x.round(), r.best.y.round()), (s.x.round(), s.y.round())];
+        assert!(positions.contains(&(40.0, 50.0)) && positions.contains(&(150.0, 110.0)), "{positions:?}");
+    }
+}
+
+#[test]
+fn template_cut_from_the_image_is_found_at_its_origin() {
+    let img = render(160, 140, 10000.0, &[Object { shape: RINGS, cx: 90.0, cy: 70.0, amplitude: 8000.0 }], 300.0, 9);
+    let tpl = crop(&img, 62, 41, 56, 56);
+    let r = match_template(&img, &tpl, &MatchConfig::default()).unwrap();
+    assert!(r.found);
+    assert_eq!(r.best.score, 1.0);
+    // The integer peak is exact; the parabola moves it only by the asymmetry of the noisy neighbours.
+    assert!((r.best.x - 62.0).abs() < 0.01 && (r.best.y - 41.0).abs() < 0.01, "{:?}", r.best);
+}
+
+#[test]
+fn template_as_large_as_the_image_gives_one_score_and_no_second_peak() {
+    let img = render(48, 48, 10000.0, &[Object { shape: RINGS, cx: 24.0, cy: 24.0, amplitude: 8000.0 }], 300.0, 3);
+    let map = ncc_map(&img, &rings_template()).unwrap();
+    assert_eq!(map.dimensions(), (1, 1));
+    let r = match_template(&img, &rings_template(), &MatchConfig::default()).unwrap();
+    assert!(r.second.is_none());
+    assert!(r.found, "{:?}", r.reason);
+    assert_eq!((r.best.x, r.best.y), (0.0, 0.0));
+}
