@@ -10,9 +10,11 @@
 //! * **Score**: zero-mean NCC in [-1, 1] at every window position (the template's top-left corner), computed by
 //!   FFT for the correlation and integer summed-area tables for the window sums (see `ncc.rs`). Windows of
 //!   zero variance (flat image regions) score exactly 0, never NaN. [`ncc_map`] returns the whole map.
-//! * **Best peak**: the global maximum, refined to sub-pixel precision by a separable parabola fit through the
-//!   peak and its two neighbours in x and in y (the peak's 3 x 3 neighbourhood). On the map border the
-//!   refinement of that axis is skipped. [`Peak::score`] is the NCC at the integer maximum.
+//! * **Best peak**: the global maximum, refined to sub-pixel precision separably in x and in y from the peak and
+//!   its two neighbours on that axis: a 3-point Gaussian fit (the vertex of the parabola through the
+//!   logarithms) when the three scores are positive, else a plain 3-point parabola. On the map border the
+//!   refinement of that axis is skipped. [`Peak::score`] is the NCC at the integer maximum. Measured accuracy:
+//!   see "Sub-pixel accuracy" below.
 //! * **Second peak**: the highest *local maximum* (>= its 8 neighbours) of the map whose distance from the best
 //!   peak is larger than the exclusion radius ([`MatchConfig::exclusion_px`]). Requiring a local maximum keeps
 //!   the flank of a broad main lobe from being taken for a second object.
@@ -235,8 +237,11 @@ fn second_peak(map: &ncc::NccMap, bx: usize, by: usize, radius: u32) -> Option<(
     best.map(|(x, y, _)| (x, y))
 }
 
-/// Vertex of the parabola through (-1, l), (0, c), (1, r); 0 when the three are not a strict maximum.
-fn parabola_offset(l: f64, c: f64, r: f64) -> f64 {
+/// Sub-pixel offset of the peak from three samples (-1, l), (0, c), (1, r) with `c` the maximum: the vertex of
+/// the parabola through the logarithms (a 3-point Gaussian fit) when all three are positive, else the vertex of
+/// the parabola through the values; 0 when the three are not a strict maximum.
+fn peak_offset(l: f64, c: f64, r: f64) -> f64 {
+    let (l, c, r) = if l > 0.0 && c > 0.0 && r > 0.0 { (l.ln(), c.ln(), r.ln()) } else { (l, c, r) };
     let curv = l - 2.0 * c + r;
     if curv >= 0.0 {
         return 0.0;
@@ -246,8 +251,8 @@ fn parabola_offset(l: f64, c: f64, r: f64) -> f64 {
 
 fn refine(map: &ncc::NccMap, x: usize, y: usize) -> Peak {
     let c = map.at(x, y);
-    let dx = if x > 0 && x + 1 < map.w { parabola_offset(map.at(x - 1, y), c, map.at(x + 1, y)) } else { 0.0 };
-    let dy = if y > 0 && y + 1 < map.h { parabola_offset(map.at(x, y - 1), c, map.at(x, y + 1)) } else { 0.0 };
+    let dx = if x > 0 && x + 1 < map.w { peak_offset(map.at(x - 1, y), c, map.at(x + 1, y)) } else { 0.0 };
+    let dy = if y > 0 && y + 1 < map.h { peak_offset(map.at(x, y - 1), c, map.at(x, y + 1)) } else { 0.0 };
     Peak { x: x as f64 + dx, y: y as f64 + dy, score: c as f32 }
 }
 

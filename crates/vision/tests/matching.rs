@@ -55,47 +55,58 @@ fn rings_template() -> Gray16 {
     render(48, 48, 10000.0, &[Object { shape: RINGS, cx: 24.0, cy: 24.0, amplitude: 8000.0 }], 0.0, 0)
 }
 
-#[test]
-fn sub_pixel_shifts_are_recovered_within_0_15_px() {
-    // Fractional offsets over the whole unit square (10 x 10 grid, including 0.5 where the integer peak is
-    // ambiguous), noise std 300 against an amplitude of 8000. The bound 0.15 px is the parabola's model bias
-    // (<= 0.06 px for these peaks, measured noise-free by `cargo run --release -p scan-vision --example
-    // subpixel`) plus the noise term (~0.03 px rms), with margin; it is 1.5 % of a 10 nm pixel budget at
-    // 100 nm, i.e. far inside the line-scan capture range.
-    let tpl = rings_template();
+/// Worst sub-pixel error (max over x and y) of `match_template` for `shape` rendered at the given fractional
+/// offsets, with noise of std `noise` (seeded from `seed0`).
+fn worst_subpixel_error(shape: Shape, t: u32, amplitude: f64, noise: f64, offsets: &[(f64, f64)], seed0: u64) -> f64 {
+    let c = t as f64 / 2.0;
+    let tpl = render(t, t, 10000.0, &[Object { shape, cx: c, cy: c, amplitude }], 0.0, 0);
     let mut worst = 0.0f64;
-    for i in 0..10 {
-        for j in 0..10 {
-            let (x0, y0) = (60.0 + i as f64 / 10.0, 75.0 + j as f64 / 10.0);
-            let obj = Object { shape: RINGS, cx: x0 + 24.0, cy: y0 + 24.0, amplitude: 8000.0 };
-            let img = render(180, 180, 10000.0, &[obj], 300.0, 1000 + (10 * i + j) as u64);
-            let r = match_template(&img, &tpl, &MatchConfig::default()).unwrap();
-            assert!(r.found, "offset ({x0}, {y0}): {:?}", r.reason);
-            let e = (r.best.x - x0).abs().max((r.best.y - y0).abs());
-            worst = worst.max(e);
-        }
+    for (k, &(fx, fy)) in offsets.iter().enumerate() {
+        let (x0, y0) = (60.0 + fx, 75.0 + fy);
+        let obj = Object { shape, cx: x0 + c, cy: y0 + c, amplitude };
+        let img = render(t + 130, t + 140, 10000.0, &[obj], noise, seed0 + k as u64);
+        let r = match_template(&img, &tpl, &MatchConfig::default()).unwrap();
+        assert!(r.found, "offset ({fx}, {fy}): {:?}", r.reason);
+        worst = worst.max((r.best.x - x0).abs().max((r.best.y - y0).abs()));
     }
+    worst
+}
+
+/// A 10 x 10 grid of fractional offsets over the unit square (0.5, where the integer peak is a tie, included).
+fn grid10() -> Vec<(f64, f64)> {
+    (0..100).map(|k| ((k % 10) as f64 / 10.0, (k / 10) as f64 / 10.0)).collect()
+}
+
+// Bounds. `cargo run --release -p scan-vision --example subpixel` measures the method on the same objects and
+// noise levels over 400 offsets (20 x 20, other seeds): the bias (noise-free) and the spread (noisy). Each bound
+// below is that 400-offset maximum with margin; integer-only localisation would err by up to 0.5 px, so every
+// test fails if the refinement is lost. The ring test's noise-free bound (0.01 px) lies between the measured
+// bias of the Gaussian fit (0.003 px) and that of a plain 3-point parabola on the same peaks (0.013 px).
+
+#[test]
+fn sub_pixel_shifts_of_the_ring_pattern_within_0_05_px() {
+    // Measured: bias <= 0.003 px, with noise 300 max 0.016 px, rms 0.005 px.
+    let worst = worst_subpixel_error(RINGS, 48, 8000.0, 300.0, &grid10(), 1000);
+    assert!(worst <= 0.05, "worst sub-pixel error {worst:.4} px > 0.05 px");
+    let clean = worst_subpixel_error(RINGS, 48, 8000.0, 0.0, &grid10(), 0);
+    assert!(clean <= 0.01, "noise-free (bias) error {clean:.4} px > 0.01 px");
+}
+
+#[test]
+fn sub_pixel_shifts_of_the_particle_within_0_15_px() {
+    // Direct mode: a 2 um particle as a Gaussian blob (sigma 3 px), 24 px template. Measured: bias <= 0.001 px,
+    // with noise 300 max 0.10 px, rms 0.03 px (few pixels carry the signal).
+    let worst = worst_subpixel_error(Shape::Blob { sigma: 3.0 }, 24, 8000.0, 300.0, &grid10(), 3000);
     assert!(worst <= 0.15, "worst sub-pixel error {worst:.4} px > 0.15 px");
-    // And the refinement must actually do something: integer-only localisation errs by up to 0.5 px.
-    assert!(worst < 0.4);
 }
 
 #[test]
 fn sub_pixel_gripper_outline_within_0_15_px() {
-    // The low-magnification case: a gripper-like outline, template cut around the jaw tips.
+    // The low-magnification case: a gripper-like outline, 64 px template. Measured: bias <= 0.022 px, with
+    // noise 600 max 0.124 px, rms 0.035 px.
     let g = Shape::Gripper { len: 60.0, gap: 14.0, thick: 12.0, edge: 1.2 };
-    let tpl = render(64, 64, 9000.0, &[Object { shape: g, cx: 20.0, cy: 32.0, amplitude: 9000.0 }], 0.0, 0);
-    let mut worst = 0.0f64;
-    for (k, &(fx, fy)) in
-        [(0.0, 0.0), (0.3, 0.7), (0.5, 0.5), (0.8, 0.1), (0.15, 0.45), (0.65, 0.95)].iter().enumerate()
-    {
-        let (x0, y0) = (101.0 + fx, 57.0 + fy);
-        let obj = Object { shape: g, cx: x0 + 20.0, cy: y0 + 32.0, amplitude: 9000.0 };
-        let img = render(256, 200, 9000.0, &[obj], 600.0, 2000 + k as u64);
-        let r = match_template(&img, &tpl, &MatchConfig::default()).unwrap();
-        assert!(r.found, "{:?}", r.reason);
-        worst = worst.max((r.best.x - x0).abs().max((r.best.y - y0).abs()));
-    }
+    let offsets: Vec<(f64, f64)> = grid10().into_iter().step_by(3).collect();
+    let worst = worst_subpixel_error(g, 64, 9000.0, 600.0, &offsets, 2000);
     assert!(worst <= 0.15, "worst sub-pixel error {worst:.4} px > 0.15 px");
 }
 
