@@ -29,13 +29,41 @@
 //!
 //! # Why the FFT NCC and not imageproc's `match_template`
 //!
-//! imageproc (0.27, the current release) offers `match_template` only on 8-bit `GrayImage`, and its
-//! `CrossCorrelationNormalized` is not zero-mean (`Σ I T / sqrt(Σ I² Σ T²)`): on SEM images with a bright
-//! background the DC term dominates, peaks are broad and low-contrast, and the 16-bit data must first be
-//! quantised to 8 bits. It is also a direct O(W H w h) sum. The FFT path here is zero-mean, works on the full
-//! 16-bit values in f64, and costs O(W H log(W H)) independent of the template size. The benchmark
-//! (`cargo bench -p scan-vision --features baseline`) times both on the same 512 x 512 image and 64 x 64
-//! template and reports their peak positions; the figures are in ARCHITECTURE.md.
+//! imageproc (0.27, the current release) offers `match_template` only on 8-bit `GrayImage` (there is no f32 or
+//! 16-bit path), and its `CrossCorrelationNormalized` is not zero-mean (`Σ I T / sqrt(Σ I² Σ T²)`): on SEM
+//! images with a bright background the DC term dominates, so every position scores close to 1 and the peak
+//! hardly stands out. It is also a direct O(W H w h) sum. The FFT path here is zero-mean, works on the full
+//! 16-bit values in f64, and costs O(W H log(W H)) whatever the template size.
+//!
+//! Measured by `cargo bench -p scan-vision --features baseline` (512 x 512 scene of a gripper with a ring
+//! pattern, a look-alike, particles and noise, seed 7; 64 x 64 template; single thread; median thread-CPU
+//! time on the shared 2-core development machine, load average ~17):
+//!
+//! | | CPU time | best NCC | peak error (px) | second | ratio | found |
+//! |---|---|---|---|---|---|---|
+//! | this crate, 16-bit | 31.8 ms | 0.778 | (-0.013, +0.038) | 0.549 | 1.416 | yes |
+//! | this crate on the 8-bit-quantised image | | 0.778 | (-0.017, +0.037) | 0.548 | 1.419 | yes |
+//! | imageproc 0.27 `CrossCorrelationNormalized`, 8-bit | 1570 ms | 0.996 | (-0.020, +0.040) | 0.990 | 1.006 | no (ambiguous) |
+//!
+//! The baseline takes 49x the CPU time, and with the same decision rule it cannot tell the pattern from the
+//! background (ratio 1.006). On this scene the 8-bit quantisation itself costs little; the zero mean is what
+//! matters, and the 16-bit path keeps the full ADC resolution for dim, low-contrast images at no extra cost.
+//!
+//! # Sub-pixel accuracy
+//!
+//! Measured by `cargo run --release -p scan-vision --example subpixel` (objects placed at 20 x 20 fractional
+//! offsets, step 0.05 px; noise seeds from 5000), error of the template corner, max / rms over x and y:
+//!
+//! | object, template | noise-free (bias) | with noise |
+//! |---|---|---|
+//! | ring pattern (3 rings r 6 px, width 1.5 px, amplitude 8000), 48 px | 0.0030 / 0.0021 | std 300: 0.0155 / 0.0051 |
+//! | particle (Gaussian sigma 3 px, amplitude 8000), 24 px | 0.0008 / 0.0005 | std 300: 0.1004 / 0.0300 |
+//! | gripper outline (jaws 60 px long, gap 14 px, amplitude 9000), 64 px | 0.0217 / 0.0102 | std 600: 0.1234 / 0.0354 |
+//!
+//! The plain 3-point parabola on the same maps has 4x the bias on the rings (0.0129 / 0.0092) and the
+//! 2-D quadratic least-squares fit on the 3 x 3 neighbourhood is no better (0.0328 / 0.0078); with noise all
+//! three are within 5 % of one another, i.e. noise-bound. The tests' bounds (`tests/matching.rs`) come from
+//! this table.
 
 mod error;
 mod ncc;
