@@ -12,6 +12,9 @@ pub enum VisionError {
          width must be <= {image_w} and its height <= {image_h}"
     )]
     TemplateLargerThanImage { template_w: u32, template_h: u32, image_w: u32, image_h: u32 },
+    /// The image is larger than the matcher's working buffers are sized for.
+    #[error("image {width} x {height} px is too large: width and height must each be <= {max}")]
+    ImageTooLarge { width: u32, height: u32, max: u32 },
     /// The image or the template has no pixels.
     #[error("{what} is empty ({width} x {height} px): width and height must both be >= 1")]
     Empty { what: &'static str, width: u32, height: u32 },

@@ -5,6 +5,22 @@
 //! greyscale images the scan generator acquires ([`Gray16`]). This crate is pure image processing: no IO except
 //! the explicit template-file loader [`load_template`], and no knowledge of the RTL, the SEM or the firmware.
 //!
+//! ```
+//! use scan_vision::{match_template, Gray16, MatchConfig};
+//! // A 200 x 150 scene with a bright square at (120, 40), and a 30 x 30 template of it with a margin.
+//! let scene = Gray16::from_fn(200, 150, |x, y| {
+//!     let inside = (120..140).contains(&x) && (40..60).contains(&y);
+//!     scan_vision::image::Luma([if inside { 30000 } else { 1000 + ((x * 7 + y * 13) % 50) as u16 }])
+//! });
+//! let template = Gray16::from_fn(30, 30, |x, y| {
+//!     let inside = (5..25).contains(&x) && (5..25).contains(&y);
+//!     scan_vision::image::Luma([if inside { 30000 } else { 1000 }])
+//! });
+//! let r = match_template(&scene, &template, &MatchConfig::default()).unwrap();
+//! assert!(r.found, "{:?}", r.reason);
+//! assert_eq!((r.best.x.round(), r.best.y.round()), (115.0, 35.0)); // template corner = square corner - 5
+//! ```
+//!
 //! # Method
 //!
 //! * **Score**: zero-mean NCC in [-1, 1] at every window position (the template's top-left corner), computed by
@@ -80,6 +96,10 @@ pub type Gray16 = image::ImageBuffer<image::Luma<u16>, Vec<u16>>;
 
 /// The NCC map returned by [`ncc_map`]: one f32 score in [-1, 1] per template position.
 pub type NccImage = image::ImageBuffer<image::Luma<f32>, Vec<f32>>;
+
+/// Largest image side accepted: an 8192 x 8192 image needs about 3.5 GiB of working memory (two complex f64
+/// FFT grids and two u64 summed-area tables), so larger inputs are refused rather than exhausting memory.
+pub const MAX_IMAGE_SIDE: u32 = 8192;
 
 /// The ratio's denominator floor (see the crate docs): keeps `ratio` finite and <= 1 / RATIO_FLOOR.
 pub const RATIO_FLOOR: f32 = 1e-3;

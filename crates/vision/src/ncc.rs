@@ -50,6 +50,9 @@ pub(crate) fn check_inputs(image: &Gray16, template: &Gray16) -> Result<(), Visi
     if tw == 0 || th == 0 {
         return Err(VisionError::Empty { what: "template", width: tw, height: th });
     }
+    if iw > crate::MAX_IMAGE_SIDE || ih > crate::MAX_IMAGE_SIDE {
+        return Err(VisionError::ImageTooLarge { width: iw, height: ih, max: crate::MAX_IMAGE_SIDE });
+    }
     if tw > iw || th > ih {
         return Err(VisionError::TemplateLargerThanImage { template_w: tw, template_h: th, image_w: iw, image_h: ih });
     }

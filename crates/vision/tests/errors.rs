@@ -30,6 +30,15 @@ fn template_larger_than_image_names_both_sizes() {
 }
 
 #[test]
+fn oversized_image_is_rejected_with_the_limit() {
+    let tpl = Gray16::from_fn(4, 4, |x, y| Luma([(x + y) as u16]));
+    let wide = Gray16::new(scan_vision::MAX_IMAGE_SIDE + 1, 4);
+    let e = match_template(&wide, &tpl, &MatchConfig::default()).unwrap_err();
+    assert!(matches!(e, VisionError::ImageTooLarge { width: 8193, height: 4, max: 8192 }), "{e}");
+    assert!(e.to_string().contains("<= 8192"), "{e}");
+}
+
+#[test]
 fn empty_inputs_are_rejected() {
     let (img, tpl) = scene();
     let empty = Gray16::new(0, 5);
