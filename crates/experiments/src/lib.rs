@@ -9,6 +9,9 @@
 //!   noise, bias) and a velocity sweep for the highest velocity still tracked;
 //! * [`crlb`]: the Cramer-Rao bound of one line scan against the measured noise over a sweep of probe currents,
 //!   and the efficiency;
+//! * [`imaging`]: raster images acquired through the core (IMAGE-mode rows planned by
+//!   [`scan_firmware::imaging`], pixels from the pixel stream, RTL in lockstep by default) for the
+//!   template-matching initialisation;
 //! * [`square`]: Section IV, Fig. 9, the headline experiment: the robot model carries the ring along a 16 um
 //!   square at 320 um/s under trajectory control from the tracked positions, with brightness/contrast tracking
 //!   against a drifting SEM (also other paths, from TOML scenario files).
@@ -33,6 +36,7 @@
 
 pub mod crlb;
 pub mod errmap;
+pub mod imaging;
 pub mod rig;
 pub mod rotate;
 pub mod square;

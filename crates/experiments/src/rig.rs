@@ -161,6 +161,12 @@ pub trait CoreLoop {
     fn outputs(&self) -> &Outputs;
     fn compares(&self) -> bool;
     fn finish(&mut self) -> Report;
+    /// Lockstep cycles with a difference so far (0 when not compared).
+    fn mismatching_cycles(&self) -> u64;
+    /// Tasks queued in the driver, not yet accepted by the core.
+    fn queued_tasks(&self) -> usize;
+    /// How often the pixel consumer is ready (per mille per cycle; 1000 = always, the default).
+    fn set_pix_ready_per_mille(&mut self, per_mille: u32);
 }
 
 impl<D: ScanCoreModel, R: ScanCoreModel> CoreLoop for Cosim<Sem, D, R> {
@@ -200,6 +206,15 @@ impl<D: ScanCoreModel, R: ScanCoreModel> CoreLoop for Cosim<Sem, D, R> {
     }
     fn finish(&mut self) -> Report {
         Cosim::finish(self)
+    }
+    fn mismatching_cycles(&self) -> u64 {
+        self.ls.mismatching_cycles()
+    }
+    fn queued_tasks(&self) -> usize {
+        self.drv.queued()
+    }
+    fn set_pix_ready_per_mille(&mut self, per_mille: u32) {
+        self.drv.policy.pix_ready_per_mille = per_mille;
     }
 }
 

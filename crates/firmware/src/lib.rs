@@ -11,6 +11,8 @@
 //!   [`scan_iface::ScanTask`] / [`scan_iface::BeamPlanner`] so that no invalid task reaches the hardware.
 //! * [`rotation`]: rotation tracking of the cross pattern by four connected line scans on a square (one jump, three
 //!   continue tasks) that the core's beam transform rotates to follow the measured angle (paper Section II-B).
+//! * [`imaging`]: raster images through the core (IMAGE-mode rows over a region of interest, averaging,
+//!   optional rotation by the beam transform) and the assembly of the pixel stream with every drop counted.
 //! * [`config`]: the tracker's settings with their defaults (paper values where the paper has one) and
 //!   validation errors that name the field and its allowed range.
 //! * [`crlb`]: the Cramer-Rao lower bound of the position from one line, for a detector model passed in as a
@@ -20,7 +22,7 @@
 //! No IO, no clock of its own, no threads: the caller drives it (cycle numbers in, hardware tasks out, result
 //! records in, events out). No dependency on the RTL, the golden model, the testbench or the simulated SEM;
 //! it knows the core only through `scan-iface` (tasks, records, constants). Not here: brightness/contrast
-//! tracking, trajectory control, CAN/USB output, image-based initialisation.
+//! tracking, trajectory control, CAN/USB output, template matching.
 //!
 //! # Invariants
 //! * Every task the tracker emits went through `ScanTask::new` and `BeamPlanner::plan` (from the position the
@@ -55,6 +57,7 @@ pub mod cog;
 pub mod config;
 pub mod coords;
 pub mod crlb;
+pub mod imaging;
 pub mod rotation;
 pub mod tracker;
 

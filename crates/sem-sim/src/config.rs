@@ -83,6 +83,16 @@ pub struct SemConfig {
     pub contrast: f64,
     /// The patterns on the specimen with their initial poses. Default: one [`RingPattern::default`] at (0, 0).
     pub patterns: Vec<PlacedPattern>,
+    /// Settle time of a magnification or view-centre change through the remote interface
+    /// ([`crate::Sem::set_field_of_view_um`], [`crate::Sem::set_view_centre_nm`]) (ms): the actual field
+    /// approaches the new one exponentially (the error falls by 1000 over this time) and is exact after it.
+    /// Default 20 ms (assumption: a real SEM's scan-coil amplifier range switch and the eddy currents in the
+    /// coils' yokes settle in tens of ms; remote-control round trips of brightness/contrast/magnification are
+    /// of the same order). Range 0 ..= 10 000 ms.
+    pub fov_settle_ms: f64,
+    /// The work-cell scene (tool, particle, clutter, texture) on top of `patterns`, or None (the default, and
+    /// every existing experiment: exactly the specimen of `patterns`). See [`crate::scene`].
+    pub scene: Option<crate::scene::SceneConfig>,
 }
 
 impl Default for SemConfig {
@@ -111,7 +121,21 @@ impl SemConfig {
             brightness: 0.55,
             contrast: 0.22,
             patterns: vec![PlacedPattern { spec: PatternSpec::Ring(RingPattern::default()), pose: Pose::default() }],
+            fov_settle_ms: 20.0,
+            scene: None,
         }
+    }
+
+    /// The tungsten preset looking at the work cell ([`crate::SceneConfig::workcell`]): no free patterns, field
+    /// of view 1 mm (a low-magnification overview of the 1 x 1 mm working range, 61 nm per LSB), view centred
+    /// on the stage origin.
+    pub fn workcell() -> Self {
+        Self::tungsten().with_scene(crate::scene::SceneConfig::workcell())
+    }
+
+    /// This configuration with `scene` instead of the free patterns and a 1 mm field of view.
+    pub fn with_scene(self, scene: crate::scene::SceneConfig) -> Self {
+        Self { patterns: Vec::new(), scene: Some(scene), field_of_view_nm: 1_000_000.0, ..self }
     }
 
     /// Poor imaging conditions: 10 pA (2.5 primaries per sample), sigma 8 nm, amplifier noise 60 LSB; contrast
@@ -162,6 +186,10 @@ impl SemConfig {
         for (i, p) in self.patterns.iter().enumerate() {
             check_pose(&format!("patterns[{i}].pose"), p.pose)?;
             p.spec.validate(&format!("patterns[{i}]"))?;
+        }
+        check_range("fov_settle_ms", self.fov_settle_ms, 0.0, 10_000.0, "ms")?;
+        if let Some(sc) = &self.scene {
+            sc.validate()?;
         }
         Ok(())
     }

@@ -99,11 +99,15 @@ mod config;
 pub mod law4;
 pub mod poisson;
 pub mod rng;
+pub mod scene;
 mod sem;
 pub mod specimen;
+mod template;
 
 pub use config::*;
-pub use sem::{PatternId, Sem};
+pub use scene::{Distractor, SceneConfig, TemplateKind, ToolSpec};
+pub use sem::{Gray16, PatternId, Sem, FOV_MAX_UM, FOV_MIN_UM, VIEW_CENTRE_MAX_NM};
 pub use specimen::{
     CrossPattern, MilledProfile, ParticlePattern, PatternSpec, PlacedPattern, Pose, RingPattern, SpotKernel,
 };
+pub use template::{render_template, render_template_with, TEMPLATE_MAX_PIXELS};

@@ -10,7 +10,28 @@ use crate::config::{
 use crate::law4;
 use crate::poisson::PoissonSampler;
 use crate::rng::Xoshiro256pp;
-use crate::specimen::{PatternRt, PatternSpec, Pose, SpotKernel};
+use crate::scene::{check_in_range, SceneRt, TemplateKind};
+use crate::specimen::{check_range, PatternRt, PatternSpec, Pose, SpotKernel};
+
+/// Smallest field of view [`Sem::set_field_of_view_um`] accepts (um): 0.061 nm per DAC LSB.
+pub const FOV_MIN_UM: f64 = 1.0;
+/// Largest field of view [`Sem::set_field_of_view_um`] accepts (um): 2 mm, 122 nm per DAC LSB (a low
+/// magnification of about 50x on a 10 cm display).
+pub const FOV_MAX_UM: f64 = 2000.0;
+/// The view centre ([`Sem::set_view_centre_nm`]) may be anywhere within +-1 mm of the stage origin (nm).
+pub const VIEW_CENTRE_MAX_NM: f64 = 1_000_000.0;
+
+/// A 16-bit greyscale image (pixel values are 14-bit ADC codes, 0 ..= 16383, unless said otherwise).
+pub type Gray16 = image::ImageBuffer<image::Luma<u16>, Vec<u16>>;
+
+/// A magnification or view-centre change in progress: the actual values approach the targets exponentially and
+/// snap to them at `deadline`.
+#[derive(Clone, Debug)]
+struct Settle {
+    deadline: u64,
+    /// Per-sample decay factor of the remaining error.
+    k: f64,
+}
 
 /// Handle of a pattern on the specimen (its index in order of addition, config patterns first).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -22,8 +43,21 @@ pub struct Sem {
     cfg: SemConfig,
     seed: u64,
     // derived constants
+    /// Nominal nm per LSB (at the set field of view).
     nm_per_lsb: f64,
+    /// Field-frame position of code 0 (nominal): -8192 nm_per_lsb.
     x0_nm: f64,
+    /// Nominal view centre (stage nm).
+    view: (f64, f64),
+    /// Stage position of code 0 per axis, nominal: view + x0_nm.
+    nx0: (f64, f64),
+    /// What the beam actually sees (differs from the nominal values while a change settles).
+    lsb_act: f64,
+    x0x: f64,
+    x0y: f64,
+    settle: Option<Settle>,
+    settle_samples: u64,
+    scene: Option<SceneRt>,
     a_coil: f64,
     a_det: f64,
     primaries: f64,
@@ -56,10 +90,20 @@ impl Sem {
             cfg.patterns.iter().map(|p| PatternRt::new(p.spec, p.pose, &kernel, cfg.background_yield)).collect();
         let dt = SAMPLE_PERIOD_NS * 1e-9;
         let mut rng = Xoshiro256pp::seed_from_u64(seed);
+        let x0_nm = -0.5 * CODES * nm_per_lsb;
+        let scene = cfg.scene.as_ref().map(|sc| SceneRt::new(sc, &kernel, cfg.background_yield));
         let mut sem = Self {
             seed,
             nm_per_lsb,
-            x0_nm: -0.5 * CODES * nm_per_lsb,
+            x0_nm,
+            view: (0.0, 0.0),
+            nx0: (0.0 + x0_nm, 0.0 + x0_nm),
+            lsb_act: nm_per_lsb,
+            x0x: 0.0 + x0_nm,
+            x0y: 0.0 + x0_nm,
+            settle: None,
+            settle_samples: (cfg.fov_settle_ms * 1e6 / SAMPLE_PERIOD_NS).round() as u64,
+            scene,
             a_coil: alpha_of(cfg.coil_time_constant_ns),
             a_det: alpha_of(cfg.detector_time_constant_ns),
             primaries: cfg.primaries_per_sample(),
@@ -208,7 +252,9 @@ impl Sem {
         self.nm_per_lsb
     }
 
-    /// Field-frame position (nm) of DAC code `code` (may be fractional): (code - 8192) * nm_per_lsb.
+    /// Field-frame position (nm, relative to the view centre) of DAC code `code` (may be fractional):
+    /// (code - 8192) * nm_per_lsb at the nominal field of view. With the view centre at the stage origin (the
+    /// default, and all experiments before the work-cell scene) this is also the stage coordinate.
     pub fn dac_to_nm(&self, code: f64) -> f64 {
         self.x0_nm + code * self.nm_per_lsb
     }
@@ -218,7 +264,170 @@ impl Sem {
         (nm - self.x0_nm) / self.nm_per_lsb
     }
 
-    /// Current beam position (nm, field frame), after the scan-coil low-pass.
+    /// Stage position (nm) of DAC codes (`dac_x`, `dac_y`) (may be fractional) at the nominal field of view and
+    /// view centre: `view + (code - 8192) * fov / 16384` per axis.
+    pub fn dac_to_stage_nm(&self, dac_x: f64, dac_y: f64) -> (f64, f64) {
+        (self.nx0.0 + dac_x * self.nm_per_lsb, self.nx0.1 + dac_y * self.nm_per_lsb)
+    }
+
+    /// Fractional DAC codes of stage position (`x_nm`, `y_nm`); inverse of [`Sem::dac_to_stage_nm`] (not
+    /// limited to the DAC range).
+    pub fn stage_nm_to_dac(&self, x_nm: f64, y_nm: f64) -> (f64, f64) {
+        ((x_nm - self.nx0.0) / self.nm_per_lsb, (y_nm - self.nx0.1) / self.nm_per_lsb)
+    }
+
+    // ----- magnification and view centre -------------------------------------------------------------------
+
+    /// Sets the field of view (um, the width and height the 14-bit DAC range spans; range
+    /// [`FOV_MIN_UM`] ..= [`FOV_MAX_UM`]) through the microscope's remote interface. The nominal value (used by
+    /// [`Sem::nm_per_lsb`], [`Sem::dac_to_stage_nm`], ...) changes at once; what the beam actually does
+    /// approaches it exponentially and is exact after [`SemConfig::fov_settle_ms`] (see [`Sem::fov_settled`]):
+    /// an image taken earlier is scaled wrongly. The state is unchanged on error.
+    pub fn set_field_of_view_um(&mut self, fov_um: f64) -> Result<(), ConfigError> {
+        check_range("field_of_view_um", fov_um, FOV_MIN_UM, FOV_MAX_UM, "um")?;
+        self.cfg.field_of_view_nm = fov_um * 1000.0;
+        self.nm_per_lsb = self.cfg.nm_per_lsb();
+        self.x0_nm = -0.5 * CODES * self.nm_per_lsb;
+        self.retarget();
+        Ok(())
+    }
+
+    /// The nominal field of view (um).
+    pub fn field_of_view_um(&self) -> f64 {
+        self.cfg.field_of_view_nm * 1e-3
+    }
+
+    /// Moves the centre of the field of view (DAC code 8192) to stage position (`x_nm`, `y_nm`), each within
+    /// +-[`VIEW_CENTRE_MAX_NM`]. Modelled as the SEM's stage/image shift through the remote interface: the
+    /// specimen, the tool and everything on the stage stay where they are in stage coordinates, the beam's
+    /// field moves. It settles like a magnification change ([`SemConfig::fov_settle_ms`]). (On a real SEM a
+    /// beam shift reaches tens of um and a stage move takes longer; the model does not distinguish the two.)
+    pub fn set_view_centre_nm(&mut self, x_nm: f64, y_nm: f64) -> Result<(), ConfigError> {
+        let m = VIEW_CENTRE_MAX_NM;
+        check_range("view_centre.x_nm", x_nm, -m, m, "nm")?;
+        check_range("view_centre.y_nm", y_nm, -m, m, "nm")?;
+        self.view = (x_nm, y_nm);
+        self.retarget();
+        Ok(())
+    }
+
+    /// The nominal view centre (stage nm).
+    pub fn view_centre_nm(&self) -> (f64, f64) {
+        self.view
+    }
+
+    /// Whether the last magnification/view-centre change has settled (true if there was none).
+    pub fn fov_settled(&self) -> bool {
+        self.settle.is_none()
+    }
+
+    /// Samples until the last change has settled (0 if settled).
+    pub fn fov_settle_remaining_samples(&self) -> u64 {
+        self.settle.as_ref().map_or(0, |s| s.deadline.saturating_sub(self.samples))
+    }
+
+    /// The nm per LSB the beam actually has now (equal to [`Sem::nm_per_lsb`] once settled).
+    pub fn actual_nm_per_lsb(&self) -> f64 {
+        self.lsb_act
+    }
+
+    fn retarget(&mut self) {
+        self.nx0 = (self.view.0 + self.x0_nm, self.view.1 + self.x0_nm);
+        if self.settle_samples == 0 {
+            self.snap();
+            return;
+        }
+        // The remaining error decays by 1000 over the settle time (0.1 %), then snaps to zero.
+        let k = (-(1000f64.ln()) / self.settle_samples as f64).exp();
+        self.settle = Some(Settle { deadline: self.samples + self.settle_samples, k });
+    }
+
+    fn snap(&mut self) {
+        self.lsb_act = self.nm_per_lsb;
+        self.x0x = self.nx0.0;
+        self.x0y = self.nx0.1;
+        self.settle = None;
+    }
+
+    #[cold]
+    fn advance_settle(&mut self) {
+        let Some(s) = &self.settle else { return };
+        if self.samples >= s.deadline {
+            self.snap();
+        } else {
+            let k = s.k;
+            self.lsb_act = self.nm_per_lsb + (self.lsb_act - self.nm_per_lsb) * k;
+            self.x0x = self.nx0.0 + (self.x0x - self.nx0.0) * k;
+            self.x0y = self.nx0.1 + (self.x0y - self.nx0.1) * k;
+        }
+    }
+
+    // ----- the work-cell scene -----------------------------------------------------------------------------
+
+    /// The scene configuration, if the SEM was built with one ([`SemConfig::scene`]); the tool pose in it is
+    /// the current one.
+    pub fn scene(&self) -> Option<&crate::scene::SceneConfig> {
+        self.scene.as_ref().map(|s| &s.cfg)
+    }
+
+    /// Moves the tool (its reference point, stage nm, and angle, rad); takes effect from the next sample. The
+    /// reference point must lie inside the working range (|x|, |y| <= working_range_nm / 2); errors if the SEM
+    /// has no scene or the pose is out of range (state unchanged).
+    pub fn set_tool_pose(&mut self, x_nm: f64, y_nm: f64, angle_rad: f64) -> Result<(), ConfigError> {
+        let Some(sc) = &mut self.scene else {
+            return Err(ConfigError::new(
+                "scene".into(),
+                f64::NAN,
+                "a SemConfig with a scene (SemConfig::workcell)".into(),
+            ));
+        };
+        let pose = Pose::new(x_nm, y_nm, angle_rad);
+        check_in_range("tool_pose", pose, sc.cfg.half_range_nm())?;
+        sc.set_tool_pose(pose);
+        Ok(())
+    }
+
+    /// The tool's pose (stage nm, rad; specimen drift comes on top), or None without a scene.
+    pub fn tool_pose(&self) -> Option<Pose> {
+        self.scene.as_ref().map(|s| s.tool_pose())
+    }
+
+    /// Stage positions (nm) of the rings on the tool, in the order of [`crate::ToolSpec::rings_nm`]
+    /// (empty without a scene; specimen drift comes on top).
+    pub fn pattern_positions_nm(&self) -> Vec<(f64, f64)> {
+        self.scene.as_ref().map_or_else(Vec::new, |s| s.ring_positions())
+    }
+
+    /// The 2 um particle's pose (stage nm, rad), or None without a scene.
+    pub fn particle_pose(&self) -> Option<Pose> {
+        self.scene.as_ref().map(|s| s.cfg.particle_pose)
+    }
+
+    /// Stage positions (nm) of the look-alike distractors ([`crate::SceneConfig::distractors`], in order).
+    pub fn distractor_positions_nm(&self) -> Vec<(f64, f64)> {
+        self.scene
+            .as_ref()
+            .map_or_else(Vec::new, |s| s.cfg.distractors.iter().map(|d| (d.pose().x_nm, d.pose().y_nm)).collect())
+    }
+
+    /// Stage positions (nm) of the clutter particles (as generated from the scene's seed).
+    pub fn clutter_positions_nm(&self) -> Vec<(f64, f64)> {
+        self.scene.as_ref().map_or_else(Vec::new, |s| s.cfg.clutter().iter().map(|(_, p)| (p.x_nm, p.y_nm)).collect())
+    }
+
+    /// Noise-free template of `kind` with this SEM's spot, background, brightness and contrast: see
+    /// [`crate::render_template_with`].
+    pub fn render_template(
+        &self,
+        kind: TemplateKind,
+        pixel_nm: f64,
+        width: u32,
+        height: u32,
+    ) -> Result<Gray16, ConfigError> {
+        crate::render_template_with(&self.cfg, kind, pixel_nm, width, height)
+    }
+
+    /// Current beam position (nm, stage frame), after the scan-coil low-pass.
     pub fn beam_position_nm(&self) -> (f64, f64) {
         (self.beam_x, self.beam_y)
     }
@@ -242,8 +451,8 @@ impl Sem {
     /// Puts the beam at rest on DAC (`dac_x`, `dac_y`) and the detector filter on its steady-state value there,
     /// as after a long settle. Time, noise stream and counters are unchanged.
     pub fn settle_beam(&mut self, dac_x: u16, dac_y: u16) {
-        self.beam_x = self.dac_to_nm((dac_x & CODE_MAX) as f64);
-        self.beam_y = self.dac_to_nm((dac_y & CODE_MAX) as f64);
+        self.beam_x = self.x0x + (dac_x & CODE_MAX) as f64 * self.lsb_act;
+        self.beam_y = self.x0y + (dac_y & CODE_MAX) as f64 * self.lsb_act;
         let (dx, dy) = self.drift_offset_nm();
         self.det = self.electrons_at_specimen(self.beam_x - dx, self.beam_y - dy);
     }
@@ -307,6 +516,9 @@ impl Sem {
         for p in &self.patterns {
             yld += p.contrast_at(x, y);
         }
+        if let Some(sc) = &self.scene {
+            yld += sc.contrast_at(x, y);
+        }
         yld.max(0.0) * self.primaries
     }
 
@@ -324,6 +536,9 @@ impl Sem {
         for p in &self.patterns {
             yld += p.contrast_at(x_nm - dx, y_nm - dy);
         }
+        if let Some(sc) = &self.scene {
+            yld += sc.contrast_at(x_nm - dx, y_nm - dy);
+        }
         yld.max(0.0)
     }
 
@@ -336,9 +551,10 @@ impl Sem {
         self.expected_electrons_at(x_nm, y_nm) * self.gain_total + self.offset
     }
 
-    /// [`Sem::expected_signal_at`] at a (fractional) DAC position.
+    /// [`Sem::expected_signal_at`] at a (fractional) DAC position (nominal field of view and view centre).
     pub fn expected_signal_at_dac(&self, dac_x: f64, dac_y: f64) -> f64 {
-        self.expected_signal_at(self.dac_to_nm(dac_x), self.dac_to_nm(dac_y))
+        let (x, y) = self.dac_to_stage_nm(dac_x, dac_y);
+        self.expected_signal_at(x, y)
     }
 
     /// Per-sample variance (LSB^2) of the ADC value whose mean is `mean` (LSB, as from
@@ -396,8 +612,11 @@ impl Sem {
     /// specimen, shot noise, detector low-pass, law (4), amplifier noise, 14-bit ADC with clipping.
     #[inline]
     pub fn step(&mut self, dac_x: u16, dac_y: u16) -> u16 {
-        let tx = self.x0_nm + (dac_x & CODE_MAX) as f64 * self.nm_per_lsb;
-        let ty = self.x0_nm + (dac_y & CODE_MAX) as f64 * self.nm_per_lsb;
+        if self.settle.is_some() {
+            self.advance_settle();
+        }
+        let tx = self.x0x + (dac_x & CODE_MAX) as f64 * self.lsb_act;
+        let ty = self.x0y + (dac_y & CODE_MAX) as f64 * self.lsb_act;
         self.beam_x = low_pass(self.beam_x, tx, self.a_coil);
         self.beam_y = low_pass(self.beam_y, ty, self.a_coil);
         self.samples += 1;

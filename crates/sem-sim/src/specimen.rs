@@ -457,7 +457,7 @@ pub(crate) struct PatternRt {
     table: ProfileTable,
 }
 
-fn box_sdf(u: f64, v: f64, hx: f64, hy: f64) -> f64 {
+pub(crate) fn box_sdf(u: f64, v: f64, hx: f64, hy: f64) -> f64 {
     let qx = u.abs() - hx;
     let qy = v.abs() - hy;
     let ox = qx.max(0.0);
@@ -529,6 +529,11 @@ impl PatternRt {
         let mut p = Self { spec, pose, cos: 1.0, sin: 0.0, bound2: bound * bound, shape, table };
         p.set_pose(pose);
         p
+    }
+
+    /// Radius of the pattern's support about its centre (nm): outside it the contrast is 0.
+    pub(crate) fn bound(&self) -> f64 {
+        self.bound2.sqrt()
     }
 
     pub(crate) fn set_pose(&mut self, pose: Pose) {
