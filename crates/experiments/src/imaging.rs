@@ -13,7 +13,8 @@
 //!
 //! let sem = Sem::new(SemConfig::workcell(), 1).unwrap();
 //! let plan = ImagePlan::new(DacRect::full(), 256, 256, 1);
-//! let img: AcquiredImage = with_core(sem, false, RunInfo::new("image", 1, ""), |c| {
+//! let info = RunInfo { name: "image".into(), seed: 1, replay: String::new() };
+//! let img: AcquiredImage = with_core(sem, false, info, |c| {
 //!     c.sem().set_field_of_view_um(500.0)?; // settles in SemConfig::fov_settle_ms, acquire_image waits
 //!     acquire_image(c, &plan)
 //! })

@@ -18,11 +18,15 @@
 //! flyback of 16384 codes decays to 0.014 codes in 64 + 48 samples). Each task therefore starts with `settle`
 //! cycles at its start (default 64) and `P = ceil(run_in_samples / A)` run-in pixels (default run-in 48 samples,
 //! six coil time constants) before the first image pixel, so that the coil lag has reached its steady state,
-//! which the beam-delay register D compensates, when pixel 0 is taken. The run-in pixels are part of the task
-//! (index 0 .. P-1 of each line) and discarded by [`ImageAssembler`]. Where the region starts so close to code 0
-//! (or, rotated, to an edge of the DAC range) that P pixels do not fit, P is reduced to what fits (0 at x0 = 0);
-//! the first pixels of each row then carry the coil's start-up transient (the beam is ahead of its steady-state
-//! lag by up to about 3 samples, decaying with tau).
+//! which the beam-delay register D compensates, when pixel 0 is taken. Likewise each row continues for `Q = ceil(run_out_samples / A)`
+//! run-out pixels past x1 (default run-out 16 samples, more than the beam delay D = 9): the ADC code paired with
+//! the last image sample is taken D samples after it, and the row must still be ramping then, not flying back to
+//! the next row. Run-in and run-out pixels are part of the task (indices 0 .. P-1 and P+W .. P+W+Q-1) and
+//! discarded by [`ImageAssembler`]. Where the region lies so close to an edge of the DAC range (or, rotated,
+//! maps so close to one) that P or Q pixels do not fit, they are reduced to what fits (0 at x0 = 0 or
+//! x1 = 16383.99993896): the first pixels of each row then carry the coil's start-up transient (the beam is
+//! ahead of its steady-state lag by up to about 3 samples, decaying with tau), the last ceil(D / A) pixels the
+//! start of the flyback. For clean edges keep x0 >= P p_x and x1 <= 16384 - Q p_x.
 //!
 //! # Rotation
 //! With `rotation_rad = Some(theta)` the raster is rotated by theta about the region's centre r_c through the
@@ -43,9 +47,10 @@
 //! ([`AssembledImage::missing`] counts those inside the image).
 //!
 //! # Time
-//! One row costs settle + (P + W) A cycles; rows follow each other without gaps (the task FIFO holds 4), so an
-//! image takes [`PlannedImage::raster_cycles`] = H (settle + (P + W) A) cycles (40 ns each) plus the pipeline
-//! (about D + 10 cycles). Default 512 x 512, A = 1: 512 (64 + 560) = 319 488 cycles = 12.8 ms.
+//! One row costs settle + (P + W + Q) A cycles; rows follow each other without gaps (the task FIFO holds 4), so
+//! an image takes [`PlannedImage::raster_cycles`] = H (settle + (P + W + Q) A) cycles (40 ns each) plus the
+//! pipeline (about D + 10 cycles). 512 x 512, A = 4, defaults: 512 (64 + (12 + 512 + 4) 4) = 1 114 112 cycles
+//! = 44.6 ms.
 //!
 //! ```
 //! use scan_firmware::imaging::{DacRect, ImagePlan};
@@ -149,12 +154,24 @@ pub struct ImagePlan {
     /// Samples of run-in before pixel 0 of each row, 0 ..= 16384. Default 48 (6 coil time constants: the coil
     /// lag is within 0.25 % of its steady state).
     pub run_in_samples: u32,
+    /// Samples of run-out after the last pixel of each row, 0 ..= 16384. Default 16 (at least the beam delay D,
+    /// 9 for the simulated SEM, plus margin).
+    pub run_out_samples: u32,
 }
 
 impl ImagePlan {
     /// A plan with the default settle (64 cycles) and run-in (48 samples), no rotation.
     pub fn new(roi: DacRect, width: u32, height: u32, avg: u32) -> ImagePlan {
-        ImagePlan { roi, width, height, avg, rotation_rad: None, settle_cycles: 64, run_in_samples: 48 }
+        ImagePlan {
+            roi,
+            width,
+            height,
+            avg,
+            rotation_rad: None,
+            settle_cycles: 64,
+            run_in_samples: 48,
+            run_out_samples: 16,
+        }
     }
 
     /// Checks the fields (not the path: [`ImagePlan::plan`] does both).
@@ -190,6 +207,9 @@ impl ImagePlan {
         }
         if self.run_in_samples > 16384 {
             return Err(bad("run_in_samples", self.run_in_samples, "0 ..= 16384 samples"));
+        }
+        if self.run_out_samples > 16384 {
+            return Err(bad("run_out_samples", self.run_out_samples, "0 ..= 16384 samples"));
         }
         let step = r.width() / self.width as f64 / self.avg as f64;
         if (step * 16384.0).floor() < 1.0 {
@@ -233,21 +253,28 @@ impl ImagePlan {
         let c = (self.avg - 1) as f64 / (2.0 * self.avg as f64);
         let rows: Vec<u32> =
             (0..self.height).map(|j| ((self.roi.y0 + (j as f64 + c) * py) * 16384.0).floor() as u32).collect();
-        let wanted = self.run_in_samples.div_ceil(self.avg).min(IMAGE_MAX_PIXELS - self.width);
-        let fits_left = (x0_raw / (a * dx_raw)).min(wanted as i64) as u32;
-        // Largest run-in whose every row maps inside the DAC range (identity: every row fits once x >= 0).
-        let mut p = fits_left;
-        loop {
-            let start = x0_raw - p as i64 * a * dx_raw;
-            let end = x0_raw + self.width as i64 * a * dx_raw;
-            let ok = rows.iter().all(|&y| xf.check_line((start as u32, y), (end as u32, y), "row").is_ok());
-            if ok || p == 0 {
-                break;
-            }
+        let step = a * dx_raw; // raw 14.14 per pixel
+        let room = IMAGE_MAX_PIXELS - self.width;
+        let want_in = self.run_in_samples.div_ceil(self.avg).min(room);
+        let want_out = self.run_out_samples.div_ceil(self.avg).min(room - want_in);
+        let end0 = x0_raw + self.width as i64 * step;
+        let fits = |p: u32, q: u32| {
+            let (s, e) = (x0_raw - p as i64 * step, end0 + q as i64 * step);
+            s >= 0
+                && e <= POS_MAX_RAW as i64
+                && rows.iter().all(|&y| xf.check_line((s as u32, y), (e as u32, y), "row").is_ok())
+        };
+        // Largest run-in, then largest run-out, with which every row maps inside the DAC range.
+        let mut p = want_in.min((x0_raw / step) as u32);
+        while p > 0 && !fits(p, 0) {
             p -= 1;
         }
-        let start_x = (x0_raw - p as i64 * a * dx_raw) as u32;
-        let n = self.width + p;
+        let mut q = want_out.min(((POS_MAX_RAW as i64 - end0) / step).max(0) as u32);
+        while q > 0 && !fits(p, q) {
+            q -= 1;
+        }
+        let start_x = (x0_raw - p as i64 * step) as u32;
+        let n = self.width + p + q;
         let mut planner = BeamPlanner::new();
         let mut park = None;
         if self.rotation_rad.is_some() {
@@ -284,6 +311,7 @@ impl ImagePlan {
             park,
             lines,
             preroll_pixels: p,
+            runout_pixels: q,
             incr_raw: dx_raw,
             start_x_raw: start_x,
             rows_raw: rows,
@@ -308,6 +336,8 @@ pub struct PlannedImage {
     pub lines: Vec<HwTask>,
     /// Run-in pixels P at the start of every row (discarded).
     pub preroll_pixels: u32,
+    /// Run-out pixels Q at the end of every row (discarded).
+    pub runout_pixels: u32,
     /// Raw 14.14 per-sample x increment.
     pub incr_raw: i64,
     /// Raw 14.14 x of every row's first sample (run-in included).
@@ -333,12 +363,12 @@ impl PlannedImage {
         self.rotated().then(|| XfRegs::identity().writes())
     }
 
-    /// Pixels per task (run-in + W).
+    /// Pixels per task P + W + Q.
     pub fn pixels_per_line(&self) -> u32 {
-        self.plan.width + self.preroll_pixels
+        self.plan.width + self.preroll_pixels + self.runout_pixels
     }
 
-    /// Cycles of the raster from the first row's pop to the last row's last sample: H (settle + (P + W) A).
+    /// Cycles of the raster from the first row's pop to the last row's last sample: H (settle + (P + W + Q) A).
     pub fn raster_cycles(&self) -> u64 {
         let p = &self.plan;
         p.height as u64 * (p.settle_cycles as u64 + self.pixels_per_line() as u64 * p.avg as u64)
@@ -370,7 +400,7 @@ impl PlannedImage {
 
     /// The assembler for this plan's pixel stream.
     pub fn assembler(&self) -> ImageAssembler {
-        ImageAssembler::new(self.plan.width, self.plan.height, self.preroll_pixels)
+        ImageAssembler::with_runout(self.plan.width, self.plan.height, self.preroll_pixels, self.runout_pixels)
     }
 }
 
@@ -391,6 +421,7 @@ pub struct ImageAssembler {
     width: u32,
     height: u32,
     preroll: u32,
+    runout: u32,
     image: Gray16,
     got: Vec<bool>,
     line: usize,
@@ -407,7 +438,7 @@ pub struct ImageAssembler {
 pub struct AssembledImage {
     /// W x H, row j = image row j (increasing DAC y), column i = increasing position-space x.
     pub image: Gray16,
-    /// Pixels of the plan's tasks (run-in included) that never arrived: the PIXDROP count.
+    /// Pixels of the plan's rows (run-in and run-out included) that never arrived: the PIXDROP count.
     pub pixdrop: u64,
     /// Image pixels (run-in excluded) that never arrived; left 0 in `image`.
     pub missing: u64,
@@ -418,12 +449,19 @@ pub struct AssembledImage {
 }
 
 impl ImageAssembler {
-    /// An assembler for `width` x `height` images with `preroll` run-in pixels per row.
+    /// An assembler for `width` x `height` images with `preroll` run-in pixels and no run-out per row.
     pub fn new(width: u32, height: u32, preroll: u32) -> ImageAssembler {
+        ImageAssembler::with_runout(width, height, preroll, 0)
+    }
+
+    /// An assembler for `width` x `height` images with `preroll` run-in and `runout` run-out pixels per row
+    /// (what [`PlannedImage::assembler`] builds).
+    pub fn with_runout(width: u32, height: u32, preroll: u32, runout: u32) -> ImageAssembler {
         ImageAssembler {
             width,
             height,
             preroll,
+            runout,
             image: Gray16::new(width, height),
             got: vec![false; width as usize * height as usize],
             line: 0,
@@ -436,9 +474,9 @@ impl ImageAssembler {
         }
     }
 
-    /// Pixels the plan's rows emit: H (P + W).
+    /// Pixels the plan's rows emit: H (P + W + Q).
     pub fn expected_pixels(&self) -> u64 {
-        self.height as u64 * (self.width + self.preroll) as u64
+        self.height as u64 * (self.width + self.preroll + self.runout) as u64
     }
 
     pub fn received(&self) -> u64 {
@@ -464,14 +502,14 @@ impl ImageAssembler {
             self.started = true;
             self.last_index = None;
         }
-        let n = self.width + self.preroll;
+        let n = self.width + self.preroll + self.runout;
         if self.line >= self.height as usize || p.index as u32 >= n {
             self.stray += 1;
             return;
         }
         self.last_index = Some(p.index);
         self.received += 1;
-        if p.index as u32 >= self.preroll {
+        if p.index as u32 >= self.preroll && (p.index as u32) < self.preroll + self.width {
             let i = p.index as u32 - self.preroll;
             let j = self.line as u32;
             self.image.put_pixel(i, j, Luma([p.value]));
@@ -512,7 +550,8 @@ mod tests {
         assert_eq!(p.preroll_pixels, 12);
         assert_eq!(p.incr_raw, (2.5 * 16384.0) as i64);
         let t = &p.lines[0];
-        assert_eq!(t.n, 76);
+        assert_eq!(p.runout_pixels, 4);
+        assert_eq!(t.n, 80);
         assert_eq!(t.avg, 2); // log2(4)
         assert_eq!(t.mode, MODE_IMAGE);
         assert_eq!(t.x, ((1000.0 - 12.0 * 10.0) * 16384.0) as u32);
@@ -522,7 +561,7 @@ mod tests {
         assert_eq!(p.lines[5].id, 5);
         // Pixel (0, 0) samples x = 1000, 1002.5, 1005, 1007.5 -> DAC 1000, 1002, 1005, 1007: mean 1003.5.
         assert_eq!(p.pixel_dac(0, 0), (1003.5, 2003.0));
-        assert_eq!(p.raster_cycles(), 32 * (64 + 76 * 4));
+        assert_eq!(p.raster_cycles(), 32 * (64 + 80 * 4));
         assert!(p.park.is_none() && p.transform_writes().is_none());
     }
 
@@ -536,17 +575,24 @@ mod tests {
             DacRect::full(),
         ] {
             let p = ImagePlan::new(roi, 64, 64, 1).plan().unwrap_or_else(|e| panic!("{roi:?}: {e}"));
-            let last = p.pixels_per_line() as u64 - 1;
+            let last = (p.preroll_pixels + 64) as u64 - 1; // the last image sample (A = 1)
             let (x, _) = p.sample_dac(63, last);
-            // The last sample is one sample step before the final step, which lands on x1 (within 2^-14 per
-            // sample of rounding down the increment); the DAC shows its floor.
+            // The last image sample is one sample step before x1 (within 2^-14 per sample of rounding down the
+            // increment); the DAC shows its floor.
             let step = roi.width() / 64.0;
             let (lo, hi) = (roi.x1 - step - 1.0, roi.x1 - step);
             assert!(x as f64 >= lo && x as f64 <= hi, "{roi:?}: last sample at {x}, expected {lo} ..= {hi}");
         }
-        // At x0 = 0 there is no room for a run-in; at x0 = 24 (pitch 1) 24 of the 48 fit.
-        assert_eq!(ImagePlan::new(DacRect::new(0.0, 0.0, 64.0, 64.0), 64, 64, 1).plan().unwrap().preroll_pixels, 0);
-        assert_eq!(ImagePlan::new(DacRect::new(24.0, 0.0, 88.0, 64.0), 64, 64, 1).plan().unwrap().preroll_pixels, 24);
+        // At x0 = 0 there is no room for a run-in; at x0 = 24 (pitch 1) 24 of the 48 fit; likewise the run-out
+        // at the top of the range.
+        let pq = |x0: f64, x1: f64| {
+            let p = ImagePlan::new(DacRect::new(x0, 0.0, x1, 64.0), 64, 64, 1).plan().unwrap();
+            (p.preroll_pixels, p.runout_pixels)
+        };
+        assert_eq!(pq(0.0, 64.0), (0, 16));
+        assert_eq!(pq(24.0, 88.0), (24, 16));
+        assert_eq!(pq(ROI_MAX - 64.0, ROI_MAX), (48, 0));
+        assert_eq!(pq(ROI_MAX - 74.0, ROI_MAX - 10.0), (48, 10)); // the final step may land on the top code
     }
 
     #[test]
@@ -595,15 +641,17 @@ mod tests {
 
     #[test]
     fn assembler_places_pixels_and_counts_losses() {
-        let mut a = ImageAssembler::new(3, 2, 1);
+        let mut a = ImageAssembler::with_runout(3, 2, 1, 1);
         a.push(px(PARK_ID, 0, 9, true));
-        for (i, v) in [(0u16, 1u16), (1, 10), (2, 11), (3, 12)] {
-            a.push(px(0, i, v, i == 3));
+        for (i, v) in [(0u16, 1u16), (1, 10), (2, 11), (3, 12), (4, 13)] {
+            a.push(px(0, i, v, i == 4));
         }
         // row 1: index 2 dropped
         a.push(px(1, 0, 5, false));
         a.push(px(1, 1, 20, false));
-        a.push(px(1, 3, 22, true));
+        a.push(px(1, 3, 22, false));
+        assert!(!a.done());
+        a.push(px(1, 4, 23, true));
         assert!(a.done());
         let r = a.finish();
         assert_eq!(r.pixdrop, 1);

@@ -5,6 +5,7 @@ mod bench;
 mod cmd_cosim;
 mod cmd_crlb;
 mod cmd_errmap;
+mod cmd_image;
 mod cmd_plot;
 mod cmd_rotate;
 mod cmd_scan;
@@ -43,6 +44,8 @@ enum Cmd {
     /// Track the rotation-detecting cross through more than a full turn (square scan rotated by the beam
     /// transform); angle and position error, highest tracked rotation rate (CSV + PNG).
     Rotate(cmd_rotate::RotateArgs),
+    /// Acquire a raster image of the work cell through the core at a chosen field of view (16-bit PNG).
+    Image(cmd_image::ImageArgs),
 }
 
 fn main() {
@@ -56,6 +59,7 @@ fn main() {
         Cmd::Crlb(a) => cmd_crlb::run(a),
         Cmd::Square(a) => cmd_square::run(a),
         Cmd::Rotate(a) => cmd_rotate::run(a),
+        Cmd::Image(a) => cmd_image::run(a),
     };
     match r {
         Ok(code) => std::process::exit(code),

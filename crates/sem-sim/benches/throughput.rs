@@ -10,7 +10,10 @@
 //! * `hash`: a trivial source that only hashes the DAC codes (the cost of the loop itself);
 //! * `sem tungsten, noise off`: the default SEM with shot and amplifier noise disabled;
 //! * `sem tungsten`: the default preset (the number that matters; the goal is >= 20 M samples/s);
-//! * `sem noisy`, `sem clean`: the other presets.
+//! * `sem noisy`, `sem clean`: the other presets;
+//! * `sem workcell`: the tungsten preset looking at the work-cell scene ([`sem_sim::SemConfig::workcell`]) at a
+//!   20 um field centred on the tool's first ring, the same line pair through that ring: the cost of the scene
+//!   (tool outline, rings on it, grid look-up, texture) for tracking; its ratio to the default is printed.
 
 use std::hint::black_box;
 use std::time::Instant;
@@ -103,6 +106,12 @@ fn main() {
     let mut clean = Sem::new(SemConfig::clean(), 1).expect("valid");
     let (w, c, _) = run(&mut clean, &codes, n);
     results.push(("sem clean", w, c, clean.clipped_samples()));
+    let mut cell = Sem::new(SemConfig { fov_settle_ms: 0.0, ..SemConfig::workcell() }, 1).expect("valid");
+    let ring = cell.pattern_positions_nm()[0];
+    cell.set_field_of_view_um(20.0).expect("valid");
+    cell.set_view_centre_nm(ring.0, ring.1).expect("valid");
+    let (w, c, _) = run(&mut cell, &codes, n);
+    results.push(("sem workcell (tool ring)", w, c, cell.clipped_samples()));
 
     let best = |r: &(&str, f64, Option<f64>, u64)| r.2.unwrap_or(r.1);
     let hash = best(&results[0]);
@@ -129,4 +138,5 @@ fn main() {
         best(t) / hash,
         best(t) / quiet_rate
     );
+    println!("RESULT sem_workcell_ratio_to_default={:.4}", best(&results[5]) / best(t));
 }

@@ -52,6 +52,8 @@
 //! | `brightness` b | 0..1 | 0.55 | 0.55 | 0.55 | offset 1404 LSB keeps the trench off code 0 |
 //! | `contrast` c | 0..1 | 0.22 | 0.2775 | 0.1378 | 473 LSB/electron; noisy/clean keep the mean levels |
 //! | `patterns` | | one ring at (0, 0) | = | = | paper Fig. 6a, 2 um |
+//! | `fov_settle_ms` | ms | 20 | = | = | assumption: scan-coil range switch and eddy currents settle in tens of ms |
+//! | `scene` | | None | = | = | [`SemConfig::workcell`] selects [`SceneConfig::workcell`] (1 mm field) |
 //!
 //! Pattern defaults (each documented on its field): ring outer/column diameter 2000/1000 nm, walls 40 nm; yields
 //! column 0.45, walls 1.2, trench 0.08, outer wall 0.30; particle 2000 nm with a 200 nm bulge towards -y; cross
@@ -63,6 +65,28 @@
 //! trench, 3177 on the background, 4063 on the column and up to 8.5 k on the blurred bright walls; shot-noise
 //! peaks stay below 16383, so a 50 M-sample tracking sweep does not clip (the bench reports the count), while
 //! code 0 is 1400 LSB (about 90 amplifier sigma) away.
+//!
+//! # Magnification, view centre, stage, and the work cell (image-based initialisation)
+//! Everything that takes nm takes **stage coordinates**: origin at the centre of the working range, x and y
+//! along increasing DAC x and y. The field of view (DAC code 8192 at its centre) is centred on the *view
+//! centre*, (0, 0) by default, so for every experiment that does not move it the stage frame is the old field
+//! frame and nothing changes (the default presets give bit-for-bit the codes of the tree before these
+//! additions; `tests/scene.rs` pins a checksum computed on that tree).
+//! * [`Sem::set_field_of_view_um`] (1 ..= 2000 um) and [`Sem::set_view_centre_nm`] (within +-1 mm) act through
+//!   the microscope's remote interface like brightness and contrast, but settle: the nominal values
+//!   ([`Sem::field_of_view_um`], [`Sem::nm_per_lsb`], [`Sem::view_centre_nm`], [`Sem::dac_to_stage_nm`],
+//!   [`Sem::stage_nm_to_dac`]) change at once, the beam follows exponentially and is exact after
+//!   [`SemConfig::fov_settle_ms`] ([`Sem::fov_settled`], [`Sem::fov_settle_remaining_samples`]). The view
+//!   centre models the SEM's stage/image shift: the specimen and the robot stay put in stage coordinates.
+//! * The work cell ([`scene`], [`SceneConfig::workcell`], selected by [`SemConfig::workcell`] or
+//!   [`SemConfig::with_scene`]): a microgripper-like tool with two FIB-milled rings, the 2 um particle, a
+//!   ring-like and a gripper-like distractor, 60 clutter particles and texture in a 1 x 1 mm working range.
+//!   The robot moves the tool with [`Sem::set_tool_pose`] (reference point in stage nm, angle in rad); ground
+//!   truth: [`Sem::tool_pose`], [`Sem::pattern_positions_nm`] (the rings on the tool),
+//!   [`Sem::particle_pose`], [`Sem::distractor_positions_nm`], [`Sem::clutter_positions_nm`], [`Sem::scene`].
+//! * Templates for the matcher, noise-free from the same specimen model: [`render_template`] /
+//!   [`render_template_with`] / [`Sem::render_template`] ([`TemplateKind::Tool`], [`TemplateKind::ToolRing`],
+//!   [`TemplateKind::Particle`]) as [`Gray16`] (`image::ImageBuffer<Luma<u16>, Vec<u16>>`, 14-bit codes).
 //!
 //! # Lags and the beam-delay register D
 //! Both low-passes delay a uniformly moving signal by 1/(e^(T/tau) - 1) samples: the coils put the beam

@@ -352,7 +352,8 @@ impl Sem {
     #[cold]
     fn advance_settle(&mut self) {
         let Some(s) = &self.settle else { return };
-        if self.samples >= s.deadline {
+        // Called before the sample is counted: the sample that brings the count to the deadline is exact.
+        if self.samples + 1 >= s.deadline {
             self.snap();
         } else {
             let k = s.k;
