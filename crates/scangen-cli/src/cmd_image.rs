@@ -27,8 +27,9 @@ pub struct ImageArgs {
     /// Stage position of the field's centre, `x,y` (um, each within +-1000).
     #[arg(long, default_value = "0,0")]
     pub centre_um: String,
-    /// Region of interest in DAC codes, `x0,y0,x1,y1` (0 <= x0 < x1 <= 16383.99993896, likewise y).
-    #[arg(long, default_value = "0,0,16383,16383")]
+    /// Region of interest in DAC codes, `x0,y0,x1,y1` (0 <= x0 < x1 <= 16383.99993896, likewise y). The default
+    /// leaves 512 codes at each edge, room for the rows' run-in and run-out at the default size and averaging.
+    #[arg(long, default_value = "512,512,15872,15872")]
     pub roi: String,
     /// Pixels per row W (1 ..= 16384).
     #[arg(long, default_value_t = 512)]
@@ -37,7 +38,7 @@ pub struct ImageArgs {
     #[arg(long)]
     pub height: Option<u32>,
     /// Samples per pixel A (a power of two, 1 ..= 16384).
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 4)]
     pub avg: u32,
     /// Rotate the raster about the ROI's centre by this angle (degrees) through the beam transform.
     #[arg(long, value_parser = finite_f64)]

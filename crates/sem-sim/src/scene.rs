@@ -59,8 +59,7 @@
 use crate::config::ConfigError;
 use crate::rng::Xoshiro256pp;
 use crate::specimen::{
-    box_sdf, check_range, check_yield, ParticlePattern, PatternRt, PatternSpec, Pose, ProfileTable, RingPattern,
-    SpotKernel,
+    check_range, check_yield, ParticlePattern, PatternRt, PatternSpec, Pose, ProfileTable, RingPattern, SpotKernel,
 };
 
 /// Size of the static-object grid's cells (nm).
@@ -385,6 +384,9 @@ pub(crate) struct OutlineRt {
     sin: f64,
     bound2: f64,
     boxes: Vec<[f64; 4]>,
+    /// Signed distance below which the blurred profile is the flat top and the mask exactly 1.
+    deep: f64,
+    top_yield: f64,
     /// Blurred absolute yield of the tool (0 outside).
     top: ProfileTable,
     /// Blurred inside indicator.
@@ -419,7 +421,18 @@ impl OutlineRt {
             .map(|&off| (off, PatternRt::new(PatternSpec::Ring(spec.ring), Pose::default(), kernel, top_y)))
             .collect();
         let bound = spec.extent_nm() + margin;
-        let mut o = Self { pose, cos: 1.0, sin: 0.0, bound2: bound * bound, boxes: spec.boxes(), top, mask, rings };
+        let mut o = Self {
+            pose,
+            cos: 1.0,
+            sin: 0.0,
+            bound2: bound * bound,
+            boxes: spec.boxes(),
+            deep: lo,
+            top_yield: top_y,
+            top,
+            mask,
+            rings,
+        };
         o.set_pose(pose);
         o
     }
@@ -452,13 +465,14 @@ impl OutlineRt {
         let v = -dx * self.sin + dy * self.cos;
         let mut d = f64::INFINITY;
         for b in &self.boxes {
-            d = d.min(box_sdf(u - b[0], v - b[1], b[2], b[3]));
+            d = d.min(box_sdf_fast(u - b[0], v - b[1], b[2], b[3]));
         }
-        let mut t = self.top.lookup(d);
+        // Deeper inside than the blur reaches, the tables are constant (flat top, mask 1): skip them.
+        let (mut t, m) = if d <= self.deep { (self.top_yield, 1.0) } else { (self.top.lookup(d), self.mask.lookup(d)) };
         for (_, r) in &self.rings {
             t += r.contrast_at(x, y);
         }
-        Some((t, self.mask.lookup(d)))
+        Some((t, m))
     }
 }
 
@@ -607,6 +621,12 @@ impl SceneRt {
     #[inline(always)]
     pub(crate) fn contrast_at(&self, x: f64, y: f64) -> f64 {
         let bg = self.background;
+        let tool = self.tool.eval(x, y);
+        if let Some((t, m)) = tool {
+            if m == 1.0 {
+                return t - bg; // the tool hides the substrate completely here
+            }
+        }
         let mut sub = self.texture(x, y);
         let ci = (x - self.grid_x0) * self.inv_cell;
         let cj = (y - self.grid_x0) * self.inv_cell;
@@ -618,11 +638,25 @@ impl SceneRt {
                 sub += self.statics[o as usize].contrast_at(x, y, bg);
             }
         }
-        match self.tool.eval(x, y) {
+        match tool {
             // yield = T + (1 - M) (bg + sub); minus bg
             Some((t, m)) => t + (1.0 - m) * (bg + sub) - bg,
             None => sub,
         }
+    }
+}
+
+/// [`box_sdf`] without the square root where the point is inside the box (the common case on the tool).
+#[inline(always)]
+fn box_sdf_fast(u: f64, v: f64, hx: f64, hy: f64) -> f64 {
+    let qx = u.abs() - hx;
+    let qy = v.abs() - hy;
+    if qx <= 0.0 && qy <= 0.0 {
+        qx.max(qy)
+    } else {
+        let ox = qx.max(0.0);
+        let oy = qy.max(0.0);
+        (ox * ox + oy * oy).sqrt()
     }
 }
 
@@ -641,6 +675,7 @@ fn lattice(i: i64, j: i64, seed: u64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::specimen::box_sdf;
 
     #[test]
     fn lattice_is_bounded_and_deterministic() {
@@ -656,6 +691,13 @@ mod tests {
         // 10^4 uniform values: mean within 5 standard errors (1/sqrt(3)/100) of 0.
         assert!((sum / 1e4).abs() < 5.0 * 0.5774 / 100.0, "mean {}", sum / 1e4);
         assert_ne!(lattice(3, 4, 11), lattice(3, 4, 12));
+    }
+
+    #[test]
+    fn fast_box_sdf_equals_the_exact_one() {
+        for &(u, v) in &[(0.0, 0.0), (1.5, 0.2), (-3.0, 0.9), (2.5, 2.5), (-0.5, -1.7), (7.0, -0.3), (0.1, -4.0)] {
+            assert!((box_sdf_fast(u, v, 2.0, 1.0) - box_sdf(u, v, 2.0, 1.0)).abs() < 1e-12, "({u}, {v})");
+        }
     }
 
     #[test]

@@ -282,9 +282,13 @@ impl Sem {
     /// [`FOV_MIN_UM`] ..= [`FOV_MAX_UM`]) through the microscope's remote interface. The nominal value (used by
     /// [`Sem::nm_per_lsb`], [`Sem::dac_to_stage_nm`], ...) changes at once; what the beam actually does
     /// approaches it exponentially and is exact after [`SemConfig::fov_settle_ms`] (see [`Sem::fov_settled`]):
-    /// an image taken earlier is scaled wrongly. The state is unchanged on error.
+    /// an image taken earlier is scaled wrongly. Setting the current value again changes nothing (no settle).
+    /// The state is unchanged on error.
     pub fn set_field_of_view_um(&mut self, fov_um: f64) -> Result<(), ConfigError> {
         check_range("field_of_view_um", fov_um, FOV_MIN_UM, FOV_MAX_UM, "um")?;
+        if fov_um * 1000.0 == self.cfg.field_of_view_nm {
+            return Ok(()); // no change, nothing to settle
+        }
         self.cfg.field_of_view_nm = fov_um * 1000.0;
         self.nm_per_lsb = self.cfg.nm_per_lsb();
         self.x0_nm = -0.5 * CODES * self.nm_per_lsb;
@@ -306,6 +310,9 @@ impl Sem {
         let m = VIEW_CENTRE_MAX_NM;
         check_range("view_centre.x_nm", x_nm, -m, m, "nm")?;
         check_range("view_centre.y_nm", y_nm, -m, m, "nm")?;
+        if (x_nm, y_nm) == self.view {
+            return Ok(()); // no change, nothing to settle
+        }
         self.view = (x_nm, y_nm);
         self.retarget();
         Ok(())
