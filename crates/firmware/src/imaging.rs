@@ -13,6 +13,12 @@
 //! [`PlannedImage::pixel_dac`] gives the exact mean DAC code of every pixel (through the transform, with the
 //! hardware's truncations, SPEC section 12), for comparing with ground truth.
 //!
+//! **Line averaging** ([`ImagePlan::line_avg`] = L > 1) scans L sub-rows per image row, spread over the
+//! pixel's height about the same centre, and the assembler averages them: at low magnification a row is
+//! several um apart from the next and would hit or miss a tool's 1 um rim; with L = 4 a 3.66 um pixel sees its
+//! whole footprint (peak NCC of the tool template 0.82 instead of 0.41 in `tests/imaging_match.rs` of
+//! scan-experiments).
+//!
 //! # Run-in and settle
 //! After the jump to a line's start the scan coils lag the DAC (the simulated SEM: tau = 8 samples; a full-range
 //! flyback of 16384 codes decays to 0.014 codes in 64 + 48 samples). Each task therefore starts with `settle`
@@ -157,6 +163,12 @@ pub struct ImagePlan {
     /// Samples of run-out after the last pixel of each row, 0 ..= 16384. Default 16 (at least the beam delay D,
     /// 9 for the simulated SEM, plus margin).
     pub run_out_samples: u32,
+    /// Line averaging L, 1 ..= 64: each image row is the mean of L scanned rows spread over the pixel's height
+    /// (sub-row r at y0 + (j + r / L + c - (L - 1) / (2 L)) p_y, so the pixel's centre stays at y0 + (j + c) p_y),
+    /// as an SEM's line averaging: features thinner than a row (a tool's rim at low magnification) are
+    /// averaged over the pixel's footprint instead of hit or missed. Default 1. With L > A the first sub-row
+    /// lies below y0 (the plan is refused if that leaves the DAC range).
+    pub line_avg: u32,
 }
 
 impl ImagePlan {
@@ -171,6 +183,7 @@ impl ImagePlan {
             settle_cycles: 64,
             run_in_samples: 48,
             run_out_samples: 16,
+            line_avg: 1,
         }
     }
 
@@ -207,6 +220,12 @@ impl ImagePlan {
         }
         if self.run_in_samples > 16384 {
             return Err(bad("run_in_samples", self.run_in_samples, "0 ..= 16384 samples"));
+        }
+        if !(1..=64).contains(&self.line_avg) {
+            return Err(bad("line_avg", self.line_avg, "1 ..= 64 rows per image row"));
+        }
+        if self.height as u64 * self.line_avg as u64 > IMAGE_MAX_ROWS as u64 * 64 {
+            return Err(bad("height", self.height, "height * line_avg <= 1048576"));
         }
         if self.run_out_samples > 16384 {
             return Err(bad("run_out_samples", self.run_out_samples, "0 ..= 16384 samples"));
@@ -251,8 +270,21 @@ impl ImagePlan {
         let dx_raw = ((px / self.avg as f64) * 16384.0).floor() as i64;
         let x0_raw = (self.roi.x0 * 16384.0).floor() as i64;
         let c = (self.avg - 1) as f64 / (2.0 * self.avg as f64);
-        let rows: Vec<u32> =
-            (0..self.height).map(|j| ((self.roi.y0 + (j as f64 + c) * py) * 16384.0).floor() as u32).collect();
+        let l = self.line_avg as f64;
+        let rows_f: Vec<f64> = (0..self.height * self.line_avg)
+            .map(|t| {
+                let (j, r) = ((t / self.line_avg) as f64, (t % self.line_avg) as f64);
+                (self.roi.y0 + (j + c + r / l - (l - 1.0) / (2.0 * l)) * py) * 16384.0
+            })
+            .collect();
+        if let Some(&y) = rows_f.first().filter(|y| **y < 0.0) {
+            return Err(bad(
+                "line_avg",
+                self.line_avg,
+                format!("<= avg at roi.y0 = {} (first sub-row at {})", self.roi.y0, y / 16384.0),
+            ));
+        }
+        let rows: Vec<u32> = rows_f.iter().map(|y| y.floor() as u32).collect();
         let step = a * dx_raw; // raw 14.14 per pixel
         let room = IMAGE_MAX_PIXELS - self.width;
         let want_in = self.run_in_samples.div_ceil(self.avg).min(room);
@@ -342,7 +374,7 @@ pub struct PlannedImage {
     pub incr_raw: i64,
     /// Raw 14.14 x of every row's first sample (run-in included).
     pub start_x_raw: u32,
-    /// Raw 14.14 y of every row.
+    /// Raw 14.14 y of every scanned row (H * L of them: image row j is scanned rows j L .. j L + L - 1).
     pub rows_raw: Vec<u32>,
 }
 
@@ -368,39 +400,47 @@ impl PlannedImage {
         self.plan.width + self.preroll_pixels + self.runout_pixels
     }
 
-    /// Cycles of the raster from the first row's pop to the last row's last sample: H (settle + (P + W + Q) A).
+    /// Cycles of the raster from the first row's pop to the last row's last sample:
+    /// H L (settle + (P + W + Q) A).
     pub fn raster_cycles(&self) -> u64 {
         let p = &self.plan;
-        p.height as u64 * (p.settle_cycles as u64 + self.pixels_per_line() as u64 * p.avg as u64)
+        (p.height as u64 * p.line_avg as u64) * (p.settle_cycles as u64 + self.pixels_per_line() as u64 * p.avg as u64)
     }
 
-    /// Position-space raw 14.14 position of sample `k` (0 = first run-in sample) of row `j`.
+    /// Position-space raw 14.14 position of sample `k` (0 = first run-in sample) of scanned row `j` (image row
+    /// j / L).
     pub fn sample_raw(&self, j: u32, k: u64) -> (u32, u32) {
         ((self.start_x_raw as i64 + k as i64 * self.incr_raw) as u32, self.rows_raw[j as usize])
     }
 
-    /// The DAC code shown for sample `k` of row `j`: SPEC section 12 exactly (q = floor((p - c) / 2^11),
+    /// The DAC code shown for sample `k` of scanned row `j` (image row j / L): SPEC section 12 exactly (q = floor((p - c) / 2^11),
     /// dac = o + floor((m q) / 2^19), clamped to 0 ..= 16383; the identity gives floor(p)).
     pub fn sample_dac(&self, j: u32, k: u64) -> (u16, u16) {
         xf_apply(&self.xf, self.sample_raw(j, k))
     }
 
-    /// Mean DAC code (x, y) of image pixel (`i`, `j`) over its A samples: where the pixel really looked.
+    /// Mean DAC code (x, y) of image pixel (`i`, `j`) over its A samples and L sub-rows: where the pixel really
+    /// looked.
     pub fn pixel_dac(&self, i: u32, j: u32) -> (f64, f64) {
         let a = self.plan.avg as u64;
+        let l = self.plan.line_avg;
         let k0 = (self.preroll_pixels as u64 + i as u64) * a;
         let (mut sx, mut sy) = (0.0, 0.0);
-        for k in k0..k0 + a {
-            let (x, y) = self.sample_dac(j, k);
-            sx += x as f64;
-            sy += y as f64;
+        for r in j * l..j * l + l {
+            for k in k0..k0 + a {
+                let (x, y) = self.sample_dac(r, k);
+                sx += x as f64;
+                sy += y as f64;
+            }
         }
-        (sx / a as f64, sy / a as f64)
+        let n = (a * l as u64) as f64;
+        (sx / n, sy / n)
     }
 
     /// The assembler for this plan's pixel stream.
     pub fn assembler(&self) -> ImageAssembler {
         ImageAssembler::with_runout(self.plan.width, self.plan.height, self.preroll_pixels, self.runout_pixels)
+            .with_line_avg(self.plan.line_avg)
     }
 }
 
@@ -422,8 +462,10 @@ pub struct ImageAssembler {
     height: u32,
     preroll: u32,
     runout: u32,
+    line_avg: u32,
     image: Gray16,
-    got: Vec<bool>,
+    sums: Vec<u32>,
+    counts: Vec<u8>,
     line: usize,
     last_index: Option<u16>,
     started: bool,
@@ -440,7 +482,7 @@ pub struct AssembledImage {
     pub image: Gray16,
     /// Pixels of the plan's rows (run-in and run-out included) that never arrived: the PIXDROP count.
     pub pixdrop: u64,
-    /// Image pixels (run-in excluded) that never arrived; left 0 in `image`.
+    /// Image pixels (run-in excluded) of which no sub-row arrived; left 0 in `image`.
     pub missing: u64,
     /// Pixels that did not belong to the plan (unknown id order, index beyond the line); 0 in a clean run.
     pub stray: u64,
@@ -462,8 +504,10 @@ impl ImageAssembler {
             height,
             preroll,
             runout,
+            line_avg: 1,
             image: Gray16::new(width, height),
-            got: vec![false; width as usize * height as usize],
+            sums: vec![0; width as usize * height as usize],
+            counts: vec![0; width as usize * height as usize],
             line: 0,
             last_index: None,
             started: false,
@@ -474,9 +518,20 @@ impl ImageAssembler {
         }
     }
 
-    /// Pixels the plan's rows emit: H (P + W + Q).
+    /// Line averaging: each image row is the mean of `l` scanned rows (1 ..= 64; what
+    /// [`PlannedImage::assembler`] sets from the plan).
+    pub fn with_line_avg(mut self, l: u32) -> ImageAssembler {
+        self.line_avg = l.clamp(1, 64);
+        self
+    }
+
+    fn scanned_rows(&self) -> usize {
+        self.height as usize * self.line_avg as usize
+    }
+
+    /// Pixels the plan's rows emit: H L (P + W + Q).
     pub fn expected_pixels(&self) -> u64 {
-        self.height as u64 * (self.width + self.preroll + self.runout) as u64
+        self.scanned_rows() as u64 * (self.width + self.preroll + self.runout) as u64
     }
 
     pub fn received(&self) -> u64 {
@@ -503,26 +558,31 @@ impl ImageAssembler {
             self.last_index = None;
         }
         let n = self.width + self.preroll + self.runout;
-        if self.line >= self.height as usize || p.index as u32 >= n {
+        if self.line >= self.scanned_rows() || p.index as u32 >= n {
             self.stray += 1;
             return;
         }
         self.last_index = Some(p.index);
         self.received += 1;
         if p.index as u32 >= self.preroll && (p.index as u32) < self.preroll + self.width {
-            let i = p.index as u32 - self.preroll;
-            let j = self.line as u32;
-            self.image.put_pixel(i, j, Luma([p.value]));
-            self.got[j as usize * self.width as usize + i as usize] = true;
+            let i = (p.index as u32 - self.preroll) as usize;
+            let j = self.line / self.line_avg as usize;
+            let k = j * self.width as usize + i;
+            self.sums[k] += p.value as u32;
+            self.counts[k] += 1;
         }
-        if self.line + 1 == self.height as usize && p.index as u32 == n - 1 {
+        if self.line + 1 == self.scanned_rows() && p.index as u32 == n - 1 {
             self.last_seen = true;
         }
     }
 
     /// The image and the losses.
-    pub fn finish(self) -> AssembledImage {
-        let missing = self.got.iter().filter(|g| !**g).count() as u64;
+    pub fn finish(mut self) -> AssembledImage {
+        let missing = self.counts.iter().filter(|c| **c == 0).count() as u64;
+        // The mean of the sub-rows that arrived, rounded down like the core's pixel averaging.
+        for (px, (s, c)) in self.image.iter_mut().zip(self.sums.iter().zip(&self.counts)) {
+            *px = if *c == 0 { 0 } else { (*s / *c as u32) as u16 };
+        }
         AssembledImage {
             pixdrop: self.expected_pixels().saturating_sub(self.received),
             missing,
@@ -658,6 +718,29 @@ mod tests {
         assert_eq!(r.missing, 1);
         assert_eq!(r.stray, 0);
         assert_eq!(r.image.as_raw(), &vec![10, 11, 12, 20, 0, 22]);
+    }
+
+    #[test]
+    fn line_averaging_scans_sub_rows_and_averages_them() {
+        let plan = ImagePlan { line_avg: 4, ..ImagePlan::new(DacRect::new(1000.0, 2000.0, 1640.0, 2320.0), 64, 32, 4) };
+        let p = plan.plan().unwrap();
+        assert_eq!(p.lines.len(), 128);
+        assert_eq!(p.raster_cycles(), 128 * (64 + 80 * 4));
+        // Image row 0: sub-rows at y0 + (3/8 + r/4 - 3/8) 10 = 2000, 2002.5, 2005, 2007.5; their floors average
+        // to 2003.5, the same centre as x (A = 4).
+        assert_eq!(p.pixel_dac(0, 0), (1003.5, 2003.5));
+        assert_eq!(p.lines[5].id, 5);
+        let mut a = ImageAssembler::with_runout(1, 2, 0, 0).with_line_avg(2);
+        for (id, v) in [(0u8, 10u16), (1, 13), (2, 20)] {
+            a.push(px(id, 0, v, true));
+        }
+        let r = a.finish();
+        assert_eq!(r.image.as_raw(), &vec![11, 20]); // floor((10 + 13) / 2); row 1 has only one sub-row
+        assert_eq!((r.pixdrop, r.missing), (1, 0));
+        let e = ImagePlan { line_avg: 8, ..ImagePlan::new(DacRect::new(0.0, 0.0, 64.0, 64.0), 8, 8, 1) };
+        assert!(e.plan().unwrap_err().to_string().contains("`line_avg` = 8"));
+        let e = ImagePlan { line_avg: 0, ..plan };
+        assert!(e.plan().unwrap_err().to_string().contains("1 ..= 64"));
     }
 
     #[test]

@@ -40,6 +40,9 @@ pub struct ImageArgs {
     /// Samples per pixel A (a power of two, 1 ..= 16384).
     #[arg(long, default_value_t = 4)]
     pub avg: u32,
+    /// Line averaging L (1 ..= 64): scanned rows per image row, averaged.
+    #[arg(long, default_value_t = 1)]
+    pub line_avg: u32,
     /// Rotate the raster about the ROI's centre by this angle (degrees) through the beam transform.
     #[arg(long, value_parser = finite_f64)]
     pub rotation_deg: Option<f64>,
@@ -84,6 +87,7 @@ pub fn run(a: ImageArgs) -> Result<i32, Box<dyn Error>> {
     let t = floats("tool-pose", &a.tool_pose, 3, "x,y,angle in um, um, degrees")?;
     let plan = ImagePlan {
         rotation_rad: a.rotation_deg.map(f64::to_radians),
+        line_avg: a.line_avg,
         ..ImagePlan::new(DacRect::new(r[0], r[1], r[2], r[3]), a.width, a.height.unwrap_or(a.width), a.avg)
     };
     plan.plan()?;
@@ -132,7 +136,7 @@ pub fn run(a: ImageArgs) -> Result<i32, Box<dyn Error>> {
         let j = serde_json::json!({
             "command": "image",
             "png": out.display().to_string(),
-            "width": plan.width, "height": plan.height, "avg": plan.avg,
+            "width": plan.width, "height": plan.height, "avg": plan.avg, "line_avg": plan.line_avg,
             "fov_um": num(img.fov_um),
             "view_centre_um": [num(img.view_centre_nm.0 / 1000.0), num(img.view_centre_nm.1 / 1000.0)],
             "roi": {"x0": num(roi.x0), "y0": num(roi.y0), "x1": num(roi.x1), "y1": num(roi.y1)},
