@@ -247,7 +247,8 @@ impl Sem {
 
     // ----- geometry and time -------------------------------------------------------------------------------
 
-    /// nm per DAC LSB.
+    /// nm per DAC LSB at the nominal field of view (what the firmware calibrates with; the beam reaches it once
+    /// a change has settled, see [`Sem::actual_nm_per_lsb`]).
     pub fn nm_per_lsb(&self) -> f64 {
         self.nm_per_lsb
     }
