@@ -53,16 +53,15 @@
 //!
 //! Measured by `cargo bench -p scan-vision --features baseline` (512 x 512 scene of a gripper with a ring
 //! pattern, a look-alike, particles and noise, seed 7; 64 x 64 template; single thread; median thread-CPU
-//! time on the shared 2-core development machine at load average ~13; a run at ~17 gave 31.8 ms against
-//! 1570 ms, 49x):
+//! time on the shared 2-core development machine, load average ~17):
 //!
 //! | | CPU time | best NCC | peak error (px) | second | ratio | found |
 //! |---|---|---|---|---|---|---|
-//! | this crate, 16-bit | 19.8 ms | 0.778 | (-0.013, +0.038) | 0.549 | 1.416 | yes |
+//! | this crate, 16-bit | 31.8 ms | 0.778 | (-0.013, +0.038) | 0.549 | 1.416 | yes |
 //! | this crate on the 8-bit-quantised image | | 0.778 | (-0.017, +0.037) | 0.548 | 1.419 | yes |
-//! | imageproc 0.27 `CrossCorrelationNormalized`, 8-bit | 1195 ms | 0.996 | (-0.020, +0.040) | 0.990 | 1.006 | no (ambiguous) |
+//! | imageproc 0.27 `CrossCorrelationNormalized`, 8-bit | 1570 ms | 0.996 | (-0.020, +0.040) | 0.990 | 1.006 | no (ambiguous) |
 //!
-//! The baseline takes 60x the CPU time, and with the same decision rule it cannot tell the pattern from the
+//! The baseline takes 49x the CPU time, and with the same decision rule it cannot tell the pattern from the
 //! background (ratio 1.006). On this scene the 8-bit quantisation itself costs little; the zero mean is what
 //! matters, and the 16-bit path keeps the full ADC resolution for dim, low-contrast images at no extra cost.
 //!
@@ -309,7 +308,7 @@ fn refine(map: &ncc::NccMap, x: usize, y: usize) -> Peak {
 /// 65535) or 16-bit greyscale without alpha is accepted; anything else is [`VisionError::NotGreyscale`].
 pub fn load_template(path: &Path) -> Result<Gray16, VisionError> {
     let unreadable = |source| VisionError::Unreadable { path: path.to_path_buf(), source };
-    let reader = image::io::Reader::open(path).map_err(|e| unreadable(image::ImageError::IoError(e)))?;
+    let reader = image::ImageReader::open(path).map_err(|e| unreadable(image::ImageError::IoError(e)))?;
     let reader = reader.with_guessed_format().map_err(|e| unreadable(image::ImageError::IoError(e)))?;
     let img = reader.decode().map_err(unreadable)?;
     let out = match img {
