@@ -88,7 +88,12 @@ clean-hw:
 # Software: tools, tests, the main job, the benchmark (tools/deps.sh, tools/test.sh, crates/scangen-cli)
 # ------------------------------------------------------------------------------------------------------------
 
-.PHONY: deps test run bench mutants help-sw
+.PHONY: deps test run bench mutants mutants-campaign mutants-merge help-sw
+
+# Mutation campaign (tools/mutants.py): options of `run`, e.g. MUTANTS_ARGS="--sample 60 --seed 1" or
+# "--shard 3/8"; the shard reports land in build/mutants/ and `make mutants-merge` combines them.
+MUTANTS_JOBS ?= 1
+MUTANTS_ARGS ?=
 
 help: help-sw
 help-sw:
@@ -98,7 +103,10 @@ help-sw:
 	@echo "  make test       everything CI runs: deps, lint, cargo test --release --workspace, mutation check,"
 	@echo "                  synthesis report, bitstream flow stop without ISE"
 	@echo "  make bench      lockstep cycles/s and the ratio to a plain C++ Verilator loop"
-	@echo "  make mutants    the test-suite must fail on each deliberately broken RTL (tools/mutants.py)"
+	@echo "  make mutants    the fixed CI subset of RTL mutants: the test-suite must kill each (tools/mutants.py ci)"
+	@echo "  make mutants-campaign  every operator mutant of rtl/ through the full RTL-facing suite"
+	@echo "                  (MUTANTS_JOBS=$(MUTANTS_JOBS), MUTANTS_ARGS='--sample K --seed S' / '--shard k/n')"
+	@echo "  make mutants-merge     combine build/mutants/report-*.json into build/mutants/summary.json"
 
 deps:
 	sh tools/deps.sh
@@ -113,4 +121,10 @@ bench: deps
 	cargo run --release -p scangen -- bench
 
 mutants: deps
-	python3 tools/mutants.py
+	python3 tools/mutants.py ci
+
+mutants-campaign: deps
+	python3 tools/mutants.py run --jobs $(MUTANTS_JOBS) $(MUTANTS_ARGS)
+
+mutants-merge:
+	python3 tools/mutants.py merge build/mutants/report-*.json

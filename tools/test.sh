@@ -24,8 +24,8 @@ fi
 step "cargo test --release --workspace"
 cargo test --release --workspace --no-fail-fast
 
-step "mutation check: the suite must fail on each broken RTL"
-python3 tools/mutants.py
+step "mutation check: the suite must kill each mutant of the fixed CI subset (tools/mutants.py ci)"
+python3 tools/mutants.py ci
 
 step "synthesis (Yosys synth_xilinx -family xc3s) and resource report"
 make synth
