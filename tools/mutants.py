@@ -104,7 +104,7 @@ def rtl_hash():
 def all_mutants(files=None, ops=None, core_only=False):
     out = []
     for rel in rtl_files(core_only):
-        if files and not any(rel.endswith(f) for f in files):
+        if files and not any(f in rel for f in files):
             continue
         src = open(os.path.join(ROOT, rel)).read()
         for m in genmut.mutants_of(rel, src):
@@ -415,7 +415,8 @@ def print_summary(s, title):
             f"{100 * s['kill_rate_without_timeouts']:.1f} %)")
     for sv in s["survivors"]:
         tag = "equivalent" if sv["equivalent"] else "UNRESOLVED"
-        log(f"  SURVIVED {sv['id']} [{tag}] {sv['orig']!r} -> {sv['repl']!r}: {sv['reason']}")
+        reason = " ".join(sv["reason"].split())
+        log(f"  SURVIVED {sv['id']} [{tag}] {sv['orig']!r} -> {sv['repl']!r}: {reason[:300]}")
 
 
 def write_json(path, data):
@@ -595,7 +596,7 @@ def main():
     sub = ap.add_subparsers(dest="cmd", required=True)
 
     def sel(p):
-        p.add_argument("--files", nargs="*", help="only these RTL files (suffix match, e.g. cog_unit.v)")
+        p.add_argument("--files", nargs="*", help="only RTL files whose path contains one of these (e.g. cog_unit.v, board/)")
         p.add_argument("--ops", nargs="*", help="only these operators (see tools/mutants/genmut.py)")
         p.add_argument("--core-only", action="store_true", help="leave out rtl/board/*.v")
 

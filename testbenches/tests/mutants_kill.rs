@@ -1,0 +1,85 @@
+//! Directed tests for behaviour the mutation campaign (tools/mutants.py) found unchecked: each test is written
+//! from rtl/SPEC.md (the section is cited), not from the mutant, and checks its expectations on the RTL's outputs
+//! while the lockstep checker compares every output of RTL and golden model every cycle. The mutant each one was
+//! written for is named in its doc comment; tools/mutants/equivalent.toml holds the survivors argued equivalent.
+
+mod common;
+
+use common::{raw_task, Tb};
+use scan_iface::*;
+use scan_testbench::source::SequenceSource;
+
+fn constant(v: u16) -> SequenceSource {
+    SequenceSource::new(vec![v])
+}
+
+/// Raise all five error flags (SPEC 7, 12), each with a non-zero counter, and return to idle with no event
+/// pending: SAT (a path off the top of x), PIXDROP (an IMAGE line with the pixel consumer stalled), BADTASK
+/// (N = 0), CFGERR (a reserved address), XFSAT (an offset that pushes x over 16383, then the identity again).
+fn raise_every_flag(tb: &mut Tb) {
+    tb.task(raw_task(16383.0, 10.0, 0.5, 0.0, 3, 0, 0, 0)); // 3 saturating steps (samples 1, 2, final)
+    tb.c.drv.policy.pix_ready_per_mille = 0;
+    let mut img = raw_task(100.0, 100.0, 1.0, 0.0, PIX_DEPTH as u16 + 2, 0, 0, 0);
+    img.mode = MODE_IMAGE;
+    tb.task(img);
+    tb.task(raw_task(0.0, 0.0, 0.0, 0.0, 0, 0, 0, 0));
+    tb.run_until_busy_clear(400);
+    tb.c.drv.policy.pix_ready_per_mille = 1000;
+    tb.run(PIX_DEPTH as u64 + 4);
+    tb.reg(0xC, 0);
+    tb.run(1);
+    tb.reg(REG_XF_OX, 16300);
+    tb.run(1);
+    tb.reg(REG_XF_COMMIT, 1);
+    tb.run(6); // the beam rests at 100 + N - 1 + final step = 119: 16419 after the offset, clamped every edge
+    tb.reg(REG_XF_OX, 0);
+    tb.run(1);
+    tb.reg(REG_XF_COMMIT, 1);
+    tb.run(6);
+}
+
+trait IdleWait {
+    fn run_until_busy_clear(&mut self, max: u64);
+}
+
+impl IdleWait for Tb {
+    fn run_until_busy_clear(&mut self, max: u64) {
+        for _ in 0..max {
+            if self.c.drv.queued() == 0 && self.c.outputs().busy == 0 {
+                return;
+            }
+            self.step();
+        }
+        panic!("core still busy after {max} cycles");
+    }
+}
+
+fn counters(o: &Outputs) -> [u16; 5] {
+    [o.cnt_sat, o.cnt_pixdrop, o.cnt_badtask, o.cnt_cfgerr, o.cnt_xfsat]
+}
+
+/// SPEC 8 (ERR_CLEAR): "for each set bit clear that flag and its counter" -- and nothing else. Each bit is cleared
+/// alone, with all five flags up: only its own flag and counter go to 0. For the mutants that cross the clear
+/// bits of the counters (rtl/status_regs.v:73 `cnt_next(cdrop_q, clr[0], ...)`: the PIXDROP counter cleared by
+/// the SAT bit), which only the long random run caught, by chance of its ERR_CLEAR writes.
+#[test]
+fn err_clear_clears_exactly_the_flags_and_counters_of_its_set_bits() {
+    for bit in 0..5u8 {
+        let name = format!("err_clear_clears_exactly_the_flags_and_counters_of_its_set_bits_bit{bit}");
+        let mut tb = Tb::new(&name, constant(700));
+        raise_every_flag(&mut tb);
+        let before = *tb.c.outputs();
+        assert_eq!(before.err, 0x1F, "all five flags raised first");
+        let cnt = counters(&before);
+        assert!(cnt.iter().all(|&c| c > 0), "every counter non-zero first: {cnt:?}");
+        tb.reg(REG_ERR_CLEAR, 1 << bit);
+        tb.run(2);
+        let after = *tb.c.outputs();
+        assert_eq!(after.err, 0x1F & !(1 << bit), "bit {bit}: only its flag is cleared");
+        for (k, (&b, &a)) in cnt.iter().zip(counters(&after).iter()).enumerate() {
+            let want = if k == bit as usize { 0 } else { b };
+            assert_eq!(a, want, "bit {bit}: counter {k} (SAT, PIXDROP, BADTASK, CFGERR, XFSAT)");
+        }
+        tb.assert_lockstep();
+    }
+}
