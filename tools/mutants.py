@@ -33,6 +33,7 @@ import json
 import os
 import shutil
 import signal
+import statistics
 import subprocess
 import sys
 import threading
@@ -190,10 +191,10 @@ def failed_tests(out):
 
 # ------------------------------------------------------------------------------------------------ worker
 class Worker:
-    def __init__(self, j, opt, incremental, timeouts, name=None, icarus_tb="first"):
+    def __init__(self, j, opt, incremental, timeouts, name=None, icarus_tb="first", prefix="w"):
         self.j = j
         self.icarus_tb = icarus_tb
-        self.name = name or f"w{j}"
+        self.name = name or f"{prefix}{j}"
         self.dir = os.path.join(REPORT_DIR, "work", self.name)
         self.rtl = os.path.join(self.dir, "rtl")
         self.target = os.path.join(ROOT, "target", "mutants", self.name)
@@ -205,7 +206,7 @@ class Worker:
             # Seed from worker 0 (same settings, so only rtl-sim and its dependents rebuild), else from the normal
             # build (registry crates are reused; workspace crates rebuild once with the mutant settings).
             src = os.path.join(ROOT, "target", "mutants", "w0", "release")
-            if self.name == "w0" or not os.path.isdir(src):
+            if self.name in ("w0", "ci") or not os.path.isdir(src):
                 src = os.path.join(ROOT, "target", "release")
             os.makedirs(self.target, exist_ok=True)
             if os.path.isdir(src):
@@ -360,8 +361,13 @@ class Worker:
                     ft = failed_tests(out)
                     killer = f"{name}::{ft[0]}" if ft else f"{name} (exit {rc})"
                     first_div = [ln.strip() for ln in out.splitlines() if "first divergence" in ln][:1]
+                    # The killing binary's output (first-mismatch report, replay command), bounded to 200 kB.
+                    log_path = os.path.join(REPORT_DIR, "logs", f"{os.path.basename(m['file'])}-{m['hash']}.txt")
+                    os.makedirs(os.path.dirname(log_path), exist_ok=True)
+                    with open(log_path, "w") as f:
+                        f.write(f"{m['id']}: {m['orig']!r} -> {m['repl']!r}\n{exe}\n\n{out[-200_000:]}")
                     return dict(status="KILLED", killer=killer, stage=stage, failed=len(ft),
-                                detail=first_div[0] if first_div else "")
+                                detail=first_div[0] if first_div else "", log=os.path.relpath(log_path, ROOT))
         return None
 
 
@@ -396,12 +402,35 @@ def summarize(results, mutants_meta, equiv):
                 equivalent += 1
             survivors.append(dict(id=r["id"], equivalent=bool(e), reason=e["reason"] if e else "UNRESOLVED",
                                   orig=m.get("orig"), repl=m.get("repl")))
+    # Cost: seconds per mutant (lint + Icarus + builds + tests), by outcome (the stage that killed it).
+    cost = {}
+    for r in results:
+        k = r["status"] + (f"@{r['stage']}" if r.get("stage") and r["status"] == "KILLED" else "")
+        cost.setdefault(k, []).append((r.get("total_s", 0.0), r.get("build_s", 0.0)))
+    cost = {k: dict(n=len(v), median_s=round(statistics.median(t for t, _ in v), 1),
+                    mean_s=round(statistics.fmean(t for t, _ in v), 1),
+                    median_build_s=round(statistics.median(b for _, b in v), 1)) for k, v in sorted(cost.items())}
+    # Kill rate per scope: the core (rtl/*.v, the Rust suite and the Icarus testbenches) and the board top
+    # (rtl/board/*.v, the board testbench only).
+    scopes = {}
+    for r in results:
+        f = mutants_meta.get(r["id"], {}).get("file", r["id"].split(":")[0])
+        sc = scopes.setdefault("board" if f.startswith("rtl/board/") else "core",
+                               dict(total=0, detected=0, equivalent=0, stillborn=0))
+        sc["total"] += 1
+        sc["detected"] += r["status"] in ("KILLED", "TIMEOUT")
+        sc["stillborn"] += r["status"] == "STILLBORN"
+        sc["equivalent"] += r["status"] == "SURVIVED" and key_of(r["id"]) in equiv
+    for sc in scopes.values():
+        live_sc = sc["total"] - sc["stillborn"] - sc["equivalent"]
+        sc["kill_rate"] = round(sc["detected"] / live_sc, 4) if live_sc else None
     live = counts["KILLED"] + counts["TIMEOUT"] + counts["SURVIVED"] - equivalent
     detected = counts["KILLED"] + counts["TIMEOUT"]
     return dict(total=len(results), **{s.lower(): v for s, v in counts.items()}, equivalent=equivalent,
                 non_equivalent=live, kill_rate=round(detected / live, 4) if live else None,
                 kill_rate_without_timeouts=round(counts["KILLED"] / live, 4) if live else None,
-                unresolved=[s["id"] for s in survivors if not s["equivalent"]], survivors=survivors,
+                unresolved=[s["id"] for s in survivors if not s["equivalent"]], survivors=survivors, cost=cost,
+                scopes=scopes,
                 by_file_op=[dict(file=f, op=o, **c) for (f, o), c in sorted(by.items())])
 
 
@@ -413,6 +442,13 @@ def print_summary(s, title):
         log(f"kill rate over non-equivalent mutants: {100 * s['kill_rate']:.1f} % "
             f"({s['killed'] + s['timeout']}/{s['non_equivalent']}; without timeouts "
             f"{100 * s['kill_rate_without_timeouts']:.1f} %)")
+    for k, sc in sorted(s.get("scopes", {}).items()):
+        if sc["kill_rate"] is not None:
+            log(f"  {k}: {sc['total']} mutants, kill rate {100 * sc['kill_rate']:.1f} % over non-equivalent "
+                f"({sc['detected']} detected, {sc['equivalent']} equivalent, {sc['stillborn']} stillborn)")
+    for k, c in s.get("cost", {}).items():
+        log(f"  cost {k}: {c['n']} mutants, median {c['median_s']} s (mean {c['mean_s']} s, median build "
+            f"{c['median_build_s']} s)")
     for sv in s["survivors"]:
         tag = "equivalent" if sv["equivalent"] else "UNRESOLVED"
         reason = " ".join(sv["reason"].split())
@@ -496,10 +532,10 @@ def cmd_run(a, ci_mode=False):
         if old.get("rtl_hash") == rtl_hash():
             done = {r["id"]: r for r in old["results"] if r["id"] in meta}
             log(f"resume: {len(done)} mutants already in {os.path.relpath(report_path, ROOT)}")
-    workers = [Worker(0, a.opt, not a.no_incremental, {}, "ci" if ci_mode else None, a.icarus_tb)]
+    workers = [Worker(0, a.opt, not a.no_incremental, {}, "ci" if ci_mode else None, a.icarus_tb, a.workers)]
     if not ci_mode:
         b = baseline_timeouts(workers[0], a)
-    workers += [Worker(j, a.opt, not a.no_incremental, {}, None, a.icarus_tb) for j in range(1, a.jobs)]
+    workers += [Worker(j, a.opt, not a.no_incremental, {}, None, a.icarus_tb, a.workers) for j in range(1, a.jobs)]
     if not ci_mode:
         to = {n: max(60.0, a.timeout_factor * t + 30) for n, t in b["times"].items()}
         for w in workers:
@@ -617,6 +653,9 @@ def main():
         p.add_argument("--icarus-tb", choices=("first", "last", "off"), default="first",
                        help="when the Icarus testbenches (sim-core, sim-board) run for core mutants: first (the "
                             "fastest killers, default), last, or off (measures the Rust suite alone)")
+        p.add_argument("--workers", default="w", metavar="PREFIX",
+                       help="name prefix of the worker directories (target/mutants/<PREFIX><j>): two runs at once "
+                            "on one machine need different prefixes")
         p.add_argument("--report", help="report path (default build/mutants/report-<shard>.json)")
         p.add_argument("--resume", action="store_true", help="keep the results already in the report")
 
@@ -646,6 +685,7 @@ def main():
         a.core_only = False
         a.sample = a.shard = None
         a.seed = 0
+        a.no_incremental = True   # the CI target directory is a copy of target/release: same profile, no rebuild
         return cmd_ci(a)
     rep = cmd_run(a)
     return 1 if rep["summary"]["unresolved"] else 0
