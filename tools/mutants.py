@@ -302,7 +302,7 @@ class Worker:
                 bins[msg["target"]["name"]] = (msg["executable"], cwd)
         err = None
         if p.returncode != 0:
-            err = "\n".join(p.stderr.strip().splitlines()[-15:])
+            err = p.stderr.strip()
         return bins, err, time.time() - t0
 
     def run_one(self, m, stages=None, first=None):
@@ -343,7 +343,11 @@ class Worker:
             res["build_s"] = round(res["build_s"] + bt, 2)
             if err:
                 if m is None:
-                    raise RuntimeError(f"the unmutated RTL does not build:\n{err}")
+                    raise RuntimeError(f"the unmutated RTL does not build:\n{err[-3000:]}")
+                if "custom build command for `rtl-sim" not in err:
+                    # Not the Verilator model: the Rust tests themselves do not build (e.g. a test file being
+                    # edited). That is no verdict on the mutant: stop instead of calling it stillborn.
+                    raise RuntimeError(f"the Rust tests do not build (not the mutant's fault):\n{err[-3000:]}")
                 return dict(status="STILLBORN", reason="build failed: " + err[-400:], stage=stage)
             names = [n for n in order if n in bins] + sorted(n for n in bins if n not in order)
             if first in names:

@@ -83,3 +83,58 @@ fn err_clear_clears_exactly_the_flags_and_counters_of_its_set_bits() {
         tb.assert_lockstep();
     }
 }
+
+/// Positions (in DAC LSB) at which every coefficient of the transform shows: one LSB of m00 or m11 (2^-16) moves
+/// 16000.0 below 16000, one LSB of m01 or m10 moves 16000.875 + 16000.875 * 2^-16 above 16001, one LSB of a
+/// centre (2^-14) moves 100.0 below 100 after trunc_3, one LSB of an offset moves everything (SPEC 12).
+const IDENTITY_PROBES: [(f64, f64); 4] = [(16000.0, 16000.0), (16000.875, 16000.875), (100.0, 200.0), (0.0, 8191.875)];
+
+/// Scan one single-sample line at each probe position; the DAC shows floor(p) exactly under the identity.
+fn assert_identity_on_probes(tb: &mut Tb, when: &str) {
+    for &(x, y) in IDENTITY_PROBES.iter() {
+        let k = tb.c.drv.log.tasks.len();
+        tb.task(raw_task(x, y, 0.0, 0.0, 1, 0, 0, 0));
+        tb.run_until_idle(200);
+        let e = tb.accepted(k) + 1 + XF_LATENCY; // the sample on the DAC (SPEC 5, 12)
+        let o = *tb.out(e);
+        assert_eq!((o.dac_x, o.dac_y), (x.floor() as u16, y.floor() as u16), "{when}: DAC at ({x}, {y})");
+        assert_eq!(o.err & ERR_XFSAT, 0, "{when}: no clamp at ({x}, {y})");
+    }
+}
+
+/// SPEC 12: "Reset sets shadow and active sets to the identity", and the identity passes codes through exactly.
+/// A non-identity set is written and committed, another written to the shadow registers only; a reset in the
+/// middle of that must bring back the identity in the active set (checked before any commit) and in the shadow
+/// set (checked after a commit of the untouched shadow registers). For the reset values of the transform's
+/// shadow and active registers (rtl/beam_xform.v, e.g. `sh_m10_q <= 18'd1`).
+#[test]
+fn reset_restores_the_identity_in_the_shadow_and_active_transform() {
+    let mut tb = Tb::new("reset_restores_the_identity_in_the_shadow_and_active_transform", constant(700));
+    let set = |tb: &mut Tb, m: [u32; 4], c: [u32; 2], o: [u32; 2]| {
+        for (i, v) in m.iter().enumerate() {
+            tb.reg(REG_XF_M00 + i as u8, *v);
+            tb.run(1);
+        }
+        for (i, v) in c.iter().chain(o.iter()).enumerate() {
+            tb.reg(REG_XF_CX + i as u8, *v);
+            tb.run(1);
+        }
+    };
+    set(&mut tb, [0xE000, 0x0100, 0xFFFF_FF00, 0x12000], [5 << 14, 7 << 14], [300, 0xFFFF_FF00]);
+    tb.reg(REG_XF_COMMIT, 1);
+    tb.run(4);
+    assert_eq!(tb.c.outputs().cnt_cfgerr, 0, "every transform write accepted");
+    set(&mut tb, [0x8000, 0xFFFF_FFFF, 1, 0x1FFFF], [1, 3], [1, 0xFFFF_FFFF]);
+    tb.run(4);
+    assert_eq!(tb.c.outputs().cnt_cfgerr, 0, "every shadow write accepted");
+    let e = tb.edge();
+    tb.c.drv.push_reset(e);
+    tb.step();
+    assert_identity_on_probes(&mut tb, "after reset, before any commit");
+    tb.reg(REG_XF_COMMIT, 1);
+    tb.run(4);
+    assert_identity_on_probes(&mut tb, "after committing the shadow set reset left");
+    let o = *tb.c.outputs();
+    assert_eq!((o.err, o.cnt_xfsat, o.cnt_cfgerr), (0, 0, 0), "no clamp and no refused write since the reset");
+    tb.assert_lockstep();
+}
