@@ -71,7 +71,7 @@ CI_MUTANTS = [
     "rtl/beam_engine.v:153:21:stuck0:0:392a3c25",   # the engine never steps
     "rtl/beam_engine.v:140:21:stuck1:0:71fff4f4",   # IDLE loads without a valid task
     "rtl/beam_xform.v:88:39:rel:0:68f0a5b2",        # offset register rule inverted
-    "rtl/beam_xform.v:232:25:inv:0:1e85fe34",       # upper y clamp tests the sign bit
+    "rtl/beam_engine.v:92:58:const:2:e73031e2",     # N = 16385 no longer a bad task
     "rtl/cog_unit.v:108:34:inv:0:5c219743",         # pixels pushed only into a full FIFO
     "rtl/sample_delay.v:42:11:width:0:6aed55a9",    # delay-line read address one bit short
     "rtl/sample_delay.v:51:13:stuck0:0:433f6f81",   # a DELAY write never restarts the age count
@@ -541,7 +541,7 @@ def cmd_run(a, ci_mode=False):
         b = baseline_timeouts(workers[0], a)
     workers += [Worker(j, a.opt, not a.no_incremental, {}, None, a.icarus_tb, a.workers) for j in range(1, a.jobs)]
     if not ci_mode:
-        to = {n: max(60.0, a.timeout_factor * t + 30) for n, t in b["times"].items()}
+        to = {n: max(120.0, a.timeout_factor * t + 60) for n, t in b["times"].items()}
         for w in workers:
             w.timeouts = to
     todo = [m for m in ms if m["id"] not in done]
@@ -652,8 +652,9 @@ def main():
         p.add_argument("--opt", type=int, default=1, choices=(0, 1, 2, 3),
                        help="C++ -O level of the generated model in mutant builds (default 1)")
         p.add_argument("--no-incremental", action="store_true", help="no incremental Rust builds")
-        p.add_argument("--timeout-factor", type=float, default=4.0,
-                       help="timeout of a test binary: factor x its baseline time + 30 s (at least 60 s)")
+        p.add_argument("--timeout-factor", type=float, default=10.0,
+                       help="timeout of a test binary: factor x its baseline time + 60 s (at least 120 s); a "
+                            "shared machine slows binaries down 5x and more")
         p.add_argument("--icarus-tb", choices=("first", "last", "off"), default="first",
                        help="when the Icarus testbenches (sim-core, sim-board) run for core mutants: first (the "
                             "fastest killers, default), last, or off (measures the Rust suite alone)")
