@@ -470,6 +470,7 @@ def write_json(path, data):
 # ------------------------------------------------------------------------------------------------ commands
 def cmd_list(a):
     ms = all_mutants(a.files, a.ops, a.core_only)
+    ms = select(ms, None, a.sample, a.seed, parse_shard(a.shard) if a.shard else None)
     per = {}
     for m in ms:
         per.setdefault(m["file"], {}).setdefault(m["op"], 0)
@@ -643,6 +644,9 @@ def main():
     p = sub.add_parser("list", help="list the mutants and the counts per file and operator")
     sel(p)
     p.add_argument("--counts", action="store_true", help="only the table of counts")
+    p.add_argument("--sample", type=int, help="as for run: what `run` with the same options would test")
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--shard")
     p.add_argument("--json", action="store_true")
     p = sub.add_parser("show", help="the mutated line of each id")
     p.add_argument("ids", nargs="+")
