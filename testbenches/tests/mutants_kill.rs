@@ -138,3 +138,45 @@ fn reset_restores_the_identity_in_the_shadow_and_active_transform() {
     assert_eq!((o.err, o.cnt_xfsat, o.cnt_cfgerr), (0, 0, 0), "no clamp and no refused write since the reset");
     tb.assert_lockstep();
 }
+
+/// SPEC 9 (reset state: IDLE, all FIFOs empty, pending 0, flags and counters 0, every output 0 but task_ready_o)
+/// and SPEC 1 (reset is synchronous and overrides everything at its edge): a reset at any edge of a TRACK+IMAGE
+/// line -- at the pop, in the settle, while stepping, while its pixels and its record travel down the pipeline,
+/// at the edge its record is pushed -- leaves the reset state after it, and nothing of the line may come out
+/// afterwards. For the reset values of the pipeline's valid bits (e.g. rtl/cog_unit.v `rpush_q <= 1'b0;` deleted:
+/// a record final at the reset edge was pushed after it).
+#[test]
+fn reset_at_any_edge_of_a_line_leaves_nothing_behind() {
+    let line = || {
+        let mut t = raw_task(100.0, 100.0, 1.0, 0.0, 3, 1, 2, 0);
+        t.mode = MODE_TRACK | MODE_IMAGE;
+        t
+    };
+    let mut probe = Tb::new("reset_at_any_edge_of_a_line_leaves_nothing_behind_probe", constant(700));
+    probe.task(line());
+    probe.run_until_idle(200);
+    let (first, end) = (probe.accepted(0) + 1, probe.edge());
+    assert_eq!(probe.c.drv.log.results.len(), 1, "without a reset the line has its record");
+    for r in first..=end + 1 {
+        let mut tb = Tb::new(&format!("reset_at_any_edge_of_a_line_leaves_nothing_behind_at_{r}"), constant(700));
+        tb.task(line());
+        while tb.edge() < r {
+            tb.step();
+        }
+        tb.c.drv.push_reset(r);
+        tb.step();
+        assert_eq!(*tb.out(r), Outputs { task_ready: 1, ..Outputs::default() }, "reset at edge {r}: reset state");
+        tb.run(40);
+        for e in r..tb.edge() {
+            let o = tb.out(e);
+            assert_eq!((o.res_valid, o.pix_valid, o.busy), (0, 0, 0), "reset at edge {r}: quiet after edge {e}");
+        }
+        let n = (tb.c.drv.log.results.len(), tb.c.drv.log.pixels.len());
+        let before = (
+            tb.c.drv.log.results.iter().filter(|p| p.0 < r).count(),
+            tb.c.drv.log.pixels.iter().filter(|p| p.0 < r).count(),
+        );
+        assert_eq!(n, before, "reset at edge {r}: no record or pixel after the reset");
+        tb.assert_lockstep();
+    }
+}
