@@ -7,7 +7,7 @@ mod common;
 
 use common::{raw_task, Tb};
 use scan_iface::*;
-use scan_testbench::source::SequenceSource;
+use scan_testbench::source::{FnSource, SequenceSource};
 
 fn constant(v: u16) -> SequenceSource {
     SequenceSource::new(vec![v])
@@ -179,4 +179,45 @@ fn reset_at_any_edge_of_a_line_leaves_nothing_behind() {
         assert_eq!(n, before, "reset at edge {r}: no record or pixel after the reset");
         tb.assert_lockstep();
     }
+}
+
+fn by_edge(e: u64) -> u16 {
+    (100 + (e * 37) % 9000) as u16
+}
+
+/// SPEC 6 and 8: DELAY is written while nothing is in flight, and from then on the sample shown after edge e pairs
+/// with the ADC code of edge e+1+D. Raising D from 0 to 63 right after a line (the first edge busy_o is 0) must
+/// not bring back samples of that line, which the delay line still holds: the second line gives exactly its N
+/// pixels and one record, paired at the new delay. For rtl/sample_delay.v's age count (`if (delay_wr_i)` stuck
+/// at 0: stale entries trusted after a DELAY change).
+#[test]
+fn delay_raised_between_lines_pairs_only_new_samples() {
+    let mut tb = Tb::new("delay_raised_between_lines_pairs_only_new_samples", FnSource::new(by_edge));
+    let mut first = raw_task(500.0, 500.0, 1.0, 0.0, 20, 0, 0, 150);
+    first.mode = MODE_TRACK | MODE_IMAGE;
+    tb.task(first);
+    tb.run(3);
+    tb.run_until_busy_clear(400);
+    tb.reg(REG_DELAY, 63);
+    tb.run(2);
+    let o = *tb.c.outputs();
+    assert_eq!((o.delay, o.cnt_cfgerr), (63, 0), "DELAY accepted at the first idle edge");
+    let mut second = raw_task(900.0, 500.0, 1.0, 0.0, 4, 0, 0, 150);
+    second.mode = MODE_TRACK | MODE_IMAGE;
+    second.id = 0x77;
+    tb.task(second);
+    tb.run_until_idle(400);
+    let px: Vec<(u16, u8)> = tb.c.drv.log.pixels.iter().map(|p| (p.1.index, p.1.id)).collect();
+    let want: Vec<(u16, u8)> = (0..20).map(|i| (i, 0x5a)).chain((0..4).map(|i| (i, 0x77))).collect();
+    assert_eq!(px, want, "20 pixels of the first line, then the 4 of the second, nothing stale");
+    assert_eq!(tb.c.drv.log.results.len(), 2, "one record per line");
+    let r = tb.c.drv.log.results[1].1;
+    let j = tb.accepted(1) + 1 + XF_LATENCY; // first sample of the second line on the DAC (SPEC 5, 12)
+    let p: Vec<u64> = (0..4).map(|k| by_edge(j + k + 1 + 63) as u64).collect();
+    let t: Vec<u64> = p.iter().map(|&v| v.saturating_sub(150)).collect();
+    assert_eq!((r.id, r.count), (0x77, 4));
+    assert_eq!(r.sv as u64, t.iter().sum::<u64>(), "paired at D = 63");
+    assert_eq!(r.sw, t.iter().enumerate().map(|(i, v)| i as u64 * v).sum::<u64>());
+    assert_eq!((r.pmin as u64, r.pmax as u64), (*p.iter().min().unwrap(), *p.iter().max().unwrap()));
+    tb.assert_lockstep();
 }
