@@ -194,6 +194,8 @@ class Gen:
                     continue
                 self.add(t[d["eq"]].start, t[d["rhs"].b].end, "", "delete")
             elif kind == "width":
+                if t[d["name"]].text.startswith("unused"):
+                    continue
                 lb, hi, lo, rb = d["rng"]
                 vh, vl = num_value(self.p, hi), num_value(self.p, lo)
                 if vh is not None and vl == 0 and vh >= 1:
