@@ -601,8 +601,9 @@ def cmd_merge(a):
     for p, r in zip(a.reports, reps):
         for x in r["results"]:
             if x["id"] in by_id and by_id[x["id"]]["status"] != x["status"]:
-                sys.exit(f"mutants: error: {x['id']} is {by_id[x['id']]['status']} in one report and {x['status']} "
-                         f"in {p}")
+                # A later report (a re-run, e.g. after a new test) overrides an earlier one: say so.
+                log(f"note: {x['id']} is {by_id[x['id']]['status']} in an earlier report and {x['status']} in {p}; "
+                    f"taking {x['status']}")
             by_id[x["id"]] = x
     results = sorted(by_id.values(), key=lambda x: (x["file"], x["line"], x["id"]))
     meta = {x["id"]: x for x in results}
@@ -675,7 +676,8 @@ def main():
     p.add_argument("--sample", type=int, help="a deterministic sample of K mutants (with --seed)")
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--shard", help="k/n: the k-th of n deterministic shards (1-based)")
-    p = sub.add_parser("merge", help="combine shard reports into one summary")
+    p = sub.add_parser("merge", help="combine shard reports into one summary (a later report overrides an earlier "
+                                     "one on the same mutant)")
     p.add_argument("reports", nargs="+")
     p.add_argument("--out")
     p = sub.add_parser("ci", help="the fixed CI subset")
