@@ -6,6 +6,7 @@ genmut.py lists the operators); the RTL-facing test suite must fail on it.
   python3 tools/mutants.py show   ID..                                           the mutated line of each
   python3 tools/mutants.py run    [--sample K --seed S] [--shard k/n] [--jobs J] [--only ID..] [--files ..]
                                   [--ops ..] [--report PATH] [--resume] [--opt N] [--no-incremental]
+                                  [--icarus-tb first|last|off] [--workers PREFIX] [--timeout-factor F]
   python3 tools/mutants.py merge  REPORT.. [--out PATH]                           one summary from shard reports
   python3 tools/mutants.py ci                                                    the fixed CI subset (make test)
 
@@ -140,6 +141,26 @@ def select(ms, only=None, sample=None, seed=0, shard=None):
         mine = {m["id"] for i, m in enumerate(order) if i % n == k - 1}
         ms = [m for m in ms if m["id"] in mine]
     return ms
+
+
+def check_stage_packages():
+    """Every workspace package that depends on rtl-sim (directly or through another package) runs the RTL in its
+    tests: STAGES must build each of them, or a new test crate would silently be left out of the campaign."""
+    out = subprocess.run(["cargo", "metadata", "--format-version", "1", "--no-deps", "--offline"], cwd=ROOT,
+                         capture_output=True, text=True)
+    if out.returncode != 0:
+        sys.exit(f"mutants: error: cargo metadata failed: {out.stderr.strip()[-500:]}")
+    deps = {p["name"]: {d["name"] for d in p["dependencies"] if d["kind"] in (None, "dev")}
+            for p in json.loads(out.stdout)["packages"]}
+    rtl = {"rtl-sim"}
+    while True:
+        more = {n for n, ds in deps.items() if ds & rtl} - rtl
+        if not more:
+            break
+        rtl |= more
+    if rtl != STAGE_PACKAGES:
+        sys.exit(f"mutants: error: the packages whose tests run the RTL are {sorted(rtl)}, but STAGES in "
+                 f"tools/mutants.py builds {sorted(STAGE_PACKAGES)}: add the new package to a stage")
 
 
 def parse_shard(s):
@@ -528,6 +549,7 @@ def cmd_run(a, ci_mode=False):
     if not ms:
         sys.exit("mutants: error: no mutants selected")
     meta = {m["id"]: m for m in ms}
+    check_stage_packages()
     report_path = a.report or os.path.join(
         REPORT_DIR, "ci.json" if ci_mode else
         f"report-{a.shard.replace('/', 'of') if a.shard else 'all'}.json")
