@@ -221,3 +221,54 @@ fn delay_raised_between_lines_pairs_only_new_samples() {
     assert_eq!((r.pmin as u64, r.pmax as u64), (*p.iter().min().unwrap(), *p.iter().max().unwrap()));
     tb.assert_lockstep();
 }
+
+/// SPEC 12 (register table) and SPEC 8 ("a refused write never changes any register"): each transform register's
+/// rule at both edges of its accepted range -- the matrix and offsets must be the sign extension of their low 18
+/// and 16 bits, the centres below 2^28, XF_COMMIT exactly 1 -- counted as CFGERR exactly when refused; then the
+/// shadow set is set to the identity, every register gets a refused value, and a commit must still give the
+/// identity. For the field checks of rtl/beam_xform.v (`reg_wdata_i[31:16]` instead of `[31:15]` in o_ok: an
+/// offset of 0x8000 accepted), which only the Icarus smoke testbench caught.
+#[test]
+fn transform_register_rules_at_their_boundaries() {
+    let mut tb = Tb::new("transform_register_rules_at_their_boundaries", constant(700));
+    let m = [(0x0001_FFFF, true), (0x0002_0000, false), (0xFFFE_0000, true), (0xFFFD_FFFF, false)];
+    let c = [(0x0FFF_FFFF, true), (0x1000_0000, false), (0, true), (0xFFFF_FFFF, false)];
+    let o = [(0x0000_7FFF, true), (0x0000_8000, false), (0xFFFF_8000, true), (0xFFFF_7FFF, false)];
+    let mut cases: Vec<(u8, u32, bool)> = Vec::new();
+    for a in [REG_XF_M00, REG_XF_M01, REG_XF_M10, REG_XF_M11] {
+        cases.extend(m.iter().map(|&(d, ok)| (a, d, ok)));
+    }
+    for a in [REG_XF_CX, REG_XF_CY] {
+        cases.extend(c.iter().map(|&(d, ok)| (a, d, ok)));
+    }
+    for a in [REG_XF_OX, REG_XF_OY] {
+        cases.extend(o.iter().map(|&(d, ok)| (a, d, ok)));
+    }
+    cases.extend([(REG_XF_COMMIT, 0, false), (REG_XF_COMMIT, 2, false), (REG_XF_COMMIT, 0x8000_0001, false)]);
+    let mut refused = 0u16;
+    for &(a, d, ok) in &cases {
+        tb.reg(a, d);
+        tb.run(1);
+        refused += u16::from(!ok);
+        assert_eq!(tb.c.outputs().cnt_cfgerr, refused, "write {d:#010x} to {a:#x}: accepted = {ok}");
+    }
+    // The identity in the shadow set, then a refused value for every register, then a commit.
+    let identity = [(REG_XF_M00, 0x10000), (REG_XF_M01, 0), (REG_XF_M10, 0), (REG_XF_M11, 0x10000)];
+    for (a, d) in identity.into_iter().chain([(REG_XF_CX, 0), (REG_XF_CY, 0), (REG_XF_OX, 0), (REG_XF_OY, 0)]) {
+        tb.reg(a, d);
+        tb.run(1);
+    }
+    for (a, d) in [(REG_XF_M00, 0x0002_0000), (REG_XF_M01, 0xFFFD_FFFF), (REG_XF_M10, 0x0002_0000)]
+        .into_iter()
+        .chain([(REG_XF_M11, 0xFFFD_FFFF), (REG_XF_CX, 0x1000_0000), (REG_XF_CY, 0xFFFF_FFFF)])
+        .chain([(REG_XF_OX, 0x0000_8000), (REG_XF_OY, 0xFFFF_7FFF)])
+    {
+        tb.reg(a, d);
+        tb.run(1);
+    }
+    assert_eq!(tb.c.outputs().cnt_cfgerr, refused + 8, "the eight refused writes counted");
+    tb.reg(REG_XF_COMMIT, 1);
+    tb.run(4);
+    assert_identity_on_probes(&mut tb, "after refused writes and a commit");
+    tb.assert_lockstep();
+}
