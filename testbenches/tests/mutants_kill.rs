@@ -272,3 +272,61 @@ fn transform_register_rules_at_their_boundaries() {
     assert_identity_on_probes(&mut tb, "after refused writes and a commit");
     tb.assert_lockstep();
 }
+
+/// The DAC codes of a single-sample line at (x, y) (SPEC 5, 12: on the DAC 1 + L edges after its acceptance).
+fn dac_at(tb: &mut Tb, x: f64, y: f64) -> (u16, u16) {
+    let k = tb.c.drv.log.tasks.len();
+    tb.task(raw_task(x, y, 0.0, 0.0, 1, 0, 0, 0));
+    tb.run_until_idle(200);
+    let o = *tb.out(tb.accepted(k) + 1 + XF_LATENCY);
+    (o.dac_x, o.dac_y)
+}
+
+/// SPEC 12 saturation at the far ends of the transform's range: with every coefficient at +1.99998 and both
+/// offsets at +32767, the corner (16383.875, 16383.875) maps to about +98302 on both axes (the largest sum the
+/// pipeline carries, section 12 bound -98304 .. 98303) and must clamp to 16383; with every coefficient at -2.0 and
+/// both offsets at -32768, (16000, 16000) maps to -96768 and must clamp to 0 -- not wrap to its low bits. For the
+/// clamp decode of rtl/beam_xform.v (`lo_y = sy_q[16]`: a sum above 65535 read as negative), which the Rust suite
+/// never reached.
+#[test]
+fn transform_clamps_at_both_ends_of_its_range() {
+    let mut tb = Tb::new("transform_clamps_at_both_ends_of_its_range", constant(700));
+    for (m, o, p, want) in [(0x1FFFFu32, 0x7FFFu32, 16383.875, 16383u16), (0xFFFE_0000, 0xFFFF_8000, 16000.0, 0)] {
+        for a in [REG_XF_M00, REG_XF_M01, REG_XF_M10, REG_XF_M11] {
+            tb.reg(a, m);
+            tb.run(1);
+        }
+        for a in [REG_XF_OX, REG_XF_OY] {
+            tb.reg(a, o);
+            tb.run(1);
+        }
+        tb.reg(REG_XF_COMMIT, 1);
+        tb.run(4);
+        assert_eq!(tb.c.outputs().cnt_cfgerr, 0, "every transform write accepted");
+        let before = tb.c.outputs().cnt_xfsat;
+        assert_eq!(dac_at(&mut tb, p, p), (want, want), "m = {m:#x}, o = {o:#x}, p = {p}: clamped");
+        assert!(tb.c.outputs().cnt_xfsat > before, "XFSAT counted");
+        assert_eq!(tb.c.outputs().err & ERR_XFSAT, ERR_XFSAT);
+    }
+    tb.assert_lockstep();
+}
+
+/// SPEC 5: after the jump the DAC shows floor(S) through the s settle cycles and sample k is shown s + k edges
+/// after the first DAC edge of the jump, for any settle 0 .. 65535 -- here s = 32773, which needs bit 15 of the
+/// settle field. For rtl/scan_core.v's task field slices (`task_head[145:131]` for the settle: bit 15 dropped);
+/// the random streams keep settle below 200.
+#[test]
+fn long_settle_uses_every_bit_of_the_settle_field() {
+    let mut tb = Tb::new("long_settle_uses_every_bit_of_the_settle_field", constant(500));
+    let s = 32768 + 5;
+    tb.task(raw_task(1000.0, 3000.0, 1.0, 0.0, 2, 0, s, 0));
+    tb.run(s as u64 + 40);
+    let j = tb.accepted(0) + 1 + XF_LATENCY; // first DAC edge of the jump (SPEC 5, 12)
+    let s = s as u64;
+    for e in [j, j + 6, j + 4096, j + s - 1, j + s] {
+        assert_eq!(tb.out(e).dac_x, 1000, "edge j + {}: settling at S, or sample 0", e - j);
+    }
+    assert_eq!(tb.out(j + s + 1).dac_x, 1001, "sample 1 after j + s + 1");
+    assert_eq!(tb.out(j + s + 2).dac_x, 1002, "final step after j + s + 2");
+    tb.assert_lockstep();
+}
