@@ -330,3 +330,28 @@ fn long_settle_uses_every_bit_of_the_settle_field() {
     assert_eq!(tb.out(j + s + 2).dac_x, 1002, "final step after j + s + 2");
     tb.assert_lockstep();
 }
+
+/// SPEC 8 (DELAY): accepted iff busy_o was 0 and wdata < 64 -- all 32 bits: any write of 64 or more, including
+/// values whose low six bits are a legal delay (bit 31 set), is refused as a CFGERR and leaves D unchanged. For
+/// the field check of rtl/status_regs.v (`reg_wdata_i[30:6]`: bit 31 ignored).
+#[test]
+fn delay_write_checks_all_32_bits() {
+    let mut tb = Tb::new("delay_write_checks_all_32_bits", constant(700));
+    let mut refused = 0u16;
+    let mut d = 0u8;
+    for (w, ok) in [(63u32, true), (64, false), (0x8000_0005, false), (0x4000_0000, false), (17, true)]
+        .into_iter()
+        .chain([(0x8000_003F, false), (0xFFFF_FFFF, false), (0x0000_0100, false), (0, true), (0x8000_0000, false)])
+    {
+        tb.reg(REG_DELAY, w);
+        tb.run(1);
+        if ok {
+            d = w as u8;
+        } else {
+            refused += 1;
+        }
+        let o = *tb.c.outputs();
+        assert_eq!((o.delay, o.cnt_cfgerr), (d, refused), "DELAY write {w:#010x}: accepted = {ok}");
+    }
+    tb.assert_lockstep();
+}
