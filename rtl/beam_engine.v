@@ -249,6 +249,39 @@ module beam_engine (
     assign tag_id_o     = id_q;
     assign tag_mode_o   = mode_q;
 
+`ifdef FORMAL
+    `define SCAN_INV_CHECKS
+`elsif SYNTHESIS
+`else
+    `define SCAN_INV_CHECKS
+`endif
+`ifdef SCAN_INV_CHECKS
+    // Invariant checks (not synthesized): a step never wraps the 28-bit position (SPEC section 5): it moves
+    // in the direction of the increment's sign and is the exact sum unless that leaves 0 .. 2^28-1.
+    // Simulation: "SCAN_ASSERT pos <instance>: ..." and $stop; formal/ proves the same expressions.
+    wire inv_step_x = (dx_q[27] ? (step_x <= pos_x_q) : (step_x >= pos_x_q)) &&
+                      (ovf_x || (step_x == pos_x_q + dx_q));
+    wire inv_step_y = (dy_q[27] ? (step_y <= pos_y_q) : (step_y >= pos_y_q)) &&
+                      (ovf_y || (step_y == pos_y_q + dy_q));
+`endif
+`ifndef SYNTHESIS
+    always @(posedge clk_i) begin
+        if (!rst_i && step_take && (!inv_step_x || !inv_step_y)) begin
+            $display("SCAN_ASSERT pos %m: position step wraps (x %h + %h -> %h, y %h + %h -> %h) at %0t",
+                     pos_x_q, dx_q, step_x, pos_y_q, dy_q, step_y, $time);
+            $stop;
+        end
+    end
+`endif
+`ifdef FORMAL
+    always @(posedge clk_i) begin
+        if (!rst_i) begin
+            assert (inv_step_x);
+            assert (inv_step_y);
+        end
+    end
+`endif
+
 endmodule
 
 `default_nettype wire

@@ -272,6 +272,46 @@ module cog_unit (
     assign rec_flags_o  = lfl_q;
     assign line_done_o  = ldone_q;
 
+`ifdef FORMAL
+    `define SCAN_INV_CHECKS
+`elsif SYNTHESIS
+`else
+    `define SCAN_INV_CHECKS
+`endif
+`ifdef SCAN_INV_CHECKS
+    // Invariant checks (not synthesized): the accumulators never wrap (SPEC section 6: a pixel sums at most
+    // 2^14 codes of 14 bits, a line at most 16384 pixels, so s_v < 2^28 and s_w < 2^41). Simulation:
+    // "SCAN_ASSERT accu <instance>: ..." and $stop; formal/ checks the same expressions.
+    // Carry out of each accumulator's add (the sums themselves are the datapath's; unused_* keeps lint quiet).
+    wire        acc_carry, sv_carry, sw_carry;
+    wire [27:0] unused_acc_sum, unused_sv_sum;
+    wire [40:0] unused_sw_sum;
+    assign {acc_carry, unused_acc_sum} = {1'b0, (pfirst_i ? 28'd0 : acc_q)} + {15'd0, adc_i};
+    assign {sv_carry, unused_sv_sum}   = {1'b0, (first2 ? 28'd0 : sv_q)} + {15'd0, t2_q};
+    assign {sw_carry, unused_sw_sum}   = {1'b0, (first2 ? 41'd0 : sw_q)} + {14'd0, m2_q};
+    wire inv_acc_nowrap = !(valid_i && acc_carry);
+    wire inv_sv_nowrap  = !(v2_q && sv_carry);
+    wire inv_sw_nowrap  = !(v2_q && sw_carry);
+`endif
+`ifndef SYNTHESIS
+    always @(posedge clk_i) begin
+        if (!rst_i && (!inv_acc_nowrap || !inv_sv_nowrap || !inv_sw_nowrap)) begin
+            $display("SCAN_ASSERT accu %m: accumulator wraps (pixel %b, s_v %b, s_w %b) at %0t",
+                     !inv_acc_nowrap, !inv_sv_nowrap, !inv_sw_nowrap, $time);
+            $stop;
+        end
+    end
+`endif
+`ifdef FORMAL
+    always @(posedge clk_i) begin
+        if (!rst_i) begin
+            assert (inv_acc_nowrap);
+            assert (inv_sv_nowrap);
+            assert (inv_sw_nowrap);
+        end
+    end
+`endif
+
 endmodule
 
 `default_nettype wire

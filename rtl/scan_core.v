@@ -125,7 +125,13 @@ module scan_core #(
     reg [CW-1:0] credit_q, credit_d;       // pending TRACK lines + result FIFO occupancy, 0 .. RES_DEPTH
     reg [7:0]    inflight_q, inflight_d;   // popped valid lines not yet complete (at most D+8 <= 71)
 
+`ifdef SCAN_FAULT_CREDIT
+    // Test-only fault (rtl-sim's fault_credit model, never synthesized): one credit more than the result FIFO
+    // holds, so that the credit invariant check below must fire when the consumer stalls.
+    wire credit_ok = (credit_q <= CREDIT_MAX);
+`else
     wire credit_ok = (credit_q < CREDIT_MAX);
+`endif
 
     // ---------------------------------------------------------------- beam engine
     wire        line_start, track_start, badtask_ev, sat_ev, eng_idle;
@@ -301,11 +307,55 @@ module scan_core #(
     assign res_nabove_o = res_head[134:120];
     assign res_flags_o  = res_head[138:135];
 
+`ifdef FORMAL
+    `define SCAN_INV_CHECKS
+`elsif SYNTHESIS
+`else
+    `define SCAN_INV_CHECKS
+`endif
+`ifdef SCAN_INV_CHECKS
+    // Invariant checks (SPEC section 6, result credits; section 7, busy): simulation prints
+    // "SCAN_ASSERT <group> <instance>: <what>" and calls $stop (rtl-sim turns that into a failed step, the Icarus
+    // tests look for the line); formal/ proves the same expressions. Not synthesized.
+    wire [CW:0] credit_next_max = {1'b0, credit_q} + {{CW{1'b0}}, 1'b1};
+    // A record never finds the result FIFO full: the credit was reserved when its line started.
+    wire inv_res_room      = !(rec_push && res_full);
+    // The credit counter stays within 0 .. RES_DEPTH and never wraps.
+    wire inv_credit_range  = (credit_q <= CREDIT_MAX);
+    wire inv_credit_no_ovf = !(track_start && !res_pop && (credit_next_max > {1'b0, CREDIT_MAX}));
+    wire inv_credit_no_unf = !(res_pop && !track_start && (credit_q == {CW{1'b0}}));
+    // Lines in flight: never below 0, never past the 8-bit counter (at most D + 8 <= 71 lines).
+    wire inv_inflight      = !(line_done && !line_start && (inflight_q == 8'd0)) &&
+                             !(line_start && !line_done && (inflight_q == 8'hFF));
+`endif
 `ifndef SYNTHESIS
-    // The credit scheme guarantees that a record never finds the result FIFO full.
     always @(posedge clk_i) begin
-        if (!rst_i && rec_push && res_full) begin
-            $display("ERROR: scan_core: result record pushed into a full result FIFO at %0t", $time);
+        if (!rst_i) begin
+            if (!inv_res_room) begin
+                $display("SCAN_ASSERT credit %m: result record pushed into a full result FIFO at %0t", $time);
+                $stop;
+            end
+            if (!inv_credit_range || !inv_credit_no_ovf || !inv_credit_no_unf) begin
+                $display("SCAN_ASSERT credit %m: credit counter %0d out of 0..%0d (start %b, pop %b) at %0t",
+                         credit_q, RES_DEPTH, track_start, res_pop, $time);
+                $stop;
+            end
+            if (!inv_inflight) begin
+                $display("SCAN_ASSERT inflight %m: lines-in-flight counter %0d wraps (start %b, done %b) at %0t",
+                         inflight_q, line_start, line_done, $time);
+                $stop;
+            end
+        end
+    end
+`endif
+`ifdef FORMAL
+    always @(posedge clk_i) begin
+        if (!rst_i) begin
+            assert (inv_res_room);
+            assert (inv_credit_range);
+            assert (inv_credit_no_ovf);
+            assert (inv_credit_no_unf);
+            assert (inv_inflight);
         end
     end
 `endif

@@ -93,6 +93,38 @@ module sync_fifo #(
         end
     end
 
+`ifdef FORMAL
+    `define SCAN_INV_CHECKS
+`elsif SYNTHESIS
+`else
+    `define SCAN_INV_CHECKS
+`endif
+`ifdef SCAN_INV_CHECKS
+    // Invariant checks (not synthesized): the occupancy stays within 0 .. DEPTH and agrees with the pointers
+    // (write - read = occupancy modulo DEPTH). Simulation: "SCAN_ASSERT fifo <instance>: ..." and $stop;
+    // formal/ proves the same expressions.
+    wire [AW-1:0] ptr_diff   = wr_q - rd_q;
+    wire          inv_range  = (cnt_q <= CNT_FULL);
+    wire          inv_ptrs   = (ptr_diff == cnt_q[AW-1:0]);
+`endif
+`ifndef SYNTHESIS
+    always @(posedge clk_i) begin
+        if (!rst_i && (!inv_range || !inv_ptrs)) begin
+            $display("SCAN_ASSERT fifo %m: occupancy %0d of %0d, write pointer %0d, read pointer %0d at %0t",
+                     cnt_q, DEPTH, wr_q, rd_q, $time);
+            $stop;
+        end
+    end
+`endif
+`ifdef FORMAL
+    always @(posedge clk_i) begin
+        if (!rst_i) begin
+            assert (inv_range);
+            assert (inv_ptrs);
+        end
+    end
+`endif
+
     // Storage write port (no reset; a push during reset is harmless since the pointers are reset).
     always @(posedge clk_i) begin
         if (do_push) begin

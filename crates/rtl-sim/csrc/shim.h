@@ -1,6 +1,7 @@
-// C ABI between rtl-sim (Rust) and the Verilated scan_core model. The two structs mirror
+// C ABI between rtl-sim (Rust) and the Verilated scan_core models. The two structs mirror
 // scan_iface::Inputs / scan_iface::Outputs (repr(C)); sc_new() checks their sizes.
 #pragma once
+#include <cstddef>
 #include <cstdint>
 
 extern "C" {
