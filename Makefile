@@ -31,7 +31,7 @@ LINT_VLT   := rtl/lint.vlt
 BOARD_TB   := $(sort $(wildcard testbenches/verilog/board/*.v))
 CORE_TB    := testbenches/verilog/tb_smoke.v
 
-.PHONY: help lint synth bitstream sim-board sim-core clean-hw
+.PHONY: help lint synth bitstream sim-board sim-core clean-hw formal coverage-rtl test-variants
 
 help:
 	@echo "Hardware targets (PART=$(PART); PART=xc3s1500-4fg320 for the XEM3010-1500):"
@@ -44,6 +44,13 @@ help:
 	@echo "  make sim-core   Icarus self-checking smoke test of scan_core (SPEC timing diagrams, transform)"
 	@echo "  make sim-board  Icarus testbench of the board top: host packets in, result packets out"
 	@echo "  make clean-hw   remove $(HW_BUILD)"
+	@echo "  make formal     yosys-smtbmc proofs of the RTL invariants (FIFO occupancy/pointers, position never"
+	@echo "                  wraps) and a bounded check of the whole core (credits, accumulators) -> build/formal/"
+	@echo "  make coverage-rtl  Verilator line+toggle coverage of the random + directed lockstep tests; report of"
+	@echo "                  uncovered RTL in build/coverage-rtl/report.txt, fails on any not in"
+	@echo "                  tools/rtl_coverage_waivers.txt"
+	@echo "  make test-variants  X-unique model with random reset on seeds X_SEEDS=$(X_SEEDS), FIFO depths 2 and"
+	@echo "                  64 against the golden model of the same depths, the planted credit fault"
 
 # Build directory; build/.gitignore keeps every build output out of git.
 $(HW_BUILD):
@@ -83,6 +90,25 @@ sim-board: | $(HW_BUILD)
 
 clean-hw:
 	rm -rf $(HW_BUILD)
+
+formal:
+	sh tools/formal.sh
+
+# Coverage build (rtl-sim feature `coverage`, its own copy of the crates in target/): every RtlCore instance
+# of the run leaves a coverage file in build/coverage-rtl/dat.
+COV_DIR   := build/coverage-rtl
+COV_TESTS ?= --test random --test directed
+coverage-rtl:
+	rm -rf $(COV_DIR) && mkdir -p $(COV_DIR)/dat
+	@[ -f build/.gitignore ] || printf '*\n' > build/.gitignore
+	SCAN_RTL_COVERAGE_DIR=$(CURDIR)/$(COV_DIR)/dat cargo test --release -p scan-testbench \
+	    --features rtl-coverage $(COV_TESTS)
+	python3 tools/rtl_coverage.py --dat-dir $(COV_DIR)/dat --out $(COV_DIR)
+
+# Random reset seeds of the X-unique model (comma-separated).
+X_SEEDS   ?= 1,2,3,4
+test-variants:
+	SCAN_X_SEEDS=$(X_SEEDS) cargo test --release -p scan-testbench --features variants --test xprop --test depths
 
 # ------------------------------------------------------------------------------------------------------------
 # Software: tools, tests, the main job, the benchmark (tools/deps.sh, tools/test.sh, crates/scangen-cli)

@@ -255,6 +255,8 @@ module beam_engine (
 `else
     `define SCAN_INV_CHECKS
 `endif
+    // Not part of the design's coverage (rtl_coverage): checks, never true in a correct run.
+    /* verilator coverage_off */
 `ifdef SCAN_INV_CHECKS
     // Invariant checks (not synthesized): a step never wraps the 28-bit position (SPEC section 5): it moves
     // in the direction of the increment's sign and is the exact sum unless that leaves 0 .. 2^28-1.
@@ -273,6 +275,7 @@ module beam_engine (
         end
     end
 `endif
+    /* verilator coverage_on */
 `ifdef FORMAL
     always @(posedge clk_i) begin
         if (!rst_i) begin

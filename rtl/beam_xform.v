@@ -61,12 +61,14 @@ module beam_xform #(
 );
 
 `ifndef SYNTHESIS
+    /* verilator coverage_off */
     initial begin
         if (TAG_W < 1 || TAG_W > 256) begin
             $display("ERROR: beam_xform: TAG_W = %0d, legal 1..256", TAG_W);
             $finish;
         end
     end
+    /* verilator coverage_on */
 `endif
 
     localparam [3:0]  ADDR_M00    = 4'h2;

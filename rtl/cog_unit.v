@@ -278,6 +278,8 @@ module cog_unit (
 `else
     `define SCAN_INV_CHECKS
 `endif
+    // Not part of the design's coverage (rtl_coverage): checks, never true in a correct run.
+    /* verilator coverage_off */
 `ifdef SCAN_INV_CHECKS
     // Invariant checks (not synthesized): the accumulators never wrap (SPEC section 6: a pixel sums at most
     // 2^14 codes of 14 bits, a line at most 16384 pixels, so s_v < 2^28 and s_w < 2^41). Simulation:
@@ -302,6 +304,7 @@ module cog_unit (
         end
     end
 `endif
+    /* verilator coverage_on */
 `ifdef FORMAL
     always @(posedge clk_i) begin
         if (!rst_i) begin

@@ -27,12 +27,14 @@ module sample_delay #(
 );
 
 `ifndef SYNTHESIS
+    /* verilator coverage_off */
     initial begin
         if (WIDTH < 1 || WIDTH > 256) begin
             $display("ERROR: sample_delay: WIDTH = %0d, legal 1..256", WIDTH);
             $finish;
         end
     end
+    /* verilator coverage_on */
 `endif
 
     reg [WIDTH:0] mem_q [0:63];   // {valid, tag}, no reset

@@ -75,6 +75,7 @@ module scan_core #(
 );
 
 `ifndef SYNTHESIS
+    /* verilator coverage_off */
     initial begin
         if (TASK_DEPTH < 2 || TASK_DEPTH > 64 || (TASK_DEPTH & (TASK_DEPTH - 1)) != 0) begin
             $display("ERROR: scan_core: TASK_DEPTH = %0d, legal: a power of two in 2..64", TASK_DEPTH);
@@ -89,6 +90,7 @@ module scan_core #(
             $finish;
         end
     end
+    /* verilator coverage_on */
 `endif
 
     localparam TASK_W = 172;   // {cont, mode, id, thresh, settle, avg, n, dy, dx, y, x}
@@ -313,6 +315,8 @@ module scan_core #(
 `else
     `define SCAN_INV_CHECKS
 `endif
+    // Not part of the design's coverage (rtl_coverage): checks, never true in a correct run.
+    /* verilator coverage_off */
 `ifdef SCAN_INV_CHECKS
     // Invariant checks (SPEC section 6, result credits; section 7, busy): simulation prints
     // "SCAN_ASSERT <group> <instance>: <what>" and calls $stop (rtl-sim turns that into a failed step, the Icarus
@@ -348,6 +352,7 @@ module scan_core #(
         end
     end
 `endif
+    /* verilator coverage_on */
 `ifdef FORMAL
     always @(posedge clk_i) begin
         if (!rst_i) begin

@@ -33,6 +33,7 @@ module sync_fifo #(
     localparam [AW:0]   CNT_FULL = {1'b1, {AW{1'b0}}};   // DEPTH (a power of two), width-exact
 
 `ifndef SYNTHESIS
+    /* verilator coverage_off */
     initial begin
         if (WIDTH < 1 || WIDTH > 1024) begin
             $display("ERROR: sync_fifo: WIDTH = %0d, legal 1..1024", WIDTH);
@@ -47,6 +48,7 @@ module sync_fifo #(
             $finish;
         end
     end
+    /* verilator coverage_on */
 `endif
 
     // Storage, no reset. The FIFOs of this design are shallow (<= 64 entries): distributed RAM, not block RAM.
@@ -99,6 +101,8 @@ module sync_fifo #(
 `else
     `define SCAN_INV_CHECKS
 `endif
+    // Not part of the design's coverage (rtl_coverage): checks, never true in a correct run.
+    /* verilator coverage_off */
 `ifdef SCAN_INV_CHECKS
     // Invariant checks (not synthesized): the occupancy stays within 0 .. DEPTH and agrees with the pointers
     // (write - read = occupancy modulo DEPTH). Simulation: "SCAN_ASSERT fifo <instance>: ..." and $stop;
@@ -116,6 +120,7 @@ module sync_fifo #(
         end
     end
 `endif
+    /* verilator coverage_on */
 `ifdef FORMAL
     always @(posedge clk_i) begin
         if (!rst_i) begin

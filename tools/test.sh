@@ -24,6 +24,12 @@ fi
 step "cargo test --release --workspace"
 cargo test --release --workspace --no-fail-fast
 
+step "X and reset: X-unique model, random reset on seeds ${X_SEEDS:-1,2,3,4}; FIFO depths 2 and 64; credit fault"
+make test-variants X_SEEDS="${X_SEEDS:-1,2,3,4}"
+
+step "formal: yosys-smtbmc proofs of the FIFO and position invariants, bounded check of the whole core"
+make formal
+
 step "mutation check: the suite must fail on each broken RTL"
 python3 tools/mutants.py
 

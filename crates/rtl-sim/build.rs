@@ -245,13 +245,18 @@ fn main() {
     let mut objects = Vec::new();
     if !extra_units.is_empty() {
         let mut b = base(1);
+        b.debug(false);
         for u in &extra_units {
             b.file(u);
         }
         objects = b.compile_intermediates();
     }
 
-    let mut b = base(if coverage { 1 } else { 3 });
+    // Coverage: -O0. Toggle coverage makes ~5.5 MB of C++ (per-bit checks), which at -O1 takes many minutes.
+    let mut b = base(if coverage { 0 } else { 3 });
+    if coverage {
+        b.debug(false);
+    }
     b.file(&primary_unity)
         .file(manifest.join("csrc/shim.cpp"))
         // The runtime does not survive a unity build (template specialisations); it is not on the hot path.

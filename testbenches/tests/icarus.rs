@@ -13,7 +13,7 @@ use std::process::Command;
 use rtl_sim::RtlCore;
 use scan_golden::Golden;
 use scan_iface::{Inputs, Outputs, ScanCoreModel, INPUT_PORTS, OUTPUT_PORTS, REG_DELAY};
-use scan_testbench::driver::{Driver, RegWrite};
+use scan_testbench::driver::{Driver, ReadyPolicy, RegWrite};
 use scan_testbench::source::SyntheticSource;
 use scan_testbench::stimulus::{RandomStream, StreamConfig};
 
@@ -57,10 +57,9 @@ fn testbench_source() -> String {
 }
 
 /// A stimulus: a reset, a few directed tasks, then a random stream, driven against the golden model.
-fn stimulus(seed: u64, random_cycles: u64) -> Vec<Inputs> {
+fn stimulus(seed: u64, random_cycles: u64, cfg: StreamConfig) -> Vec<Inputs> {
     let mut g = Golden::new();
     let mut drv = Driver::new(SyntheticSource::new(seed, 2), seed);
-    let cfg = StreamConfig { resets_per_million: 100, ..StreamConfig::default() };
     drv.policy = cfg.policy;
     drv.keep_log = false;
     drv.push_reset(0);
@@ -77,15 +76,10 @@ fn stimulus(seed: u64, random_cycles: u64) -> Vec<Inputs> {
     trace
 }
 
-fn values(o: &Outputs) -> Vec<u64> {
-    OUTPUT_PORTS.iter().map(|p| (p.get)(o)).collect()
-}
-
-#[test]
-fn icarus_equals_verilator_and_golden_cycle_for_cycle() {
+/// Compile the RTL and the replay testbench with Icarus (`defines`: extra `-D` macros). Returns the vvp file.
+fn compile(dir: &Path, defines: &[&str]) -> PathBuf {
     let iverilog = std::env::var("IVERILOG").unwrap_or_else(|_| "iverilog".into());
-    let dir = std::env::temp_dir().join(format!("scan-icarus-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::create_dir_all(dir).unwrap();
     let tb = dir.join("tb_replay.v");
     std::fs::write(&tb, testbench_source()).unwrap();
     let mut sources: Vec<PathBuf> = std::fs::read_dir(rtl_dir())
@@ -98,6 +92,7 @@ fn icarus_equals_verilator_and_golden_cycle_for_cycle() {
     let out = Command::new(&iverilog)
         .args(["-g2005", "-s", "tb_replay", "-o"])
         .arg(&vvp_file)
+        .args(defines.iter().map(|d| format!("-D{d}")))
         .arg(&tb)
         .args(&sources)
         .output()
@@ -108,11 +103,19 @@ fn icarus_equals_verilator_and_golden_cycle_for_cycle() {
         String::from_utf8_lossy(&out.stdout),
         String::from_utf8_lossy(&out.stderr)
     );
+    vvp_file
+}
 
-    let seed = scan_testbench::seed_or(11);
-    let trace = stimulus(seed, 60_000);
+/// What one Icarus run printed: the outputs of each cycle as text (`x`/`z` digits kept) and the simulator's
+/// stdout (where the RTL's SCAN_ASSERT lines go).
+struct IcarusRun {
+    rows: Vec<Vec<String>>,
+    stdout: String,
+}
+
+fn run_icarus(dir: &Path, vvp_file: &Path, trace: &[Inputs]) -> IcarusRun {
     let mut text = String::with_capacity(trace.len() * 80);
-    for i in &trace {
+    for i in trace {
         let row: Vec<String> = INPUT_PORTS.iter().map(|(_, _, get)| format!("{:x}", get(&i.masked()))).collect();
         text.push_str(&row.join(" "));
         text.push('\n');
@@ -123,50 +126,122 @@ fn icarus_equals_verilator_and_golden_cycle_for_cycle() {
     let vvp = std::env::var("VVP").unwrap_or_else(|_| "vvp".into());
     let run = Command::new(&vvp)
         .arg("-n")
-        .arg(&vvp_file)
+        .arg(vvp_file)
         .arg(format!("+in={}", fin.display()))
         .arg(format!("+out={}", fout.display()))
         .output()
         .unwrap_or_else(|e| panic!("cannot run `{vvp}`: {e}"));
     assert!(run.status.success(), "vvp failed:\n{}", String::from_utf8_lossy(&run.stderr));
-    let icarus: Vec<Vec<u64>> = std::fs::read_to_string(&fout)
-        .unwrap()
+    let rows = std::fs::read_to_string(&fout)
+        .unwrap_or_default()
         .lines()
-        .map(|l| {
-            l.split_whitespace()
-                .map(|h| {
-                    u64::from_str_radix(h, 16)
-                        .unwrap_or_else(|_| panic!("Icarus printed a non-hex value `{h}` (X or Z?)"))
-                })
-                .collect()
-        })
+        .map(|l| l.split_whitespace().map(str::to_string).collect())
         .collect();
-    assert_eq!(icarus.len(), trace.len(), "Icarus produced {} cycles of {}", icarus.len(), trace.len());
+    IcarusRun { rows, stdout: String::from_utf8_lossy(&run.stdout).into_owned() }
+}
+
+/// Icarus against Verilator and the golden model, cycle for cycle: no SCAN_ASSERT line, no X or Z on any
+/// output after the first reset edge, every value equal.
+fn compare(name: &str, seed: u64, cycles: u64, cfg: StreamConfig) {
+    let dir = std::env::temp_dir().join(format!("scan-icarus-{name}-{}", std::process::id()));
+    let vvp_file = compile(&dir, &[]);
+    let trace = stimulus(seed, cycles, cfg);
+    let run = run_icarus(&dir, &vvp_file, &trace);
+    let _ = std::fs::remove_dir_all(&dir);
+    let replay = format!("SCAN_SEED={seed} cargo test --release -p scan-testbench --test icarus -- {name}");
+    if let Some(l) = run.stdout.lines().find(|l| l.starts_with("SCAN_ASSERT")) {
+        panic!("Icarus: an RTL invariant check fired:\n{l}\nseed: {seed}\nreplay: {replay}");
+    }
+    assert_eq!(run.rows.len(), trace.len(), "Icarus produced {} cycles of {}", run.rows.len(), trace.len());
 
     let mut rtl = RtlCore::new().unwrap();
     let mut gold = Golden::new();
     let mut first: Option<String> = None;
     let mut bad = 0u64;
-    for (e, (i, ic)) in trace.iter().zip(&icarus).enumerate() {
+    for (e, (i, ic)) in trace.iter().zip(&run.rows).enumerate() {
         let v = values(&rtl.step(i));
         let g = values(&gold.step(i));
         for (k, p) in OUTPUT_PORTS.iter().enumerate() {
-            if ic[k] != v[k] || ic[k] != g[k] {
+            // X propagation: a register without a reset that reaches an output shows as x (or z) digits.
+            let icv = u64::from_str_radix(&ic[k], 16).unwrap_or_else(|_| {
+                panic!("Icarus: port {} is `{}` (X or Z) at cycle {e}\nseed: {seed}\nreplay: {replay}", p.name, ic[k])
+            });
+            if icv != v[k] || icv != g[k] {
                 bad += 1;
                 if first.is_none() {
                     first = Some(format!(
-                        "first divergence: cycle {e} port {}: icarus = {}, verilator = {}, golden = {}",
-                        p.name, ic[k], v[k], g[k]
+                        "first divergence: cycle {e} port {}: icarus = {icv}, verilator = {}, golden = {}",
+                        p.name, v[k], g[k]
                     ));
                 }
             }
         }
     }
-    let _ = std::fs::remove_dir_all(&dir);
     assert!(
         first.is_none(),
-        "{bad} port-cycles differ between Icarus, Verilator and golden over {} cycles\n{}\nseed: {seed}\nreplay: SCAN_SEED={seed} cargo test --release -p scan-testbench --test icarus",
+        "{bad} port-cycles differ between Icarus, Verilator and golden over {} cycles\n{}\nseed: {seed}\nreplay: {replay}",
         trace.len(),
         first.unwrap()
+    );
+}
+
+fn values(o: &Outputs) -> Vec<u64> {
+    OUTPUT_PORTS.iter().map(|p| (p.get)(o)).collect()
+}
+
+#[test]
+fn icarus_equals_verilator_and_golden_cycle_for_cycle() {
+    let cfg = StreamConfig { resets_per_million: 100, ..StreamConfig::default() };
+    compare("icarus_equals_verilator_and_golden_cycle_for_cycle", scan_testbench::seed_or(11), 60_000, cfg);
+}
+
+/// The longer X-propagation run: Icarus starts every register at X, so any register without a reset whose
+/// value reaches an output shows as x; resets arrive in the middle of activity, with invalid and overflowing
+/// tasks, register writes and heavy backpressure. `SCAN_CYCLES_SCALE=k` makes it k times longer.
+#[test]
+fn icarus_x_propagation_long_run_with_resets_in_activity() {
+    let cfg = StreamConfig {
+        resets_per_million: 300,
+        invalid_per_mille: 50,
+        overflow_per_mille: 50,
+        regwrite_per_mille: 10,
+        image_per_mille: 500,
+        policy: ReadyPolicy { res_ready_per_mille: 300, pix_ready_per_mille: 500 },
+        ..StreamConfig::default()
+    };
+    let cycles = 150_000 * scan_testbench::cycles_scale();
+    compare("icarus_x_propagation_long_run_with_resets_in_activity", scan_testbench::seed_or(12), cycles, cfg);
+}
+
+/// The RTL's invariant checks fail an Icarus run too: the planted credit fault (one result credit too many,
+/// `SCAN_FAULT_CREDIT`) with a consumer that never takes a result must print the credit message and stop.
+#[test]
+fn icarus_stops_on_the_planted_credit_fault() {
+    let cfg = StreamConfig {
+        image_per_mille: 0,
+        max_n: 4,
+        max_avg_log2: 0,
+        max_settle: 1,
+        policy: ReadyPolicy { res_ready_per_mille: 0, pix_ready_per_mille: 1000 },
+        ..StreamConfig::default()
+    };
+    let trace = stimulus(5, 3_000, cfg);
+    let dir = std::env::temp_dir().join(format!("scan-icarus-fault-{}", std::process::id()));
+    let run = run_icarus(&dir, &compile(&dir, &["SCAN_FAULT_CREDIT"]), &trace);
+    let sound = run_icarus(&dir, &compile(&dir, &[]), &trace);
+    let _ = std::fs::remove_dir_all(&dir);
+    assert!(!sound.stdout.contains("SCAN_ASSERT"), "the sound RTL fired a check:\n{}", sound.stdout);
+    assert_eq!(sound.rows.len(), trace.len(), "the sound RTL must run the whole trace");
+    let line =
+        run.stdout.lines().find(|l| l.starts_with("SCAN_ASSERT credit")).unwrap_or_else(|| {
+            panic!("the credit fault did not fire the credit check; Icarus printed:\n{}", run.stdout)
+        });
+    assert!(line.contains("tb_replay.dut"), "the message names the instance: {line}");
+    // $stop under `vvp -n` ends the run at the violation.
+    assert!(
+        run.rows.len() < trace.len(),
+        "Icarus ran on after the $stop ({} of {} cycles)",
+        run.rows.len(),
+        trace.len()
     );
 }

@@ -252,7 +252,7 @@ impl RtlCore {
     }
 
     /// Trace every RTL signal (internals included) from now on: 40 ns per cycle under a 1 ns timescale (25 MHz),
-    /// inputs applied at 40 k ns, the rising edge at 40 k + 20 ns, with k the edges since the trace was opened.
+    /// inputs of edge k (counted from the model's creation) applied at 40 k ns, its rising edge at 40 k + 20 ns.
     /// The format follows the file name: `.vcd`, or `.fst` in a build with the `fst` feature; a name ending in
     /// the other format's extension is an error.
     pub fn trace_to(&mut self, path: &Path) -> Result<(), RtlError> {

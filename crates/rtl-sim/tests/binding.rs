@@ -1,7 +1,7 @@
 //! The binding itself: reset state through the FFI, independent instances in parallel threads, and VCD tracing
 //! of RTL internals.
 
-use rtl_sim::RtlCore;
+use rtl_sim::{RandReset, RtlCore, RtlError, Variant};
 use scan_iface::{Inputs, Outputs, ScanCoreModel};
 
 fn reset() -> Inputs {
@@ -65,6 +65,39 @@ fn vcd_traces_rtl_internals() {
     // Internals below the top: at least one submodule scope with its own registers.
     assert!(body.matches("$scope module").count() > 3, "submodule scopes traced");
     assert!(body.lines().filter(|l| l.starts_with('#')).count() >= 400, "two dumps per cycle");
+    // 25 MHz: 40 ns per cycle under a 1 ns timescale, inputs at 40 k, the rising edge at 40 k + 20.
+    assert!(body.contains("$timescale 1ns $end"), "1 ns timescale");
+    let times: Vec<u64> = body.lines().filter_map(|l| l.strip_prefix('#')).map(|t| t.parse().unwrap()).collect();
+    assert_eq!(&times[..4], &[0, 20, 40, 60], "dump times of the first two cycles");
+    assert_eq!(*times.last().unwrap(), 200 * 40 + 20, "201 cycles traced, the last rising edge");
+}
+
+#[test]
+fn trace_format_follows_the_build_and_the_file_name() {
+    let mut c = RtlCore::new().unwrap();
+    let other = if RtlCore::trace_format() == "VCD" { "x.fst" } else { "x.vcd" };
+    let e = c.trace_to(&std::env::temp_dir().join(other)).unwrap_err();
+    assert!(matches!(e, RtlError::TraceFormat { .. }), "{e}");
+    assert!(e.to_string().contains("`fst` feature"), "the error names the feature: {e}");
+}
+
+#[test]
+fn variants_not_built_are_an_error_naming_the_feature() {
+    for v in Variant::ALL {
+        match RtlCore::with_variant(v) {
+            Ok(mut c) => {
+                assert!(v.built(), "{v:?}");
+                assert_eq!(c.step(&reset()), Outputs { task_ready: 1, ..Outputs::default() }, "{v:?} reset state");
+            }
+            Err(e) => {
+                assert!(!v.built(), "{v:?}: {e}");
+                assert!(e.to_string().contains("--features rtl-sim/variants"), "{e}");
+            }
+        }
+    }
+    assert!(Variant::Default.built());
+    let e = RtlCore::with_options(rtl_sim::Options { rand_reset: RandReset::Random(0), ..Default::default() });
+    assert!(matches!(e, Err(RtlError::Seed(0))), "seed 0 (Verilator: seed from the clock) is refused");
 }
 
 #[test]
