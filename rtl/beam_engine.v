@@ -265,12 +265,18 @@ module beam_engine (
                       (ovf_x || (step_x == pos_x_q + dx_q));
     wire inv_step_y = (dy_q[27] ? (step_y <= pos_y_q) : (step_y >= pos_y_q)) &&
                       (ovf_y || (step_y == pos_y_q + dy_q));
+    // The fourth state code is never reached (the case default is only for synthesis and X-safety).
+    wire inv_state  = (state_q != 2'd3);
 `endif
 `ifndef SYNTHESIS
     always @(posedge clk_i) begin
         if (!rst_i && step_take && (!inv_step_x || !inv_step_y)) begin
             $display("SCAN_ASSERT pos %m: position step wraps (x %h + %h -> %h, y %h + %h -> %h) at %0t",
                      pos_x_q, dx_q, step_x, pos_y_q, dy_q, step_y, $time);
+            $stop;
+        end
+        if (!rst_i && !inv_state) begin
+            $display("SCAN_ASSERT state %m: engine state %0d is not a state at %0t", state_q, $time);
             $stop;
         end
     end
@@ -281,6 +287,7 @@ module beam_engine (
         if (!rst_i) begin
             assert (inv_step_x);
             assert (inv_step_y);
+            assert (inv_state);
         end
     end
 `endif

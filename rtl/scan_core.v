@@ -361,6 +361,10 @@ module scan_core #(
             assert (inv_credit_no_ovf);
             assert (inv_credit_no_unf);
             assert (inv_inflight);
+            // Reachability (tools/formal.sh job core_cover): the bounded check must be deep enough for the
+            // credits to run out with the result FIFO full, and for a record to arrive with every credit taken.
+            cover (res_full && !credit_ok);
+            cover (rec_push && (credit_q == CREDIT_MAX));
         end
     end
 `endif

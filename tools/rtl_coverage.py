@@ -16,7 +16,7 @@ coverage file per RtlCore instance into $SCAN_RTL_COVERAGE_DIR):
   numbers move), so an entry reads
 
       line   rtl/beam_engine.v | <the source line, stripped> | <reason>
-      toggle rtl/cog_unit.v    | <signal name>              | <reason>
+      toggle rtl/cog_unit.v    | <signal name>[, or signal[hi:lo]] | <reason>
 
   Waivers that no longer match an uncovered item are listed as stale (not an error: new stimulus may reach them).
 """
@@ -129,9 +129,19 @@ def main():
     waivers = load_waivers(a.waivers)
     used = set()
 
-    def waiver(kind, f, what):
+    def waiver(kind, f, what, bits=None):
+        # A toggle waiver may name bits, `sig[47:41]` or `sig[3]`: it then covers only those.
         for i, w in enumerate(waivers):
-            if w["kind"] == kind and w["file"] == f and w["what"] == what:
+            if w["kind"] != kind or w["file"] != f:
+                continue
+            m = re.match(r"^(.*?)\[(\d+)(?::(\d+))?\]$", w["what"])
+            if kind == "toggle" and m:
+                hi, lo = int(m.group(2)), int(m.group(3) or m.group(2))
+                lo, hi = min(lo, hi), max(lo, hi)
+                if m.group(1) == what and all(lo <= int(re.match(r"\d+", b).group()) <= hi for b in bits):
+                    used.add(i)
+                    return w
+            elif w["what"] == what:
                 used.add(i)
                 return w
         return None
@@ -160,7 +170,7 @@ def main():
     out.append(f"Signals with untoggled bits ({len(unc_sigs)}):")
     for f, s in unc_sigs:
         bits = sorted((b for b, c in toggles[(f, s)].items() if c == 0), key=lambda b: (len(b), b))
-        w = waiver("toggle", f, s)
+        w = waiver("toggle", f, s, bits)
         shown = ", ".join(bits[:12]) + (f", ... ({len(bits)} in all)" if len(bits) > 12 else "")
         if w:
             out.append(f"  waived  {f}: {s} [{shown}]\n          reason: {w['reason']}")

@@ -80,7 +80,7 @@ fn random_reset_values_differ_by_seed_and_repeat_for_a_seed() {
 
 #[test]
 fn x_unique_random_reset_lockstep_on_several_seeds() {
-    let cycles = 60_000 * cycles_scale();
+    let cycles = 200_000 * cycles_scale();
     for seed in x_seeds() {
         let rtl = core(Variant::XUnique, RandReset::Random(seed));
         let st = lockstep(rtl, "x_unique_reset_heavy", seed as u64, reset_heavy(), cycles);

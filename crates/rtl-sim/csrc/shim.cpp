@@ -117,6 +117,9 @@ __attribute__((visibility("default"))) const char* sc_variant_name(int variant) 
 
 __attribute__((visibility("default"))) void sc_free(ScCore* c) {
     if (!c) return;
+    // The model's destructor unregisters its scopes from the thread's context (coverage builds have scopes):
+    // that must be this instance's, not whichever this thread created last (possibly freed already).
+    Verilated::threadContextp(c->ctx.get());
     if (c->trace) c->trace->close();
     c->final_();
     sc_current = nullptr;
