@@ -121,7 +121,7 @@ check core bmc "$CORE_DEPTH" PASS
 # The depth means something only if the credit corner cases happen within it: reach every cover statement.
 t0=$(date +%s)
 if "$SMTBMC" -s "$solver" -c -t "$CORE_DEPTH" "$OUT/core.smt2" >"$OUT/core_cover.log" 2>&1; then
-    steps=$(grep -o 'Reached cover statement at [^ ]* in step [0-9]*' "$OUT/core_cover.log" | sed 's/.* step //' | tr '\n' ' ')
+    steps=$(grep 'Reached cover statement' "$OUT/core_cover.log" | sed 's/.* in step \([0-9]*\).*/\1/' | tr '\n' ' ')
     echo "formal: ok    $(printf '%-12s %-5s %-4s %3ss' core_cover cover PASS $(( $(date +%s) - t0 )))  every cover reached, at steps: $steps" | tee -a "$OUT/summary.txt"
 else
     echo "formal: WRONG core_cover: a cover statement is not reached within $CORE_DEPTH cycles (see $OUT/core_cover.log)" | tee -a "$OUT/summary.txt"
