@@ -50,6 +50,9 @@ fn instances_in_parallel_threads_do_not_interfere() {
 
 #[test]
 fn vcd_traces_rtl_internals() {
+    if RtlCore::trace_format() == "FST" {
+        return fst_trace_is_written();
+    }
     let path = std::env::temp_dir().join(format!("rtl-sim-trace-{}.vcd", std::process::id()));
     let mut c = RtlCore::new().unwrap();
     c.trace_to(&path).unwrap();
@@ -105,4 +108,20 @@ fn trace_to_an_unwritable_path_is_an_error() {
     let mut c = RtlCore::new().unwrap();
     let e = c.trace_to(std::path::Path::new("/nonexistent-dir/x.vcd"));
     assert!(e.is_err());
+}
+
+/// The `fst` build: the same trace as FST (binary; checked for its header block and a plausible size).
+fn fst_trace_is_written() {
+    let path = std::env::temp_dir().join(format!("rtl-sim-trace-{}.fst", std::process::id()));
+    let mut c = RtlCore::new().unwrap();
+    c.trace_to(&path).unwrap();
+    c.step(&reset());
+    for k in 0..200 {
+        c.step(&inputs(k));
+    }
+    c.trace_close();
+    let body = std::fs::read(&path).unwrap();
+    let _ = std::fs::remove_file(&path);
+    assert_eq!(body.first(), Some(&0u8), "FST files start with a header block (type 0)");
+    assert!(body.len() > 1000, "FST trace of 201 cycles is only {} bytes", body.len());
 }
