@@ -37,6 +37,7 @@ module sync_fifo #(
     localparam [AW:0]   CNT_FULL = {1'b1, {AW{1'b0}}};   // DEPTH (a power of two), width-exact
 
 `ifndef SYNTHESIS
+    /* verilator coverage_off */
     initial begin
         if (WIDTH < 1 || WIDTH > 1024) begin
             $display("ERROR: sync_fifo: WIDTH = %0d, legal 1..1024", WIDTH);
@@ -51,6 +52,7 @@ module sync_fifo #(
             $finish;
         end
     end
+    /* verilator coverage_on */
 `endif
 
     // Storage, no reset. The FIFOs of this design are shallow (<= 64 entries): distributed RAM, not block RAM.
@@ -96,6 +98,41 @@ module sync_fifo #(
             cnt_q <= cnt_d;
         end
     end
+
+`ifdef FORMAL
+    `define SCAN_INV_CHECKS
+`elsif SYNTHESIS
+`else
+    `define SCAN_INV_CHECKS
+`endif
+    // Not part of the design's coverage (rtl_coverage): checks, never true in a correct run.
+    /* verilator coverage_off */
+`ifdef SCAN_INV_CHECKS
+    // Invariant checks (not synthesized): the occupancy stays within 0 .. DEPTH and agrees with the pointers
+    // (write - read = occupancy modulo DEPTH). Simulation: "SCAN_ASSERT fifo <instance>: ..." and $stop;
+    // formal/ proves the same expressions.
+    wire [AW-1:0] ptr_diff   = wr_q - rd_q;
+    wire          inv_range  = (cnt_q <= CNT_FULL);
+    wire          inv_ptrs   = (ptr_diff == cnt_q[AW-1:0]);
+`endif
+`ifndef SYNTHESIS
+    always @(posedge clk_i) begin
+        if (!rst_i && (!inv_range || !inv_ptrs)) begin
+            $display("SCAN_ASSERT fifo %m: occupancy %0d of %0d, write pointer %0d, read pointer %0d at %0t",
+                     cnt_q, DEPTH, wr_q, rd_q, $time);
+            $stop;
+        end
+    end
+`endif
+    /* verilator coverage_on */
+`ifdef FORMAL
+    always @(posedge clk_i) begin
+        if (!rst_i) begin
+            assert (inv_range);
+            assert (inv_ptrs);
+        end
+    end
+`endif
 
     // Storage write port (no reset; a push during reset is harmless since the pointers are reset).
     always @(posedge clk_i) begin
