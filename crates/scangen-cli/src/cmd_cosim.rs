@@ -41,7 +41,8 @@ pub struct CosimArgs {
     /// Measure functional coverage (117 cover points; slower) and report it.
     #[arg(long)]
     pub coverage: bool,
-    /// Trace every RTL signal (internals included) to this VCD file (one seed only; ~100 bytes per cycle).
+    /// Trace every RTL signal (internals included) to this file (one seed only): `.vcd`, or `.fst` in a build with
+    /// `--features trace-fst`.
     #[arg(long, conflicts_with = "seeds")]
     pub vcd: Option<PathBuf>,
     /// Print the summary as JSON.
