@@ -128,7 +128,7 @@ formal:
 # Coverage build (rtl-sim feature `coverage`, its own copy of the crates in target/): every RtlCore instance
 # of the run leaves a coverage file in build/coverage-rtl/dat.
 COV_DIR   := build/coverage-rtl
-COV_TESTS ?= --test random --test directed
+COV_TESTS ?= --test directed --test coverage
 coverage-rtl:
 	rm -rf $(COV_DIR) && mkdir -p $(COV_DIR)/dat
 	@[ -f build/.gitignore ] || printf '*\n' > build/.gitignore
