@@ -432,3 +432,81 @@ fn validated_api_rejects_what_the_hardware_must_not_see() {
     let e = p.plan(&c).unwrap_err().to_string();
     assert!(e.contains("axis x") && e.contains("allowed 0 ..= 16383.99993896"), "{e}");
 }
+
+// ---- RTL coverage corners (`make coverage-rtl`): values the regression streams do not produce, each with its
+// ---- expectation from rtl/SPEC.md.
+
+#[test]
+fn delay_63_one_sample_lines_keep_over_64_lines_in_flight() {
+    // SPEC 6/7: a line completes at f+4 with f = e+1+D, and mode-0 lines (section 4) need no result credit, so
+    // with D = 63 and 1-sample continue lines popped every edge, more than 64 lines are in flight at once.
+    let mut tb = Tb::new("delay_63_one_sample_lines_keep_over_64_lines_in_flight", constant(900));
+    tb.reg(REG_DELAY, 63);
+    tb.run(2);
+    assert_eq!(tb.out(tb.edge() - 1).delay, 63, "DELAY accepted while idle");
+    let mut first = raw_task(500.0, 500.0, 0.0, 0.0, 1, 0, 0, 0);
+    first.mode = 0;
+    tb.task(first);
+    for _ in 0..149 {
+        let mut t = raw_task(0.0, 0.0, 0.0, 0.0, 1, 0, 0, 0);
+        t.mode = 0;
+        t.cont = true;
+        tb.task(t);
+    }
+    tb.run(400);
+    let a: Vec<u64> = (0..150).map(|k| tb.accepted(k)).collect();
+    // The FIFO never fills when one task is popped per edge, so the tasks are accepted on consecutive edges.
+    assert_eq!(a[149] - a[20], 129, "tasks 20..149 accepted (and popped) one per edge");
+    let idle = tb.first_edge(a[149], |o| o.busy == 0).expect("idle again");
+    assert!(idle >= a[149] + 1 + XF_LATENCY + 63 + 4, "busy until the last line completes, D = 63 later");
+    assert!(tb.outs[a[149] as usize..idle as usize].iter().all(|o| o.res_valid == 0 && o.pix_valid == 0));
+    tb.assert_lockstep();
+}
+
+#[test]
+fn n_14336_all_above_threshold_counts_bits_11_to_13() {
+    // SPEC 6: count = N, nabove = pixels with p >= T, sv = sum(p - T), sw = sum(i * (p - T)); N = 0x3800.
+    let mut tb = Tb::new("n_14336_all_above_threshold_counts_bits_11_to_13", constant(16383));
+    let n: u64 = 14336;
+    tb.task(raw_task(100.0, 100.0, 0.5, 0.0, n as u16, 0, 0, 1));
+    tb.run(n + 40);
+    tb.assert_lockstep();
+    let r = tb.c.drv.log.results.first().map(|r| r.1).expect("a record");
+    assert_eq!((r.count as u64, r.nabove as u64), (n, n));
+    assert_eq!(r.sv as u64, n * 16382);
+    assert_eq!(r.sw, 16382 * n * (n - 1) / 2);
+}
+
+#[test]
+fn a_16384_full_scale_pixel_sum_reaches_bit_27() {
+    // SPEC 6: the pixel sum of A = 16384 codes of 16383 is 2^28 - 2^14; p = floor(sum / A) = 16383.
+    let mut tb = Tb::new("a_16384_full_scale_pixel_sum_reaches_bit_27", constant(16383));
+    tb.task(raw_task(3000.0, 3000.0, 0.0, 0.0, 1, 14, 0, 0));
+    tb.run(16384 + 40);
+    tb.assert_lockstep();
+    let r = tb.c.drv.log.results.first().map(|r| r.1).expect("a record");
+    assert_eq!((r.pmin, r.pmax, r.count, r.sv), (16383, 16383, 1, 16383));
+}
+
+#[test]
+fn offsets_16384_and_minus_32768_clamp_the_dac() {
+    // SPEC 12: XF_OX/XF_OY take the sign extension of wdata[15:0]; XF_COMMIT copies them into the active set.
+    // With the identity matrix a beam at 100 plus 16384 is above 16383 and minus 32768 below 0: both clamp.
+    let mut tb = Tb::new("offsets_16384_and_minus_32768_clamp_the_dac", constant(900));
+    let sample_at = |tb: &mut Tb| {
+        tb.task(raw_task(100.0, 100.0, 0.0, 0.0, 1, 0, 0, 0));
+        tb.run(20);
+        let j = tb.accepted(tb.c.drv.log.tasks.len() - 1) + 1 + XF_LATENCY;
+        dac(tb.out(j))
+    };
+    for (off, want) in [(0x4000u32, 16383u16), (0xFFFF_8000, 0), (0, 100)] {
+        for (k, addr) in [REG_XF_OX, REG_XF_OY, REG_XF_COMMIT].into_iter().enumerate() {
+            tb.reg(addr, if k == 2 { 1 } else { off });
+            tb.run(1);
+        }
+        tb.run(2);
+        assert_eq!(sample_at(&mut tb), (want, want), "offset {off:#x}");
+    }
+    assert_eq!(tb.out(tb.edge() - 1).cnt_cfgerr, 0, "every offset write is in range");
+    tb.assert_lockstep();
+}
