@@ -56,7 +56,8 @@ help:
 	@echo "  make clean-hw   remove $(HW_BUILD) and build/ecp5"
 	@echo "  make formal     yosys-smtbmc proofs of the RTL invariants (FIFO occupancy/pointers, position never"
 	@echo "                  wraps) and a bounded check of the whole core (credits, accumulators) -> build/formal/"
-	@echo "  make coverage-rtl  Verilator line+toggle coverage of the random + directed lockstep tests; report of"
+	@echo "  make coverage-rtl  Verilator line+toggle coverage of the default regression (coverage test) +"
+	@echo "                  directed lockstep tests; report of"
 	@echo "                  uncovered RTL in build/coverage-rtl/report.txt, fails on any not in"
 	@echo "                  tools/rtl_coverage_waivers.txt"
 	@echo "  make test-variants  X-unique model with random reset on seeds X_SEEDS=$(X_SEEDS), FIFO depths 2 and"
@@ -128,7 +129,7 @@ formal:
 # Coverage build (rtl-sim feature `coverage`, its own copy of the crates in target/): every RtlCore instance
 # of the run leaves a coverage file in build/coverage-rtl/dat.
 COV_DIR   := build/coverage-rtl
-COV_TESTS ?= --test random --test directed
+COV_TESTS ?= --test directed --test coverage
 coverage-rtl:
 	rm -rf $(COV_DIR) && mkdir -p $(COV_DIR)/dat
 	@[ -f build/.gitignore ] || printf '*\n' > build/.gitignore
