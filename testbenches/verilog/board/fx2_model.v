@@ -7,7 +7,7 @@
 // filled to PKT_WORDS words, or ended by PKTEND), and the FIFO is full when no buffer is free for the next word.
 // Every protocol violation the FPGA could commit is counted in `errors` with a message: read of an empty or
 // unselected FIFO, write into a full one, SLRD and SLWR together, PKTEND on the wrong FIFO or with nothing to
-// commit (zero-length packet), two drivers on FD, unknown (x) values written.
+// commit (zero-length packet), two drivers on FD, unknown (x) values written, unknown FIFOADR under a strobe.
 `timescale 1ns/1ps
 
 module fx2_model #(
@@ -79,12 +79,19 @@ module fx2_model #(
     endtask
 
     always @(posedge ifclk) begin
+        // FIFOADR must be a known level under an active strobe: an x/z FIFOADR (e.g. an undriven pin) selects no
+        // endpoint, and `!=` against x is never true, so the comparisons below use `!==`. (Unknown strobe levels
+        // are the testbench's check: the pins are legitimately x before the FPGA's reset reaches them.)
+        if ((slrd_n === 1'b0 || slwr_n === 1'b0 || pktend_n === 1'b0) && ^fifoadr === 1'bx) begin
+            errors = errors + 1;
+            $display("%t fx2_model: ERROR strobe with unknown FIFOADR=%b", $time, fifoadr);
+        end
         if (!slrd_n && !slwr_n) begin
             errors = errors + 1;
             $display("%t fx2_model: ERROR SLRD and SLWR asserted together", $time);
         end
         if (!slrd_n) begin
-            if (fifoadr != 2'b00 || sloe_n) begin
+            if (fifoadr !== 2'b00 || sloe_n !== 1'b0) begin
                 errors = errors + 1;
                 $display("%t fx2_model: ERROR read with FIFOADR=%b SLOE#=%b", $time, fifoadr, sloe_n);
             end else if (ep2_rd == ep2_wr) begin
@@ -96,7 +103,7 @@ module fx2_model #(
             end
         end
         if (!slwr_n) begin
-            if (fifoadr != 2'b10) begin
+            if (fifoadr !== 2'b10) begin
                 errors = errors + 1;
                 $display("%t fx2_model: ERROR write with FIFOADR=%b", $time, fifoadr);
             end else if (ep6_full(1'b0)) begin
@@ -115,7 +122,7 @@ module fx2_model #(
             end
         end
         if (!pktend_n) begin
-            if (fifoadr != 2'b10) begin
+            if (fifoadr !== 2'b10) begin
                 errors = errors + 1;
                 $display("%t fx2_model: ERROR PKTEND with FIFOADR=%b", $time, fifoadr);
             end else if (ep6_wr == ep6_commit) begin

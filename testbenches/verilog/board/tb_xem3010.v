@@ -25,7 +25,8 @@ module tb_xem3010;
     wire        slrd_n, slwr_n, sloe_n, pktend_n, flaga, flagb, muxsel;
     wire [1:0]  fifoadr;
 
-    assign adc_d = dac_x;   // analog chain: ADC code = DAC x code, zero delay
+    reg adc_from_y = 1'b0;   // step 7 wires the ADC to the DAC y pins instead
+    assign adc_d = adc_from_y ? dac_y : dac_x;   // analog chain: ADC code = DAC code, zero delay
 
     xem3010_top #(.FX2_PKT_WORDS(8)) dut (
         .clk1_i         (clk1),
@@ -201,9 +202,99 @@ module tb_xem3010;
         end
     endtask
 
+    // ------------------------------------------------------------------------------ FX2 bus monitors (pins)
+    // Checked at every FX2 edge (posedge IFCLK, where the FX2 acts on the strobes), from the fx2_phy contract in
+    // rtl/board/fx2_phy.v and rtl/board/README.md. Each kind of violation prints at most MON_MSGS FAIL lines
+    // (bounded log) but every occurrence counts into `fails`.
+    localparam integer PHY_BURST   = 32;    // xem3010_top: fx2_phy BURST
+    localparam integer PHY_PKTEND  = 250;   // xem3010_top: fx2_phy PKTEND_IDLE
+    localparam integer MON_MSGS    = 5;
+    integer m_win = 0, m_burst = 0, m_pe = 0, m_rst = 0;   // violations per monitor
+    integer win_strobes = 0;     // SLWR / PKTEND strobes in the current FPGA-drives-FD window
+    reg     win_wr = 1'b0;       // the FPGA drives FD (bus turned to EP6)
+    integer rd_waiting = 0;      // reads since the bus last drove EP6 while the PHY had a word EP6 had room for
+    integer since_wr = -1;       // FX2 edges since the last SLWR strobe, -1: none yet
+    reg     turned = 1'b0;       // the bus left EP6 (or a read happened) since the last SLWR strobe
+    integer pe_exact = 0;        // PKTENDs checked for the exact idle gap (no turnaround since the last write)
+    always @(posedge ifclk) begin
+        // (a) A turnaround to EP6 is made only for something to write: every window in which the FPGA drives FD
+        //     holds at least one SLWR or PKTEND strobe (fx2_phy: ST_RD -> ST_RD2WR only on tx_want).
+        if (dut.fd_oe === 1'b1) begin
+            if (!win_wr) begin
+                win_wr      = 1'b1;
+                win_strobes = 0;
+            end
+            if (slwr_n === 1'b0 || pktend_n === 1'b0) win_strobes = win_strobes + 1;
+            rd_waiting = 0;
+        end else if (win_wr) begin
+            win_wr = 1'b0;
+            if (win_strobes == 0) begin
+                m_win = m_win + 1;
+                fails = fails + 1;
+                if (m_win <= MON_MSGS) $display("%t FAIL: bus turned to EP6 and back with no SLWR / PKTEND", $time);
+            end
+        end
+        // (b) Burst fairness: while the PHY holds a word for the host and EP6 has room (FLAGB high), at most
+        //     BURST reads of EP2 are issued before the bus turns to EP6 (README: bursts of up to 32 words when
+        //     both directions have work); +2 for the flag / decision pipeline.
+        if (slrd_n === 1'b0 && dut.u_fx2.txf_valid === 1'b1 && flagb === 1'b1) begin
+            rd_waiting = rd_waiting + 1;
+            if (rd_waiting == PHY_BURST + 3) begin
+                m_burst = m_burst + 1;
+                fails = fails + 1;
+                if (m_burst <= MON_MSGS)
+                    $display("%t FAIL: %0d EP2 reads while EP6 waits (BURST = %0d): the IN side is starved", $time,
+                             rd_waiting, PHY_BURST);
+            end
+        end
+        // (c) PKTEND timing: a short packet is committed after PKTEND_IDLE idle cycles, i.e. its PKTEND strobe comes
+        //     PKTEND_IDLE + 1 FX2 edges after the last SLWR strobe when the bus stayed on EP6 (never earlier; later
+        //     only if the bus served EP2 in between).
+        if (slrd_n === 1'b0 || dut.fd_oe !== 1'b1) turned = 1'b1;
+        if (since_wr >= 0) since_wr = since_wr + 1;
+        if (pktend_n === 1'b0) begin
+            if (since_wr >= 0 && (since_wr < PHY_PKTEND + 1 || (!turned && since_wr != PHY_PKTEND + 1))) begin
+                m_pe = m_pe + 1;
+                fails = fails + 1;
+                if (m_pe <= MON_MSGS)
+                    $display("%t FAIL: PKTEND %0d FX2 edges after the last SLWR (expected %0d%0s)", $time, since_wr,
+                             PHY_PKTEND + 1, turned ? " or more" : "");
+            end
+            if (since_wr >= 0 && !turned) pe_exact = pe_exact + 1;
+            since_wr = -1;
+        end
+        if (slwr_n === 1'b0) begin
+            since_wr = 0;
+            turned   = 1'b0;
+        end
+    end
+
+    // (d) Reset: the FX2 pins are known levels, and the PHY's bus-control state is defined (not x: Icarus starts every reg at x) in every cycle after
+    //     the synchronous reset is released -- the reset puts the bus state machine in ST_RD with SLOE asserted.
+    always @(negedge clk1) begin
+        if (dut.rst === 1'b0 && ^{slrd_n, slwr_n, pktend_n, sloe_n, fifoadr, dut.fd_oe} === 1'bx) begin
+            m_rst = m_rst + 1;
+            fails = fails + 1;
+            if (m_rst <= MON_MSGS)
+                $display("%t FAIL: FX2 pin unknown after reset: SLRD#=%b SLWR#=%b PKTEND#=%b SLOE#=%b FIFOADR=%b",
+                         $time, slrd_n, slwr_n, pktend_n, sloe_n, fifoadr);
+        end
+        if (dut.rst === 1'b0 &&
+            ^{dut.u_fx2.state_q, dut.u_fx2.rd_q, dut.u_fx2.wr_q, dut.u_fx2.pe_q, dut.u_fx2.oe_q, dut.u_fx2.sloe_q,
+              dut.u_fx2.adr_q, dut.u_fx2.cred_q, dut.u_fx2.pkt_q, dut.u_fx2.pend_q, dut.u_fx2.idle_q,
+              dut.u_fx2.burst_q} === 1'bx) begin
+            m_rst = m_rst + 1;
+            fails = fails + 1;
+            if (m_rst <= MON_MSGS)
+                $display("%t FAIL: fx2_phy control state unknown after reset (state_q = %b)", $time,
+                         dut.u_fx2.state_q);
+        end
+    end
+
     // ---------------------------------------------------------------------------------------------- sequence
     localparam NBP = 20;   // lines of the backpressure test
     localparam NMX = 10;   // lines of the mixed-traffic test
+    localparam NJUNK = 200;   // bad header words of the fairness test
     integer i, k, x0, ep2_before;
     initial begin
         if ($test$plusargs("vcd")) begin
@@ -283,14 +374,51 @@ module tb_xem3010;
         end
         drain_rand = 1'b0;
 
-        // 6. Final STATUS: one bad header, no error flags, D = 2, sequence 1.
+        // 6. Burst fairness: one TRACK|IMAGE line (A = 16, N = 64, dx = 1.0) streams pixels out while NJUNK bad
+        //    header words are queued on EP2 (host_rx discards them as fast as they arrive, so EP2 stays busy for
+        //    ~2 * NJUNK cycles); monitor (b) checks that EP6 still gets its turn every BURST reads.
+        send_task(28'd5000 << 14, 28'd0, 28'd1 << 14, 28'd0, 15'd64, 4'd4, 16'd5, 14'd0, 8'hC0, M_TRACK | M_IMAGE,
+                  1'b0);
+        for (i = 0; i < NJUNK; i = i + 1) fx.ep2_push(16'h1234);
+        wait_for(0, NBP + 2 + NMX, 20000);
+        wait_for(1, 8 + 32 * NMX + 64, 20000);
+        check(r_id[NBP + 1 + NMX] == 8'hC0 && r_flags[NBP + 1 + NMX] == 4'd0 &&
+              r_pmin[NBP + 1 + NMX] == 5007 && r_pmax[NBP + 1 + NMX] == 5007 + 16 * 63, "fairness: result");
+        for (i = 0; i < 64; i = i + 1) begin
+            check(p_id[8 + 32 * NMX + i] == 8'hC0 && p_index[8 + 32 * NMX + i] == i &&
+                  p_value[8 + 32 * NMX + i] == 5007 + 16 * i, "fairness: pixel id / index / value");
+        end
+
+        // 7. dy round trip, bit 0 included: ADC = DAC y code, A = 1, N = 8, dx = 0, y0 = 500 + 16383/16384,
+        //    dy = 2 + 1/16384 (odd raw value). Sample k is held at y0 + k * dy, DAC code floor(.) (rtl/SPEC.md):
+        //    500 at k = 0, then 500 + 2k + 1 -- the +1 comes only from dy bit 0 (without it: 500 + 2k).
+        repeat (50) @(posedge clk1);
+        adc_from_y = 1'b1;
+        send_task(28'd2000 << 14, (28'd500 << 14) | 28'd16383, 28'd0, (28'd2 << 14) | 28'd1, 15'd8, 4'd0, 16'd2,
+                  14'd0, 8'hD1, M_TRACK | M_IMAGE, 1'b0);
+        send_task(28'd2000 << 14, (28'd600 << 14), 28'd0, -((28'd2 << 14) | 28'd1), 15'd8, 4'd0, 16'd2,
+                  14'd0, 8'hD2, M_TRACK | M_IMAGE, 1'b0);
+        wait_for(0, NBP + 4 + NMX, 5000);
+        wait_for(1, 8 + 32 * NMX + 64 + 16, 5000);
+        adc_from_y = 1'b0;
+        for (i = 0; i < 8; i = i + 1) begin
+            check(p_id[8 + 32 * NMX + 64 + i] == 8'hD1 && p_index[8 + 32 * NMX + 64 + i] == i &&
+                  p_value[8 + 32 * NMX + 64 + i] == ((i == 0) ? 500 : 500 + 2 * i + 1),
+                  "dy (odd, positive): pixel = floor(y0 + k * dy)");
+            // y0 = 600.0, dy = -(2 + 1/16384): y_k = 600 - 2k - k/16384, floor = 600 - 2k - 1 for k >= 1
+            check(p_id[8 + 32 * NMX + 64 + 8 + i] == 8'hD2 && p_index[8 + 32 * NMX + 64 + 8 + i] == i &&
+                  p_value[8 + 32 * NMX + 64 + 8 + i] == ((i == 0) ? 600 : 600 - 2 * i - 1),
+                  "dy (odd, negative): pixel = floor(y0 + k * dy)");
+        end
+
+        // 8. Final STATUS: 1 + NJUNK bad headers, no error flags, D = 2, sequence 1.
         send_status_req;
         wait_for(2, 2, 2000);
         check(s_word[0] == 16'hA301, "STATUS sequence 1");
         check(s_word[1] == 16'h0002, "STATUS idle, no error flags, D = 2");
         check(s_word[2] == 16'd0 && s_word[3] == 16'd0 && s_word[4] == 16'd0 && s_word[5] == 16'd0 &&
               s_word[6] == 16'd0, "STATUS error counters 0");
-        check(s_word[7] == 16'd1, "STATUS one bad header counted");
+        check(s_word[7] == 1 + NJUNK, "STATUS 1 + NJUNK bad headers counted");
 
         repeat (400) @(posedge clk1);   // let the PHY commit the last short packet
         check(fx.errors == 0, "no FX2 protocol violation");
@@ -298,7 +426,8 @@ module tb_xem3010;
         check(fx.ep6_rd == fx.ep6_wr && fx.ep6_commit == fx.ep6_wr && plen == 0,
               "every FPGA word committed and read, no partial packet");
         check(fx.commits > 0, "short packets committed with PKTEND");
-        check(n_bad == 0 && n_pix == 8 + 32 * NMX && n_res == NBP + 1 + NMX && n_stat == 2, "packet counts");
+        check(n_bad == 0 && n_pix == 8 + 32 * NMX + 64 + 16 && n_res == NBP + 4 + NMX && n_stat == 2, "packet counts");
+        check(pe_exact > 0, "PKTEND idle gap measured at least once with the bus left on EP6");
         $display("tb_xem3010: %0d host words, %0d FPGA words, %0d PKTEND, %0d results, %0d pixels, %0d status",
                  fx.reads, fx.writes, fx.commits, n_res, n_pix, n_stat);
         if (fails == 0) begin
