@@ -53,6 +53,7 @@
 //! # let _ = p;
 //! ```
 
+pub mod acquire;
 pub mod cog;
 pub mod config;
 pub mod coords;
