@@ -34,6 +34,7 @@
 //! * The truth an error is measured against is the SEM's pattern pose (for a moving pattern, at the time its
 //!   line crossed the pattern).
 
+pub mod acquire;
 pub mod crlb;
 pub mod errmap;
 pub mod imaging;

@@ -29,6 +29,8 @@ pub enum ExpError {
         got: u8,
     },
     Crlb(scan_firmware::CrlbError),
+    /// The firmware's image-based acquisition (settings, templates, image sizes).
+    Acquire(scan_firmware::acquire::AcquireError),
 }
 
 impl std::fmt::Display for ExpError {
@@ -42,6 +44,7 @@ impl std::fmt::Display for ExpError {
             ExpError::Firmware(e) => write!(f, "firmware protocol error: {e}"),
             ExpError::Delay { wanted, got } => write!(f, "the core refused DELAY = {wanted} (delay_o = {got})"),
             ExpError::Crlb(e) => write!(f, "{e}"),
+            ExpError::Acquire(e) => write!(f, "acquisition: {e}"),
         }
     }
 }
@@ -61,6 +64,16 @@ impl From<scan_firmware::SettingsError> for ExpError {
 impl From<FirmwareError> for ExpError {
     fn from(e: FirmwareError) -> Self {
         ExpError::Firmware(e)
+    }
+}
+impl From<scan_firmware::acquire::AcquireError> for ExpError {
+    fn from(e: scan_firmware::acquire::AcquireError) -> Self {
+        ExpError::Acquire(e)
+    }
+}
+impl From<scan_firmware::CalibrationError> for ExpError {
+    fn from(e: scan_firmware::CalibrationError) -> Self {
+        ExpError::Acquire(e.into())
     }
 }
 impl From<scan_firmware::CrlbError> for ExpError {

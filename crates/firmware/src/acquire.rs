@@ -573,6 +573,11 @@ impl Acquisition {
         &self.cfg
     }
 
+    /// The coarse and the fine template.
+    pub fn templates(&self) -> (&Gray16, &Gray16) {
+        (&self.coarse_template, &self.fine_template)
+    }
+
     pub fn breakdown(&self) -> &Breakdown {
         &self.breakdown
     }

@@ -8,10 +8,11 @@ use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 
 use clap::Args;
+use clap::ValueEnum;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use plotters::prelude::*;
 use rtl_sim::RtlCore;
-use scan_experiments::square::{self, PathSpec, SquareConfig, SquareObserver, SquareResult};
+use scan_experiments::square::{self, Init, PathSpec, SquareConfig, SquareError, SquareObserver, SquareResult};
 use scan_experiments::Preset;
 
 use crate::cmd_plot::{
@@ -19,12 +20,31 @@ use crate::cmd_plot::{
     PresetArg,
 };
 
-/// Exit code when the pattern was lost (the run is incomplete).
+/// Exit code when the pattern was lost for good or not found at the start (the run is incomplete).
 pub const EXIT_LOST: i32 = 3;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum InitArg {
+    /// Start from the truth: the ring alone on the specimen at the path's start (the paper's run).
+    Truth,
+    /// From an unknown start: the work cell, the firmware finds the tool at low magnification and zooms onto its
+    /// ring (template matching on images the core acquires); recovers a lost pattern by images.
+    Image,
+}
+
+fn parse_point(s: &str) -> Result<(f64, f64), String> {
+    let (x, y) = s.split_once(',').ok_or_else(|| format!("`{s}`: expected X,Y (um)"))?;
+    let p = |v: &str| v.trim().parse::<f64>().map_err(|e| format!("`{v}`: {e}"));
+    let (x, y) = (p(x)?, p(y)?);
+    if !(x.is_finite() && y.is_finite()) {
+        return Err(format!("`{s}`: not finite"));
+    }
+    Ok((x, y))
+}
 
 #[derive(Args, Debug)]
 #[command(
-    after_help = "Exit status: 0 done, 1 RTL and golden model diverged, 2 bad options or files, 3 the pattern was lost."
+    after_help = "Exit status: 0 done, 1 RTL and golden model diverged, 2 bad options or files, 3 the pattern was lost for good (or, --init image, not found)."
 )]
 pub struct SquareArgs {
     /// Scenario file (TOML; see scenarios/): path, preset, seed, drift, robot. Options given here override it.
@@ -64,6 +84,16 @@ pub struct SquareArgs {
     /// Print the summary as JSON (and no progress bar).
     #[arg(long)]
     pub json: bool,
+    /// Where the ring is at the start: the truth (default, the paper's run) or found by images from an unknown
+    /// start (`make run`).
+    #[arg(long, value_enum)]
+    pub init: Option<InitArg>,
+    /// --init image: the tool's reference point at the start (um, stage), instead of the random pose of --seed.
+    #[arg(long, value_parser = parse_point, allow_negative_numbers = true, value_name = "X,Y")]
+    pub start_um: Option<(f64, f64)>,
+    /// --init image: a lost pattern ends the run instead of being recovered by images.
+    #[arg(long)]
+    pub no_recover: bool,
 }
 
 /// The configuration the options (and the scenario) describe.
@@ -117,6 +147,26 @@ pub fn config_of(a: &SquareArgs) -> Result<SquareConfig, Box<dyn Error>> {
             )
             .into());
         }
+    }
+    match a.init {
+        Some(InitArg::Truth) => cfg.init = Init::Truth,
+        Some(InitArg::Image) if !matches!(cfg.init, Init::Image { .. }) => cfg.init = Init::image(),
+        _ => {}
+    }
+    if let Some((x, y)) = a.start_um {
+        let Init::Image { start_nm, .. } = &mut cfg.init else {
+            return Err("--start-um places the tool of an image-initialised run: add --init image".into());
+        };
+        let half = sem_sim::SceneConfig::workcell().half_range_nm() / 1000.0;
+        if !(x.abs() <= half && y.abs() <= half) {
+            return Err(
+                format!("--start-um {x},{y}: allowed each coordinate within +-{half} um (the working range)").into()
+            );
+        }
+        *start_nm = Some((x * 1000.0, y * 1000.0));
+    }
+    if a.no_recover {
+        cfg.recover = false;
     }
     if a.vcd.is_some() && cfg.golden_only {
         return Err("--vcd traces the Verilated RTL: drop --golden-only (and golden_only in the scenario)".into());
@@ -191,7 +241,28 @@ pub fn run(a: SquareArgs) -> Result<i32, Box<dyn Error>> {
         done: false,
         error: None,
     };
-    let r = square::run_observed(&cfg, &mut watch)?;
+    let r = match square::run_observed(&cfg, &mut watch) {
+        Ok(r) => r,
+        Err(SquareError::NotFound(why)) => {
+            if let Some(b) = &watch.bar {
+                b.finish_and_clear();
+            }
+            if a.json {
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&serde_json::json!({
+                        "command": "square", "seed": cfg.seed,
+                        "init": {"method": cfg.init.name(), "found": false, "reason": why},
+                        "recoveries": [],
+                    }))?
+                );
+            } else {
+                println!("scangen square: initialisation by images did not find the ring (seed {}): {why}", cfg.seed);
+            }
+            return Ok(EXIT_LOST);
+        }
+        Err(e) => return Err(e.into()),
+    };
     if let Some(b) = &watch.bar {
         b.finish_and_clear();
     }
@@ -226,7 +297,7 @@ pub fn run(a: SquareArgs) -> Result<i32, Box<dyn Error>> {
     let code = lockstep_exit(&r.stats);
     Ok(if code != 0 {
         code
-    } else if !r.lost.is_empty() {
+    } else if r.lost.len() > r.recoveries.len() {
         EXIT_LOST
     } else {
         0
@@ -337,6 +408,34 @@ fn print_summary(cfg: &SquareConfig, r: &SquareResult) {
         "  robot: {} steps, {} slips; line placements clamped to the DAC range: {}",
         r.robot_steps, r.robot_slips, r.placements_clamped
     );
+    match &r.init {
+        None => println!("  initialisation: from the truth (ring placed at the path's start)"),
+        Some(i) => println!(
+            "  initialisation by images: tool from ({:.1}, {:.1}) um; locked {} after the start (imaging {:.1}, matching {:.1} budget, zoom {:.1}, priming {:.1} ms), hand-over {:.0} nm and first position {} from the ring",
+            i.tool_start_nm.0 / 1000.0,
+            i.tool_start_nm.1 / 1000.0,
+            i.lock_time_ms().map_or("never".into(), |t| format!("{t:.1} ms")),
+            i.imaging_ms,
+            i.matching_ms,
+            i.zoom_ms,
+            i.priming_ms,
+            i.handover_error_nm,
+            i.lock_error_nm.map_or("-".into(), |e| format!("{e:.1} nm"))
+        ),
+    }
+    if let Some((t, (dx, dy))) = r.slip {
+        println!("  forced slip at {:.2} ms path time: ({:.2}, {:.2}) um", t * 1000.0, dx / 1000.0, dy / 1000.0);
+    }
+    for v in &r.recoveries {
+        println!(
+            "  recovered: lost at {:.2} ms path time ({}), re-locked {:.2} ms later after {} image(s), window {:.1} um",
+            v.lost_at_s * 1000.0,
+            v.reason,
+            v.recovered_after_s * 1000.0,
+            v.images,
+            v.window_nm / 1000.0
+        );
+    }
     if r.lost.is_empty() {
         println!("  lost events: 0");
     }
@@ -383,6 +482,29 @@ fn json(
     vcd: Option<&Path>,
 ) -> serde_json::Value {
     let dev = |d: &square::Deviation| serde_json::json!({"max_nm": num(d.max_nm), "rms_nm": num(d.rms_nm), "samples": d.samples});
+    let init_j = match &r.init {
+        None => serde_json::json!({"method": "truth", "lock_time_ms": null, "lock_error_nm": null}),
+        Some(i) => serde_json::json!({
+                "method": i.method, "found": true, "lock_time_ms": i.lock_time_ms().map(num),
+                "lock_error_nm": i.lock_error_nm.map(num), "handover_error_nm": num(i.handover_error_nm),
+                "tool_start_um": [i.tool_start_nm.0 / 1000.0, i.tool_start_nm.1 / 1000.0],
+                "view_centre_um": [i.view_centre_nm.0 / 1000.0, i.view_centre_nm.1 / 1000.0],
+                "coarse_score": i.coarse_score, "fine_score": i.fine_score,
+                "breakdown_ms": {"imaging": num(i.imaging_ms), "matching": num(i.matching_ms), "zoom": num(i.zoom_ms),
+                    "priming": num(i.priming_ms)},
+                "matching_wall_ms": i.matching_wall_ms}),
+    };
+    let slip_j = r.slip.map(|(t, (dx, dy))| serde_json::json!({"at_ms": t * 1000.0, "dx_nm": dx, "dy_nm": dy}));
+    let rec_j = r
+        .recoveries
+        .iter()
+        .map(|v| {
+            serde_json::json!({
+            "lost_at_ms": v.lost_at_s * 1000.0, "recovered_after_ms": v.recovered_after_s * 1000.0,
+            "reason": v.reason, "images": v.images, "window_um": v.window_nm / 1000.0,
+            "relocked_at_nm": [v.relocked_at_nm.0, v.relocked_at_nm.1]})
+        })
+        .collect::<Vec<_>>();
     let bc = &r.bc;
     serde_json::json!({
         "command": "square", "seed": cfg.seed, "preset": cfg.preset.name(), "path": cfg.path.describe(),
@@ -413,6 +535,7 @@ fn json(
             "drift_at_end": [bc.drift_at_end.0, bc.drift_at_end.1, bc.drift_at_end.2],
             "firmware_final": [bc.fw_final.0, bc.fw_final.1],
         },
+        "init": init_j, "slip": slip_j, "recoveries": rec_j,
         "csv": csv, "csv_trace": csv_trace, "png": png, "vcd": vcd, "stats": stats_json(&r.stats),
     })
 }

@@ -2,6 +2,7 @@
 //! mismatch waveform of the lockstep checker).
 
 mod bench;
+mod cmd_acquire;
 mod cmd_cosim;
 mod cmd_crlb;
 mod cmd_errmap;
@@ -43,6 +44,9 @@ enum Cmd {
     /// Track the rotation-detecting cross through more than a full turn (square scan rotated by the beam
     /// transform); angle and position error, highest tracked rotation rate (CSV + PNG).
     Rotate(cmd_rotate::RotateArgs),
+    /// Automated initialisation from an unknown start: find the tool at low magnification, zoom onto its ring,
+    /// lock (template matching on images the core acquires); single run with figures, or a sweep over seeds.
+    Acquire(cmd_acquire::AcquireArgs),
 }
 
 fn main() {
@@ -56,6 +60,7 @@ fn main() {
         Cmd::Crlb(a) => cmd_crlb::run(a),
         Cmd::Square(a) => cmd_square::run(a),
         Cmd::Rotate(a) => cmd_rotate::run(a),
+        Cmd::Acquire(a) => cmd_acquire::run(a),
     };
     match r {
         Ok(code) => std::process::exit(code),

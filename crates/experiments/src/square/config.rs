@@ -6,6 +6,8 @@ use scan_firmware::{TrackerConfig, CLOCK_HZ};
 use sem_sim::{RingPattern, SemConfig};
 
 use super::FIELD_MARGIN_NM;
+use scan_firmware::acquire::AcquireConfig;
+
 use crate::rig::{setting, ExpError, Preset};
 
 /// The path to drive.
@@ -255,6 +257,51 @@ pub struct SquareConfig {
     pub motion_every_cycles: u64,
     /// Record the true position every this many cycles. Default 50 (2 us). Range 1 ..= 25000.
     pub trace_every_cycles: u64,
+    /// Where the ring is at the start. Default [`Init::Truth`] (the paper's run as before).
+    pub init: Init,
+    /// A forced slip of the robot during the run (None: none).
+    pub slip: Option<Slip>,
+    /// After a lost pattern, recover by images and resume the trajectory ([`Init::Image`] runs only; with
+    /// [`Init::Truth`] there is no scene to image and a loss ends the run as before). Default true.
+    pub recover: bool,
+    /// At most this many recoveries per run. Default 10. Range 0 ..= 1000.
+    pub max_recoveries: u32,
+}
+
+/// How the loop knows where the ring is at the start.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Init {
+    /// From the truth: the ring alone on the specimen at the path's start, the tracker started there.
+    Truth,
+    /// From images (paper Section III-C): the work cell ([`sem_sim::SceneConfig::workcell`]) with the tool's
+    /// reference point at `start_nm` (stage; None: random from the seed, [`crate::acquire::start_pose`]), the
+    /// firmware's [`scan_firmware::acquire::Acquisition`] finds the tool at low magnification and zooms onto its
+    /// first ring, centring the tracking view so that the ring appears at the path's start; the robot carries the
+    /// tool. `acq.target_field_nm` is set to the path's start at run time.
+    Image { acq: Box<AcquireConfig>, start_nm: Option<(f64, f64)> },
+}
+
+impl Init {
+    pub fn name(&self) -> &'static str {
+        match self {
+            Init::Truth => "truth",
+            Init::Image { .. } => "image",
+        }
+    }
+
+    /// Image initialisation with the firmware's default indirect acquisition.
+    pub fn image() -> Init {
+        Init::Image { acq: Box::new(AcquireConfig::indirect()), start_nm: None }
+    }
+}
+
+/// A sudden displacement of the robot (a stick-slip "slip" far larger than the model's random ones), at path
+/// time `at_s`: from then on the true position is the robot model's plus (`dx_nm`, `dy_nm`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Slip {
+    pub at_s: f64,
+    pub dx_nm: f64,
+    pub dy_nm: f64,
 }
 
 impl SquareConfig {
@@ -282,6 +329,10 @@ impl SquareConfig {
             corner_window_ms: 3.0,
             motion_every_cycles: 4,
             trace_every_cycles: 50,
+            init: Init::Truth,
+            slip: None,
+            recover: true,
+            max_recoveries: 10,
         }
     }
 
@@ -393,6 +444,49 @@ impl SquareConfig {
         if !(1..=25_000).contains(&self.trace_every_cycles) {
             return Err(setting("trace_every_cycles", self.trace_every_cycles, "1 ..= 25000"));
         }
+        if let Some(sl) = self.slip {
+            if !(sl.at_s.is_finite() && sl.at_s >= 0.0) {
+                return Err(setting("slip.at_ms", sl.at_s * 1e3, ">= 0 ms (path time)"));
+            }
+            for (f, v) in [("slip.dx_um", sl.dx_nm), ("slip.dy_um", sl.dy_nm)] {
+                if !(v.is_finite() && v.abs() <= 20_000.0) {
+                    return Err(setting(f, v / 1000.0, "-20 ..= 20 um"));
+                }
+            }
+        }
+        if self.max_recoveries > 1000 {
+            return Err(setting("max_recoveries", self.max_recoveries, "0 ..= 1000"));
+        }
+        if let Init::Image { acq, start_nm } = &self.init {
+            acq.validate().map_err(|e| ExpError::Acquire(e.into()))?;
+            let field = acq.track_fov_um * 1000.0;
+            if (field - self.sem.field_of_view_nm).abs() > 1e-6 {
+                return Err(setting(
+                    "init.track_fov_um",
+                    acq.track_fov_um,
+                    format!("the tracking field the path is planned in, {} um", self.sem.field_of_view_nm / 1000.0),
+                ));
+            }
+            if let Some((x, y)) = start_nm {
+                let half = sem_sim::SceneConfig::workcell().half_range_nm();
+                for (f, v) in [("init.start_um.x", *x), ("init.start_um.y", *y)] {
+                    if !(v.is_finite() && v.abs() <= half) {
+                        return Err(setting(
+                            f,
+                            v / 1000.0,
+                            format!("-{} ..= {} um (the working range)", half / 1000.0, half / 1000.0),
+                        ));
+                    }
+                }
+            }
+        }
         Ok(())
+    }
+
+    /// The SEM of an [`Init::Image`] run: the preset's with the default work cell, in the tracking field at the
+    /// stage origin (the firmware's acquisition changes the view).
+    pub fn scene_sem(&self) -> SemConfig {
+        let sc = self.sem.clone().with_scene(sem_sim::SceneConfig::workcell());
+        SemConfig { field_of_view_nm: self.sem.field_of_view_nm, ..sc }
     }
 }

@@ -95,10 +95,12 @@ mod run;
 mod scenario;
 mod scoring;
 
-pub use config::{BcSettings, Drift, DriftStep, PathSpec, SquareConfig};
+pub use config::{BcSettings, Drift, DriftStep, Init, PathSpec, Slip, SquareConfig};
 pub use run::{run, run_observed, NoObserver, SquareError, SquareObserver};
 pub use scenario::{ScenarioError, ScenarioInfo};
-pub use scoring::{BcSummary, Deviation, EdgeStats, LostEvent, SeriesPoint, SquareResult, TruePoint};
+pub use scoring::{
+    BcSummary, Deviation, EdgeStats, InitReport, LostEvent, Recovery, SeriesPoint, SquareResult, TruePoint,
+};
 
 /// How long the loop goes on after a lost pattern (ms): the robot's stop (80 us latency) is in the trace.
 pub const LOST_GRACE_MS: f64 = 5.0;

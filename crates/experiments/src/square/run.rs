@@ -15,7 +15,11 @@ use scan_testbench::driver::RegWrite;
 use scan_testbench::{Cosim, RunInfo, Unchecked};
 use sem_sim::{PatternId, PatternSpec, PlacedPattern, Pose, Sem};
 
-use super::scoring::{summarise, LostEvent, SeriesPoint, SquareResult, TruePoint};
+use scan_firmware::acquire::{AcquireConfig, Acquisition, Outcome, View};
+use sem_sim::Gray16;
+
+use super::config::Init;
+use super::scoring::{summarise, InitReport, LostEvent, Recovery, SeriesPoint, SquareResult, TruePoint};
 use super::{SquareConfig, LOST_GRACE_MS};
 use crate::rig::{calibration_of, CoreLoop, ExpError, Flow, Loop, RunStats};
 
@@ -32,6 +36,8 @@ pub enum SquareError {
     Robot(nanorobot::ConfigError),
     /// A rejected actuation command.
     Command(nanorobot::CommandError),
+    /// Image initialisation did not find the ring (an outcome of the run, not a bad setting): every reason.
+    NotFound(String),
 }
 
 impl std::fmt::Display for SquareError {
@@ -41,6 +47,7 @@ impl std::fmt::Display for SquareError {
             SquareError::Control(e) => write!(f, "trajectory controller: {e}"),
             SquareError::Robot(e) => write!(f, "{e}"),
             SquareError::Command(e) => write!(f, "robot: {e}"),
+            SquareError::NotFound(why) => write!(f, "initialisation: the ring was not found: {why}"),
         }
     }
 }
@@ -74,6 +81,16 @@ impl From<sem_sim::ConfigError> for SquareError {
 }
 impl From<scan_firmware::FirmwareError> for SquareError {
     fn from(e: scan_firmware::FirmwareError) -> Self {
+        SquareError::Exp(e.into())
+    }
+}
+impl From<scan_firmware::acquire::AcquireError> for SquareError {
+    fn from(e: scan_firmware::acquire::AcquireError) -> Self {
+        SquareError::Exp(e.into())
+    }
+}
+impl From<scan_firmware::CalibrationError> for SquareError {
+    fn from(e: scan_firmware::CalibrationError) -> Self {
         SquareError::Exp(e.into())
     }
 }
@@ -139,20 +156,34 @@ pub fn run_observed(cfg: &SquareConfig, obs: &mut dyn SquareObserver) -> Result<
     cfg.validate()?;
     let path = cfg.path.build()?;
     let start = path.segments()[0].start_nm;
-    let mut sc = cfg.sem.clone();
-    sc.patterns = vec![PlacedPattern { spec: PatternSpec::Ring(cfg.ring), pose: Pose::new(start.0, start.1, 0.0) }];
-    let sem = Sem::new(sc, cfg.seed)?;
-    let fw = Tracker::new(cfg.tracker.clone(), calibration_of(&sem), sem.total_lag_samples())?;
-    let robot = Robot::new(RobotConfig { initial_position_nm: start, ..cfg.robot.clone() }, cfg.seed)?;
-    let path_start_s = cfg.lead_in_ms * 1e-3;
-    let ctl = TrajectoryController::new(cfg.controller_config(), path.clone(), path_start_s)?;
+    let (sem, robot_start, init) = match &cfg.init {
+        Init::Truth => {
+            let mut sc = cfg.sem.clone();
+            sc.patterns =
+                vec![PlacedPattern { spec: PatternSpec::Ring(cfg.ring), pose: Pose::new(start.0, start.1, 0.0) }];
+            (Sem::new(sc, cfg.seed)?, start, None)
+        }
+        Init::Image { acq, start_nm } => {
+            let sc = cfg.scene_sem();
+            let scene = sc.scene.clone().expect("scene_sem has a scene");
+            let tool = start_nm.unwrap_or_else(|| crate::acquire::start_pose(cfg.seed, scene.half_range_nm()));
+            let mut sem = Sem::new(sc.clone(), cfg.seed)?;
+            sem.set_tool_pose(tool.0, tool.1, 0.0)?;
+            let ring = sem.pattern_positions_nm()[0];
+            let offset = (ring.0 - tool.0, ring.1 - tool.1);
+            let acq = AcquireConfig { target_field_nm: start, ..(**acq).clone() };
+            let (ct, ft) = crate::acquire::templates_for(&sc, &acq)?;
+            (sem, ring, Some(ImageInit { acq, tool_start: tool, offset, templates: (ct, ft) }))
+        }
+    };
+    let robot = Robot::new(RobotConfig { initial_position_nm: robot_start, ..cfg.robot.clone() }, cfg.seed)?;
     let info = RunInfo {
         name: "square".into(),
         seed: cfg.seed,
         replay: format!("cargo run --release -p scangen -- square --seed {} (same options)", cfg.seed),
     };
     let delay = sem.total_lag_samples();
-    let parts = Parts { fw, robot, ctl, path, path_start_s };
+    let parts = Parts { robot, path, init };
     if cfg.golden_only {
         let mut c: Cosim<Sem, Golden, Unchecked> = Cosim::golden_only(sem, info);
         c.ls.set_vcd_dir(None);
@@ -165,12 +196,35 @@ pub fn run_observed(cfg: &SquareConfig, obs: &mut dyn SquareObserver) -> Result<
     }
 }
 
+/// What an image-initialised run needs besides the truth run's parts.
+struct ImageInit {
+    acq: AcquireConfig,
+    /// The tool's reference point at the start and the ring's offset from it (stage nm; the robot carries the
+    /// ring, the tool follows at -offset).
+    tool_start: (f64, f64),
+    offset: (f64, f64),
+    templates: (Gray16, Gray16),
+}
+
 struct Parts {
-    fw: Tracker,
     robot: Robot,
-    ctl: TrajectoryController,
     path: Path,
-    path_start_s: f64,
+    init: Option<ImageInit>,
+}
+
+/// A recovery in progress.
+struct Recovering {
+    /// Cycle at which the firmware knew the pattern was lost.
+    lost_cycle: u64,
+    /// Path time at the loss (frozen until the re-lock).
+    lost_path_s: f64,
+    reason: String,
+    /// Cycle at which the recovery's imaging starts (the robot's stop has acted).
+    start_at: u64,
+    /// The acquisition's outcome, once it has run.
+    relocked_cycle: Option<u64>,
+    images: u32,
+    window_nm: f64,
 }
 
 /// What the firmware applies at a tracking update's available cycle, or a lost pattern waiting for the
@@ -224,6 +278,19 @@ pub(super) struct Live<'a> {
     /// Every fed line's (path time, pmax, pmin).
     pub(super) lines: Vec<(f64, f64, f64)>,
     pub(super) error: Option<SquareError>,
+    /// Stage position of the tracking view's centre: true field position = robot + slip - this (0 for truth
+    /// runs, whose robot coordinates are the field's).
+    pub(super) view_centre: (f64, f64),
+    /// Image runs: the ring's offset from the tool's reference point (the robot carries the ring).
+    pub(super) tool_offset: Option<(f64, f64)>,
+    /// The forced slip's displacement once it happened.
+    pub(super) slip_nm: (f64, f64),
+    pub(super) slipped_at: Option<f64>,
+    /// Path time while a recovery runs (frozen at the loss).
+    frozen_path_s: Option<f64>,
+    recovering: Option<Recovering>,
+    pub(super) recoveries: Vec<Recovery>,
+    pub(super) init: Option<InitReport>,
 }
 
 pub(super) fn cyc_s(c: u64) -> f64 {
@@ -232,7 +299,13 @@ pub(super) fn cyc_s(c: u64) -> f64 {
 
 impl Live<'_> {
     fn path_t(&self, cycle: u64) -> f64 {
-        cyc_s(cycle) - self.path_start_s
+        self.frozen_path_s.unwrap_or(cyc_s(cycle) - self.path_start_s)
+    }
+
+    /// The carried ring's true position in the tracking field (nm).
+    fn true_field(&self) -> (f64, f64) {
+        let (x, y) = self.robot.position_nm();
+        (x + self.slip_nm.0 - self.view_centre.0, y + self.slip_nm.1 - self.view_centre.1)
     }
 
     fn set_point(&self, path_t: f64) -> (f64, f64) {
@@ -243,7 +316,10 @@ impl Live<'_> {
     fn move_robot(&mut self, sem: &mut Sem, now: u64) -> Result<(), SquareError> {
         self.robot.advance_to(cyc_s(now))?;
         let (x, y) = self.robot.position_nm();
-        sem.set_pattern_position(PatternId(0), x, y)?;
+        match self.tool_offset {
+            None => sem.set_pattern_position(PatternId(0), x + self.slip_nm.0, y + self.slip_nm.1)?,
+            Some(o) => sem.set_tool_pose(x + self.slip_nm.0 - o.0, y + self.slip_nm.1 - o.1, 0.0)?,
+        }
         Ok(())
     }
 
@@ -267,8 +343,15 @@ impl Live<'_> {
         if now.is_multiple_of(cfg.motion_every_cycles) {
             self.move_robot(sem, now)?;
         }
+        if let (Some(sl), None) = (cfg.slip, self.slipped_at) {
+            if self.frozen_path_s.is_none() && self.path_t(now) >= sl.at_s {
+                self.slip_nm = (sl.dx_nm, sl.dy_nm);
+                self.slipped_at = Some(self.path_t(now));
+                self.move_robot(sem, now)?;
+            }
+        }
         if now.is_multiple_of(cfg.trace_every_cycles) {
-            let (x, y) = self.robot.position_nm();
+            let (x, y) = self.true_field();
             self.trace.push(TruePoint { t_s: self.path_t(now), x_nm: x, y_nm: y });
         }
         if now.is_multiple_of(cfg.drift.update_every_cycles) {
@@ -291,8 +374,25 @@ impl Live<'_> {
                 Pending::Lost { reason, .. } => {
                     self.robot.command(cyc_s(now), ActuationCommand::STOP)?;
                     self.stopped = true;
-                    self.stop_at = Some(now + (LOST_GRACE_MS * 1e-3 * CLOCK_HZ) as u64);
-                    self.lost.push(LostEvent { t_s: self.path_t(now), reason, last_known_nm: self.last_known });
+                    let t = self.path_t(now);
+                    self.lost.push(LostEvent { t_s: t, reason: reason.clone(), last_known_nm: self.last_known });
+                    let can = cfg.recover && self.tool_offset.is_some();
+                    if can && (self.recoveries.len() as u32) < cfg.max_recoveries && self.recovering.is_none() {
+                        // Image the window once the stop has acted (the robot's latency), path time frozen.
+                        self.frozen_path_s = Some(t);
+                        let lat = (cfg.robot.latency_s * CLOCK_HZ).ceil() as u64;
+                        self.recovering = Some(Recovering {
+                            lost_cycle: now,
+                            lost_path_s: t,
+                            reason,
+                            start_at: now + lat,
+                            relocked_cycle: None,
+                            images: 0,
+                            window_nm: 0.0,
+                        });
+                    } else {
+                        self.stop_at = Some(now + (LOST_GRACE_MS * 1e-3 * CLOCK_HZ) as u64);
+                    }
                 }
             }
         }
@@ -307,9 +407,35 @@ impl Live<'_> {
         let cfg = self.cfg;
         let stamp = u.available_cycle - cfg.tracker.compute_cycles;
         self.robot.advance_to(cyc_s(stamp))?;
-        let true_at_stamp = self.robot.position_nm();
-        let t_stamp = self.path_t(stamp);
+        let true_at_stamp = self.true_field();
         let m = (u.position_nm.x, u.position_nm.y);
+        if let Some(init) = &mut self.init {
+            if init.lock_cycle.is_none() {
+                init.lock_cycle = Some(u.available_cycle);
+                init.lock_error_nm = Some((m.0 - true_at_stamp.0).hypot(m.1 - true_at_stamp.1));
+                init.priming_ms = (u.available_cycle - init.handover_cycle) as f64 / CLOCK_HZ * 1e3;
+            }
+        }
+        if let Some(rc) = self.recovering.as_ref().filter(|r| r.relocked_cycle.is_some()) {
+            // Re-locked: resume the path where it stopped, with a fresh controller (its integral and last error
+            // are from before the stop).
+            let frozen = self.frozen_path_s.take().unwrap_or(rc.lost_path_s);
+            self.path_start_s = cyc_s(stamp) - frozen;
+            self.ctl = TrajectoryController::new(cfg.controller_config(), self.path.clone(), self.path_start_s)?;
+            self.stopped = false;
+            self.d_prev = (0.0, 0.0);
+            let rc = self.recovering.take().expect("checked");
+            self.recoveries.push(Recovery {
+                lost_at_s: rc.lost_path_s,
+                lost_cycle: rc.lost_cycle,
+                recovered_after_s: (u.available_cycle - rc.lost_cycle) as f64 / CLOCK_HZ,
+                reason: rc.reason,
+                images: rc.images,
+                window_nm: rc.window_nm,
+                relocked_at_nm: m,
+            });
+        }
+        let t_stamp = self.path_t(stamp);
         self.last_known = m;
         let mid_s = [self.path_t(u.lines[0].line.mid_cycle), self.path_t(u.lines[1].line.mid_cycle)];
         let sp = self.set_point(t_stamp);
@@ -415,7 +541,59 @@ fn drive<C: SquareCore>(
     parts: Parts,
     obs: &mut dyn SquareObserver,
 ) -> Result<SquareResult, SquareError> {
-    let Parts { fw, robot, ctl, path, path_start_s } = parts;
+    let t_wall = std::time::Instant::now();
+    let Parts { robot, path, init } = parts;
+    let delay = c.sem_ref().total_lag_samples();
+    let start = path.segments()[0].start_nm;
+    // Where the tracker starts, in which view, and (image runs) the acquisition that found it.
+    let (fw, first, view, report, image) = match init {
+        None => {
+            let fw = Tracker::new(cfg.tracker.clone(), calibration_of(c.sem_ref()), delay)?;
+            let v = View { fov_um: c.sem_ref().field_of_view_um(), centre_nm: (0.0, 0.0) };
+            (fw, start, v, None, None)
+        }
+        Some(ii) => {
+            obs.progress(0.0, cfg.run_s());
+            let sem = c.sem_ref();
+            let current = View { fov_um: sem.field_of_view_um(), centre_nm: sem.view_centre_nm() };
+            let (ct, ft) = ii.templates.clone();
+            let mut a = Acquisition::new(ii.acq.clone(), ct, ft, current)?;
+            let d = crate::acquire::drive(c, &mut a, false, &mut |_, _| {})?;
+            let lock = match d.outcome {
+                Outcome::NotFound { reasons } => return Err(SquareError::NotFound(reasons.join("; "))),
+                Outcome::Locked(l) => *l,
+            };
+            let truth = lock.view.stage_to_field(c.sem_ref().pattern_positions_nm()[0]);
+            let ms = |cyc: u64| cyc as f64 / CLOCK_HZ * 1e3;
+            let b = d.breakdown;
+            let rep = InitReport {
+                method: "image".into(),
+                tool_start_nm: ii.tool_start,
+                view_centre_nm: lock.view.centre_nm,
+                handover_field_nm: lock.field_nm,
+                handover_error_nm: (lock.field_nm.0 - truth.0).hypot(lock.field_nm.1 - truth.1),
+                coarse_score: lock.coarse.as_ref().map(|m| m.result.best.score as f64),
+                fine_score: lock.fine.result.best.score as f64,
+                start_cycle: d.start_cycle,
+                handover_cycle: c.cycle(),
+                lock_cycle: None,
+                lock_error_nm: None,
+                imaging_ms: ms(b.imaging_cycles),
+                matching_ms: ms(b.matching_cycles),
+                zoom_ms: ms(b.zoom_cycles),
+                priming_ms: f64::NAN,
+                matching_wall_ms: d.matching_wall_ms,
+            };
+            let fw = Tracker::new(cfg.tracker.clone(), lock.view.calibration()?, delay)?;
+            (fw, lock.field_nm, lock.view, Some(rep), Some(ii))
+        }
+    };
+    // Truth runs: path time 0 at the lead-in's end from reset, exactly as before; image runs: from the hand-over.
+    let path_start_s = match &report {
+        None => cfg.lead_in_ms * 1e-3,
+        Some(_) => cyc_s(c.cycle()) + cfg.lead_in_ms * 1e-3,
+    };
+    let ctl = TrajectoryController::new(cfg.controller_config(), path.clone(), path_start_s)?;
     let sem0 = c.sem_ref();
     let live = RefCell::new(Live {
         cfg,
@@ -435,19 +613,26 @@ fn drive<C: SquareCore>(
         stopped: false,
         stop_at: None,
         lost: Vec::new(),
-        last_known: path.segments()[0].start_nm,
+        last_known: first,
         placements_clamped: 0,
         placements_refused: 0,
         raw: Vec::new(),
         trace: Vec::new(),
         lines: Vec::new(),
         error: None,
+        view_centre: view.centre_nm,
+        tool_offset: image.as_ref().map(|ii| ii.offset),
+        slip_nm: (0.0, 0.0),
+        slipped_at: None,
+        frozen_path_s: None,
+        recovering: None,
+        recoveries: Vec::new(),
+        init: report,
     });
     let total_s = cfg.run_s();
-    let end = (total_s * CLOCK_HZ).round() as u64;
+    let base_end = (total_s * CLOCK_HZ).round() as u64;
     let mut lp = Loop::new(fw, &*c);
-    let start = live.borrow().last_known;
-    lp.fw.add_pattern(Point2::new(start.0, start.1))?;
+    let pattern = lp.fw.add_pattern(Point2::new(first.0, first.1))?;
     let mut motion = |sem: &mut Sem, now: u64| {
         let mut l = live.borrow_mut();
         if l.error.is_none() {
@@ -456,6 +641,9 @@ fn drive<C: SquareCore>(
             }
         }
     };
+    let recover_capable = cfg.recover && image.is_some();
+    let lat = (cfg.robot.latency_s * CLOCK_HZ).ceil() as u64;
+    let wake = std::cell::Cell::new(None::<u64>);
     let mut on_event = |fw: &mut Tracker, ev: Event, _: &Sem| {
         let mut l = live.borrow_mut();
         match ev {
@@ -465,13 +653,20 @@ fn drive<C: SquareCore>(
                         l.error = Some(e);
                     }
                 }
+                Flow::Continue
             }
             Event::Lost { cycle, reason, .. } => {
-                l.pending.push_back(Pending::Lost { at: cycle, reason: reason.to_string() })
+                l.pending.push_back(Pending::Lost { at: cycle, reason: reason.to_string() });
+                if recover_capable {
+                    // Come back when the stop has acted, to start the recovery on time.
+                    wake.set(Some(cycle + lat + 1));
+                    Flow::Stop
+                } else {
+                    Flow::Continue
+                }
             }
-            Event::Primed { .. } => {}
+            Event::Primed { .. } => Flow::Continue,
         }
-        Flow::Continue
     };
     let tick = 25_000u64;
     obs.progress(0.0, total_s);
@@ -479,12 +674,55 @@ fn drive<C: SquareCore>(
         obs.rtl(r, 0, false);
     }
     loop {
-        let stop_at = live.borrow().stop_at.unwrap_or(u64::MAX);
+        let (stop_at, rec_at, shift) = {
+            let l = live.borrow();
+            let rec = l.recovering.as_ref().filter(|r| r.relocked_cycle.is_none()).map(|r| r.start_at);
+            // Everything after the original lead-in (initialisation, recoveries) moves the end.
+            let shift = ((l.frozen_path_s.map_or(l.path_start_s, |f| l.path_start_s.max(cyc_s(c.cycle()) - f))
+                - cfg.lead_in_ms * 1e-3)
+                * CLOCK_HZ)
+                .round()
+                .max(0.0) as u64;
+            (l.stop_at.unwrap_or(u64::MAX), rec, shift)
+        };
+        let end = base_end + shift;
         let now = c.cycle();
         if now >= end.min(stop_at) || live.borrow().error.is_some() {
             break;
         }
-        let until = (now + tick).min(end).min(stop_at);
+        if let Some(at) = rec_at.filter(|&at| now >= at) {
+            let _ = at;
+            let ii = image.as_ref().expect("recoveries only in image runs");
+            let last = live.borrow().last_known;
+            let (ct, ft) = ii.templates.clone();
+            let mut a = Acquisition::recover(ii.acq.clone(), ct, ft, view, last)?;
+            let d = crate::acquire::drive(c, &mut a, false, &mut motion)?;
+            let mut l = live.borrow_mut();
+            match d.outcome {
+                Outcome::Locked(lock) => {
+                    lp.fw.reacquire(pattern, Point2::new(lock.field_nm.0, lock.field_nm.1))?;
+                    let rc = l.recovering.as_mut().expect("recovering");
+                    rc.relocked_cycle = Some(c.cycle());
+                    rc.images = d.breakdown.images;
+                    rc.window_nm = lock.fine.request.side_nm();
+                }
+                Outcome::NotFound { reasons } => {
+                    let rc = l.recovering.take().expect("recovering");
+                    let t = l.path_t(c.cycle());
+                    l.lost.push(LostEvent {
+                        t_s: t,
+                        reason: format!("recovery after \"{}\" failed: {}", rc.reason, reasons.join("; ")),
+                        last_known_nm: last,
+                    });
+                    l.stop_at = Some(c.cycle() + (LOST_GRACE_MS * 1e-3 * CLOCK_HZ) as u64);
+                }
+            }
+            continue;
+        }
+        let mut until = (now + tick).min(end).min(stop_at).min(rec_at.unwrap_or(u64::MAX));
+        if let Some(w) = wake.take().filter(|&w| w > now) {
+            until = until.min(w);
+        }
         lp.run(c, until, &mut motion, &mut on_event)?;
         obs.progress(cyc_s(c.cycle()).min(total_s), total_s);
         let cyc = c.cycle();
@@ -496,7 +734,7 @@ fn drive<C: SquareCore>(
     if let Some(r) = c.rtl() {
         obs.rtl(r, cyc, true);
     }
-    let wall = lp.wall_s();
+    let wall = if report_is_truth(&live) { lp.wall_s() } else { t_wall.elapsed().as_secs_f64() };
     let report = c.finish();
     let mut stats = RunStats::default();
     stats.add(&*c, wall, &report);
@@ -506,4 +744,8 @@ fn drive<C: SquareCore>(
         return Err(e);
     }
     Ok(summarise(cfg, live, fw_stats, stats, cyc))
+}
+
+fn report_is_truth(l: &RefCell<Live<'_>>) -> bool {
+    l.borrow().init.is_none()
 }

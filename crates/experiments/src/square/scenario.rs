@@ -73,6 +73,24 @@ struct ScenarioFile {
     drift: Option<ScDrift>,
     robot: Option<ScRobot>,
     brightness_contrast: Option<ScBc>,
+    init: Option<ScInit>,
+    slip: Option<ScSlip>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ScInit {
+    method: Option<String>,
+    start_um: Option<[f64; 2]>,
+    recover: Option<bool>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ScSlip {
+    at_ms: f64,
+    dx_um: Option<f64>,
+    dy_um: Option<f64>,
 }
 
 #[derive(Deserialize)]
@@ -163,6 +181,12 @@ impl SquareConfig {
     /// cable_bias_nm_per_step = [3.0, -4.0]; slip_probability_per_step = 0.001; slip_max_nm = 40.0
     /// [brightness_contrast]
     /// enabled = true; filter = 0.05; reference_lines = 10
+    /// [init]                       # where the ring is at the start
+    /// method = "truth"             # truth | image (the work cell; the firmware finds the tool and its ring)
+    /// start_um = [120.0, -340.0]   # image: the tool's reference point (stage); default random from the seed
+    /// recover = true               # image: recover from a lost pattern by images and resume
+    /// [slip]                       # a forced robot slip at path time at_ms
+    /// at_ms = 100.0; dx_um = 2.5; dy_um = 0.0   # each -20 ..= 20 um
     /// ```
     pub fn from_scenario(text: &str, source: &str) -> Result<(SquareConfig, ScenarioInfo), ScenarioError> {
         let src = source.to_string();
@@ -359,6 +383,45 @@ impl SquareConfig {
                 }
                 cfg.bc.reference_lines = v;
             }
+        }
+        if let Some(i) = f.init {
+            match i.method.as_deref() {
+                None | Some("truth") => {
+                    if i.start_um.is_some() {
+                        return Err(bad("init.start_um", "given".into(), "only with init.method = \"image\"".into()));
+                    }
+                }
+                Some("image") => {
+                    let half = sem_sim::SceneConfig::workcell().half_range_nm() / 1000.0;
+                    let start_nm = match i.start_um {
+                        Some(p) => {
+                            if !p.iter().all(|v| v.is_finite() && v.abs() <= half) {
+                                return Err(bad(
+                                    "init.start_um",
+                                    format!("[{}, {}]", p[0], p[1]),
+                                    format!("each coordinate within +-{half} um (the working range)"),
+                                ));
+                            }
+                            Some((p[0] * 1000.0, p[1] * 1000.0))
+                        }
+                        None => None,
+                    };
+                    cfg.init = super::Init::Image {
+                        acq: Box::new(scan_firmware::acquire::AcquireConfig::indirect()),
+                        start_nm,
+                    };
+                }
+                Some(m) => return Err(bad("init.method", format!("\"{m}\""), "\"truth\" or \"image\"".into())),
+            }
+            if let Some(r) = i.recover {
+                cfg.recover = r;
+            }
+        }
+        if let Some(sl) = f.slip {
+            let at = num("slip.at_ms", sl.at_ms, 0.0, 1e8, false)?;
+            let dx = num("slip.dx_um", sl.dx_um.unwrap_or(0.0), -20.0, 20.0, false)?;
+            let dy = num("slip.dy_um", sl.dy_um.unwrap_or(0.0), -20.0, 20.0, false)?;
+            cfg.slip = Some(super::Slip { at_s: at * 1e-3, dx_nm: dx * 1000.0, dy_nm: dy * 1000.0 });
         }
         // Whatever the keys could not check alone (e.g. the drift's gain over the run's length).
         cfg.validate().map_err(|e| match e {

@@ -4,6 +4,8 @@
 use scan_control::Path;
 
 use super::run::{cyc_s, Live};
+use scan_firmware::CLOCK_HZ;
+
 use super::SquareConfig;
 use crate::rig::{mean_std, RunStats};
 
@@ -108,6 +110,59 @@ pub struct LostEvent {
     pub last_known_nm: (f64, f64),
 }
 
+/// How an image-initialised run found the ring.
+#[derive(Clone, Debug, PartialEq)]
+pub struct InitReport {
+    /// "image".
+    pub method: String,
+    /// The tool's reference point at the start (stage nm).
+    pub tool_start_nm: (f64, f64),
+    /// The tracking view's centre (stage nm): field = stage - this.
+    pub view_centre_nm: (f64, f64),
+    /// Where the acquisition handed the ring to the tracker (field nm), and how far that was from the truth.
+    pub handover_field_nm: (f64, f64),
+    pub handover_error_nm: f64,
+    pub coarse_score: Option<f64>,
+    pub fine_score: f64,
+    /// Cycles: the acquisition's first, the hand-over, the first tracked position.
+    pub start_cycle: u64,
+    pub handover_cycle: u64,
+    pub lock_cycle: Option<u64>,
+    /// The first tracked position minus the truth (nm).
+    pub lock_error_nm: Option<f64>,
+    /// Simulated time per phase (ms): imaging, matching (budget), zoom (settle), priming (hand-over to the
+    /// first position).
+    pub imaging_ms: f64,
+    pub matching_ms: f64,
+    pub zoom_ms: f64,
+    pub priming_ms: f64,
+    /// Wall time of the matches on this machine (ms).
+    pub matching_wall_ms: f64,
+}
+
+impl InitReport {
+    /// From the acquisition's first cycle to the first tracked position (ms simulated).
+    pub fn lock_time_ms(&self) -> Option<f64> {
+        self.lock_cycle.map(|c| (c - self.start_cycle) as f64 / CLOCK_HZ * 1e3)
+    }
+}
+
+/// A lost pattern that was found again.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Recovery {
+    /// Path time of the loss (s; the path stood still from then until the re-lock).
+    pub lost_at_s: f64,
+    pub lost_cycle: u64,
+    /// From the firmware knowing of the loss to the first tracked position after it (s simulated).
+    pub recovered_after_s: f64,
+    pub reason: String,
+    /// Images the recovery took and the side of the window that found the ring (nm).
+    pub images: u32,
+    pub window_nm: f64,
+    /// The first tracked position after it (field nm).
+    pub relocked_at_nm: (f64, f64),
+}
+
 /// Brightness/contrast tracking outcome.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct BcSummary {
@@ -178,6 +233,12 @@ pub struct SquareResult {
     /// Line placements the tracker refused (the measured position was used).
     pub placements_refused: u64,
     pub stats: RunStats,
+    /// Image initialisation (None: started from the truth).
+    pub init: Option<InitReport>,
+    /// Every recovery after a lost pattern, in order (a failed one ends the run and is in `lost` only).
+    pub recoveries: Vec<Recovery>,
+    /// The forced slip: path time (s) and displacement (nm), if it happened.
+    pub slip: Option<(f64, (f64, f64))>,
 }
 
 impl SquareResult {
@@ -352,6 +413,9 @@ pub(super) fn summarise(
         placements_clamped: live.placements_clamped,
         placements_refused: live.placements_refused,
         stats,
+        init: live.init,
+        recoveries: live.recoveries,
+        slip: live.slipped_at.map(|t| (t, live.slip_nm)),
         path,
     }
 }

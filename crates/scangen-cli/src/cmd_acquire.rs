@@ -1,0 +1,582 @@
+//! `scangen acquire`: automated initialisation from an unknown start (paper Section III-C,
+//! `scan_experiments::acquire`): random start poses of the tool in the 1 x 1 mm working range, low-mag find, zoom,
+//! lock; a single run (RTL in lockstep by default) with its figures, or a sweep over seeds.
+
+use std::error::Error;
+use std::path::{Path, PathBuf};
+
+use clap::{Args, ValueEnum};
+use plotters::prelude::*;
+use scan_experiments::acquire::{self, AcquireRun, AcquireSettings, AcquireSweep, KeptImage, MedMax};
+use scan_firmware::acquire::{AcquireConfig, Mode, Outcome};
+use scan_vision::Gray16;
+
+use crate::cmd_plot::{init_fonts, lockstep_exit, num, positive_f64, stats_json, stats_lines, PresetArg};
+
+/// Exit code of a single run that did not lock on the target (not found, false lock, lost at priming).
+pub const EXIT_NOT_LOCKED: i32 = 3;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum ModeArg {
+    /// Find the microgripper at low magnification, zoom onto its ring through the known offset.
+    Indirect,
+    /// Find the 2 um particle itself in a 40 um view centred on its nominal position.
+    Direct,
+}
+
+/// A range of seeds `A..B` (B exclusive).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Seeds(pub u64, pub u64);
+
+fn parse_seeds(s: &str) -> Result<Seeds, String> {
+    let (a, b) = s.split_once("..").ok_or_else(|| format!("`{s}`: expected A..B (B exclusive), e.g. 0..200"))?;
+    let a: u64 = a.trim().parse().map_err(|e| format!("`{a}`: {e}"))?;
+    let b: u64 = b.trim().parse().map_err(|e| format!("`{b}`: {e}"))?;
+    if b <= a || b - a > 100_000 {
+        return Err(format!("`{s}`: allowed A < B with at most 100000 seeds"));
+    }
+    Ok(Seeds(a, b))
+}
+
+fn parse_point(s: &str) -> Result<(f64, f64), String> {
+    let (x, y) = s.split_once(',').ok_or_else(|| format!("`{s}`: expected X,Y (um)"))?;
+    let p = |v: &str| v.trim().parse::<f64>().map_err(|e| format!("`{v}`: {e}"));
+    let (x, y) = (p(x)?, p(y)?);
+    if !(x.is_finite() && y.is_finite()) {
+        return Err(format!("`{s}`: not finite"));
+    }
+    Ok((x, y))
+}
+
+#[derive(Args, Debug)]
+#[command(
+    after_help = "Exit status: 0 locked (single run) or sweep done, 1 RTL and golden model diverged, 2 bad options or files, 3 a single run did not lock on the target (not found is an outcome, printed)."
+)]
+pub struct AcquireArgs {
+    /// Seed of the SEM's noise and of the random start pose (single run).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Sweep over seeds A..B (B exclusive), one run each; prints the success rate and the false locks.
+    #[arg(long, value_parser = parse_seeds)]
+    pub seeds: Option<Seeds>,
+    /// SEM conditions.
+    #[arg(long, value_enum, default_value_t = PresetArg::Tungsten)]
+    pub preset: PresetArg,
+    /// Run the golden model alone instead of the RTL in lockstep with it (allowed for sweeps and single runs).
+    #[arg(long)]
+    pub golden_only: bool,
+    #[arg(long, value_enum, default_value_t = ModeArg::Indirect)]
+    pub mode: ModeArg,
+    /// Start of the tool's reference point (um, stage frame), instead of the random pose of --seed.
+    #[arg(long, value_parser = parse_point, allow_negative_numbers = true, value_name = "X,Y")]
+    pub start_um: Option<(f64, f64)>,
+    /// Field of view of the coarse image (um; indirect 200 ..= 2000, default 1200).
+    #[arg(long, allow_negative_numbers = true)]
+    pub coarse_fov_um: Option<f64>,
+    /// Pixels per side of the coarse image (16 ..= 4096; default 512).
+    #[arg(long)]
+    pub coarse_pixels: Option<u32>,
+    /// Side of the first window in the tracking field (um; > 0 ..= 20, default 10).
+    #[arg(long, allow_negative_numbers = true)]
+    pub window_um: Option<f64>,
+    /// Coarse template from a greyscale image file (PNG/TIFF, 8 or 16 bit), drawn at the coarse image's pixel
+    /// size, reference point at its centre; default: rendered from the specimen model.
+    #[arg(long, value_name = "FILE")]
+    pub template: Option<PathBuf>,
+    /// Fine template from a greyscale image file (at the window's pixel size, 62.5 nm by default).
+    #[arg(long, value_name = "FILE")]
+    pub fine_template: Option<PathBuf>,
+    /// Output folder for the figures (single run; default out/acquire/).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    pub json: bool,
+    /// Figures' ring template: scale of the fine image in the figure.
+    #[arg(long, default_value_t = 3.0, value_parser = positive_f64, hide = true)]
+    pub fine_zoom: f64,
+}
+
+/// The settings the options describe (every input checked before anything runs or is written).
+pub fn settings_of(a: &AcquireArgs) -> Result<AcquireSettings, Box<dyn Error>> {
+    let mut s = AcquireSettings::new(a.preset.into(), a.seed);
+    s.golden_only = a.golden_only;
+    if a.mode == ModeArg::Direct {
+        let pp = s.sem.scene.as_ref().map(|sc| (sc.particle_pose.x_nm, sc.particle_pose.y_nm)).unwrap_or_default();
+        s.acq = AcquireConfig { track_fov_um: s.acq.track_fov_um, ..AcquireConfig::direct(pp) };
+    }
+    let acq = &mut s.acq;
+    if let Some(v) = a.coarse_fov_um {
+        let lo = if matches!(acq.mode, Mode::Indirect { .. }) { 200.0 } else { 1.0 };
+        if !(v.is_finite() && (lo..=2000.0).contains(&v)) {
+            return Err(format!("--coarse-fov-um {v}: allowed {lo} ..= 2000 um").into());
+        }
+        acq.coarse_view.fov_um = v;
+    }
+    if let Some(n) = a.coarse_pixels {
+        if !(16..=4096).contains(&n) {
+            return Err(format!("--coarse-pixels {n}: allowed 16 ..= 4096").into());
+        }
+        acq.coarse_pixels = n;
+    }
+    if let Some(w) = a.window_um {
+        let field = acq.track_fov_um;
+        if !(w.is_finite() && w > 0.0 && w <= field && w * 1000.0 / acq.window_pixel_nm >= 16.0) {
+            return Err(format!(
+                "--window-um {w}: allowed {} ..= {field} um (16 pixels of {} nm up to the tracking field)",
+                16.0 * acq.window_pixel_nm / 1000.0,
+                acq.window_pixel_nm
+            )
+            .into());
+        }
+        acq.window_nm = w * 1000.0;
+    }
+    if let Some((x, y)) = a.start_um {
+        let half = s.start_range_nm / 1000.0;
+        if x.abs() > half || y.abs() > half {
+            return Err(
+                format!("--start-um {x},{y}: allowed each coordinate within +-{half} um (the working range)").into()
+            );
+        }
+        s.start_nm = Some((x * 1000.0, y * 1000.0));
+    }
+    s.acq.validate().map_err(|e| format!("{e}"))?;
+    if a.template.is_some() || a.fine_template.is_some() {
+        let (mut c, mut f) = acquire::templates_for(&s.sem, &s.acq)?;
+        let window_px = (s.acq.window_nm / s.acq.window_pixel_nm).round() as u32;
+        if let Some(p) = &a.template {
+            c = load(p, "--template", s.acq.coarse_pixels, s.acq.coarse_pixels)?;
+        }
+        if let Some(p) = &a.fine_template {
+            f = load(p, "--fine-template", window_px, window_px)?;
+        }
+        s.templates = Some((c, f));
+    }
+    if a.seeds.is_some() && (a.start_um.is_some() || a.out.is_some()) {
+        return Err("--seeds draws a start per seed and writes no figures: drop --start-um and --out".into());
+    }
+    Ok(s)
+}
+
+/// A template file: readable, greyscale, no larger than the image it is matched in.
+fn load(p: &Path, opt: &str, w: u32, h: u32) -> Result<Gray16, Box<dyn Error>> {
+    let t = scan_vision::load_template(p).map_err(|e| format!("{opt} {}: {e}", p.display()))?;
+    if t.width() > w || t.height() > h {
+        return Err(format!(
+            "{opt} {}: template of {} x {} pixels is larger than the {w} x {h} image it is matched in (allowed 1 ..= {w} x 1 ..= {h})",
+            p.display(),
+            t.width(),
+            t.height()
+        )
+        .into());
+    }
+    Ok(t)
+}
+
+pub fn run(a: AcquireArgs) -> Result<i32, Box<dyn Error>> {
+    let mut s = settings_of(&a)?;
+    if let Some(Seeds(lo, hi)) = a.seeds {
+        let show = !a.json && std::io::IsTerminal::is_terminal(&std::io::stderr());
+        let sw = acquire::sweep(&s, lo, hi, &mut |k, n| {
+            if show {
+                eprint!("\r  acquire sweep: {k}/{n} seeds");
+            }
+        })?;
+        if show {
+            eprintln!();
+        }
+        if a.json {
+            println!("{}", serde_json::to_string_pretty(&sweep_json(&s, &sw))?);
+        } else {
+            print_sweep(&s, &sw);
+        }
+        return Ok(lockstep_exit(&sw.stats));
+    }
+    s.keep_images = true;
+    let r = acquire::run(&s)?;
+    let dir = a.out.clone().unwrap_or_else(|| Path::new("out").join("acquire"));
+    std::fs::create_dir_all(&dir)?;
+    let figs = figures(&dir, &s, &r, a.fine_zoom)?;
+    if a.json {
+        let mut j = run_json(&s, &r);
+        j["figures"] = serde_json::json!(figs);
+        println!("{}", serde_json::to_string_pretty(&j)?);
+    } else {
+        print_run(&s, &r);
+        for f in &figs {
+            println!("  wrote {}", f.display());
+        }
+    }
+    let code = lockstep_exit(&r.stats);
+    Ok(if code != 0 {
+        code
+    } else if r.success {
+        0
+    } else {
+        EXIT_NOT_LOCKED
+    })
+}
+
+fn mode_name(s: &AcquireSettings) -> &'static str {
+    match s.acq.mode {
+        Mode::Indirect { .. } => "indirect",
+        Mode::Direct => "direct",
+    }
+}
+
+fn medmax(m: &MedMax) -> serde_json::Value {
+    serde_json::json!({"median": num(m.median), "max": num(m.max), "n": m.n})
+}
+
+fn run_detail(r: &AcquireRun) -> serde_json::Value {
+    let t = &r.times;
+    serde_json::json!({
+        "seed": r.seed, "start_um": [r.start_nm.0 / 1000.0, r.start_nm.1 / 1000.0],
+        "truth_um": [r.truth_nm.0 / 1000.0, r.truth_nm.1 / 1000.0],
+        "success": r.success, "false_lock": r.false_lock, "locked_on": r.locked_on.map(|l| l.name()),
+        "lock_time_ms": r.lock_time_ms.map(num), "lock_error_nm": r.lock_error_nm.map(num),
+        "handover_error_nm": r.handover_error_nm.map(num),
+        "breakdown_ms": {"imaging": num(t.imaging_ms), "matching": num(t.matching_ms), "zoom": num(t.zoom_ms),
+            "priming": num(t.priming_ms), "other": num(t.other_ms)},
+        "images": r.driven.breakdown.images, "matches": r.driven.matches.iter().map(|m| serde_json::json!({
+            "stage": format!("{:?}", m.stage).to_lowercase(), "found": m.result.found,
+            "score": m.result.best.score, "ratio": m.result.ratio, "reason": m.result.reason,
+            "at_um": [m.best_stage_nm.0 / 1000.0, m.best_stage_nm.1 / 1000.0],
+            "pixels": [m.request.plan.width, m.request.plan.height], "pixel_nm": m.request.pixel_nm()})).collect::<Vec<_>>(),
+        "matching_wall_ms": r.driven.matching_wall_ms, "pixdrop": r.driven.pixdrop, "failure": r.failure,
+    })
+}
+
+fn run_json(s: &AcquireSettings, r: &AcquireRun) -> serde_json::Value {
+    let one = |v: Option<f64>| serde_json::json!({"median": v.map(num), "max": v.map(num)});
+    serde_json::json!({
+        "command": "acquire", "mode": mode_name(s), "preset": s.preset.name(),
+        "seeds": [r.seed, r.seed + 1], "success_rate": if r.success { 1.0 } else { 0.0 },
+        "false_locks": r.false_lock as u32, "lock_time_ms": one(r.lock_time_ms), "lock_error_nm": one(r.lock_error_nm),
+        "run": run_detail(r), "stats": stats_json(&r.stats),
+    })
+}
+
+fn sweep_json(s: &AcquireSettings, sw: &AcquireSweep) -> serde_json::Value {
+    serde_json::json!({
+        "command": "acquire", "mode": mode_name(s), "preset": s.preset.name(),
+        "seeds": [sw.seeds.0, sw.seeds.1], "runs": sw.runs.len(), "success_rate": sw.success_rate,
+        "false_locks": sw.false_locks, "not_found": sw.not_found,
+        "lock_time_ms": medmax(&sw.lock_time_ms), "lock_error_nm": medmax(&sw.lock_error_nm),
+        "breakdown_ms": {"imaging": medmax(&sw.imaging_ms), "matching": medmax(&sw.matching_ms),
+            "zoom": medmax(&sw.zoom_ms), "priming": medmax(&sw.priming_ms)},
+        "matching_wall_ms": medmax(&sw.matching_wall_ms),
+        "failures": sw.runs.iter().filter(|r| !r.success).map(run_detail).collect::<Vec<_>>(),
+        "stats": stats_json(&sw.stats),
+    })
+}
+
+fn print_run(s: &AcquireSettings, r: &AcquireRun) {
+    println!(
+        "scangen acquire: {} initialisation, {} preset, seed {}; tool at ({:.1}, {:.1}) um, ring at ({:.1}, {:.1}) um",
+        mode_name(s),
+        s.preset.name(),
+        r.seed,
+        r.start_nm.0 / 1000.0,
+        r.start_nm.1 / 1000.0,
+        r.truth_nm.0 / 1000.0,
+        r.truth_nm.1 / 1000.0
+    );
+    for m in &r.driven.matches {
+        println!(
+            "  {:?} image {} x {} at {:.1} nm/pixel: peak NCC {:.3}, ratio {:.2} -> {} at ({:.2}, {:.2}) um",
+            m.stage,
+            m.request.plan.width,
+            m.request.plan.height,
+            m.request.pixel_nm(),
+            m.result.best.score,
+            m.result.ratio,
+            if m.result.found { "found" } else { "not found" },
+            m.best_stage_nm.0 / 1000.0,
+            m.best_stage_nm.1 / 1000.0
+        );
+    }
+    match &r.driven.outcome {
+        Outcome::NotFound { reasons } => println!("  NOT FOUND: {}", reasons.join("; ")),
+        Outcome::Locked(l) => println!(
+            "  hand-over at field ({:.1}, {:.1}) nm of the {} um view at ({:.2}, {:.2}) um: {:.0} nm from the ring ({})",
+            l.field_nm.0,
+            l.field_nm.1,
+            l.view.fov_um,
+            l.view.centre_nm.0 / 1000.0,
+            l.view.centre_nm.1 / 1000.0,
+            r.handover_error_nm.unwrap_or(f64::NAN),
+            r.locked_on.map_or("?", |o| o.name())
+        ),
+    }
+    let t = &r.times;
+    match (r.lock_time_ms, r.lock_error_nm) {
+        (Some(lt), Some(e)) => println!(
+            "  {}: time to lock {lt:.1} ms simulated (imaging {:.1}, matching {:.1} budget, zoom {:.1}, priming {:.1}, other {:.1}); error at lock {e:.1} nm",
+            if r.success { "LOCKED" } else { "FAILED" },
+            t.imaging_ms,
+            t.matching_ms,
+            t.zoom_ms,
+            t.priming_ms,
+            t.other_ms
+        ),
+        _ => println!("  not locked: {}", r.failure.clone().unwrap_or_default()),
+    }
+    println!(
+        "  matching wall time on this machine {:.1} ms (charged {:.1} ms simulated); pixels dropped {}",
+        r.driven.matching_wall_ms, t.matching_ms, r.driven.pixdrop
+    );
+    println!("{}", stats_lines(&r.stats));
+}
+
+fn print_sweep(s: &AcquireSettings, sw: &AcquireSweep) {
+    println!(
+        "scangen acquire: {} initialisation, {} preset, seeds {}..{} ({} runs)",
+        mode_name(s),
+        s.preset.name(),
+        sw.seeds.0,
+        sw.seeds.1,
+        sw.runs.len()
+    );
+    println!(
+        "  success rate {:.1} % ({} of {}), false locks {}, not found {}",
+        sw.success_rate * 100.0,
+        sw.runs.iter().filter(|r| r.success).count(),
+        sw.runs.len(),
+        sw.false_locks,
+        sw.not_found
+    );
+    println!(
+        "  time to lock (simulated): median {:.1} ms, max {:.1} ms; error at lock: median {:.1} nm, max {:.1} nm",
+        sw.lock_time_ms.median, sw.lock_time_ms.max, sw.lock_error_nm.median, sw.lock_error_nm.max
+    );
+    println!(
+        "  medians: imaging {:.1} ms, matching {:.1} ms (budget; wall {:.1} ms median, {:.1} ms max), zoom {:.1} ms, priming {:.1} ms",
+        sw.imaging_ms.median,
+        sw.matching_ms.median,
+        sw.matching_wall_ms.median,
+        sw.matching_wall_ms.max,
+        sw.zoom_ms.median,
+        sw.priming_ms.median
+    );
+    for r in sw.runs.iter().filter(|r| !r.success) {
+        println!("  seed {} failed: {}", r.seed, r.failure.clone().unwrap_or_default());
+    }
+    println!("{}", stats_lines(&sw.stats));
+}
+
+// ----- figures -------------------------------------------------------------------------------------------------
+
+/// Grey levels of an image stretched between its 0.5 and 99.5 percentiles.
+fn stretch(img: &Gray16) -> impl Fn(u16) -> u8 {
+    let mut v: Vec<u16> = img.as_raw().clone();
+    v.sort_unstable();
+    let lo = v[v.len() / 200] as f64;
+    let hi = (v[v.len() - 1 - v.len() / 200] as f64).max(lo + 1.0);
+    move |p| (((p as f64 - lo) / (hi - lo)).clamp(0.0, 1.0) * 255.0) as u8
+}
+
+type Area<'a> = DrawingArea<BitMapBackend<'a>, plotters::coord::Shift>;
+
+/// Draws `img` at `scale` screen pixels per image pixel with its top-left at `at`.
+fn blit(area: &Area<'_>, img: &Gray16, at: (i32, i32), scale: f64) -> Result<(), Box<dyn Error>> {
+    let g = stretch(img);
+    let (w, h) = ((img.width() as f64 * scale) as i32, (img.height() as f64 * scale) as i32);
+    for y in 0..h {
+        for x in 0..w {
+            let p = img
+                .get_pixel(
+                    ((x as f64 / scale) as u32).min(img.width() - 1),
+                    ((y as f64 / scale) as u32).min(img.height() - 1),
+                )
+                .0[0];
+            let v = g(p);
+            area.draw_pixel((at.0 + x, at.1 + y), &RGBColor(v, v, v))?;
+        }
+    }
+    Ok(())
+}
+
+fn figures(dir: &Path, s: &AcquireSettings, r: &AcquireRun, zoom: f64) -> Result<Vec<PathBuf>, Box<dyn Error>> {
+    init_fonts();
+    let mut out = Vec::new();
+    if let Some(k) = &r.driven.coarse_image {
+        let p = dir.join("acquire_coarse.png");
+        coarse_figure(&p, k, r)?;
+        out.push(p);
+        let p = dir.join("acquire_ncc.png");
+        ncc_figure(&p, k)?;
+        out.push(p);
+    }
+    if let Some(k) = &r.driven.fine_image {
+        let p = dir.join("acquire_fine.png");
+        fine_figure(&p, k, s, r, zoom)?;
+        out.push(p);
+    }
+    Ok(out)
+}
+
+fn coarse_figure(path: &Path, k: &KeptImage, r: &AcquireRun) -> Result<(), Box<dyn Error>> {
+    let (w, h) = (k.image.width(), k.image.height());
+    let scale = (900.0 / w.max(h) as f64).min(2.0);
+    let (sw, sh) = ((w as f64 * scale) as u32, (h as f64 * scale) as u32);
+    let root = BitMapBackend::new(path, (sw + 40, sh + 110)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let at = (20, 90);
+    blit(&root, &k.image, at, scale)?;
+    let m = &k.record;
+    let (tw, th) = (k.template.width() as f64, k.template.height() as f64);
+    let sx = |x: f64| at.0 + (x * scale) as i32;
+    let sy = |y: f64| at.1 + (y * scale) as i32;
+    let colour = if m.result.found { RGBColor(40, 200, 40) } else { RGBColor(230, 40, 40) };
+    root.draw(&Rectangle::new(
+        [(sx(m.result.best.x), sy(m.result.best.y)), (sx(m.result.best.x + tw), sy(m.result.best.y + th))],
+        colour.stroke_width(2),
+    ))?;
+    if let Some(s2) = m.result.second {
+        root.draw(&Rectangle::new(
+            [(sx(s2.x), sy(s2.y)), (sx(s2.x + tw), sy(s2.y + th))],
+            RGBColor(240, 160, 20).stroke_width(1),
+        ))?;
+    }
+    let (tx, ty) = m.request.stage_to_pixel(r.truth_nm);
+    root.draw(&Circle::new((sx(tx), sy(ty)), 5, RGBColor(40, 120, 255).stroke_width(2)))?;
+    let f = ("sans-serif", 18).into_font();
+    root.draw(&Text::new(
+        format!(
+            "Low-magnification image: {} x {} px, {:.0} µm field, {:.2} µm/px, avg {} (seed {})",
+            w,
+            h,
+            m.request.view.fov_um,
+            m.request.pixel_nm() / 1000.0,
+            m.request.plan.avg,
+            r.seed
+        ),
+        (20, 10),
+        f.clone(),
+    ))?;
+    root.draw(&Text::new(
+        format!(
+            "tool {}: peak NCC {:.3}, peak/second {:.2} (box: best, orange: second peak; blue circle: true ring)",
+            if m.result.found { "found" } else { "NOT found" },
+            m.result.best.score,
+            m.result.ratio
+        ),
+        (20, 38),
+        f.clone(),
+    ))?;
+    root.draw(&Text::new(
+        format!(
+            "tool reference point at ({:.1}, {:.1}) µm (stage)",
+            m.best_stage_nm.0 / 1000.0,
+            m.best_stage_nm.1 / 1000.0
+        ),
+        (20, 64),
+        f,
+    ))?;
+    root.present()?;
+    Ok(())
+}
+
+fn ncc_figure(path: &Path, k: &KeptImage) -> Result<(), Box<dyn Error>> {
+    let map = scan_vision::ncc_map(&k.image, &k.template)?;
+    let (w, h) = (map.width(), map.height());
+    let scale = (900.0 / w.max(h) as f64).min(2.0);
+    let (sw, sh) = ((w as f64 * scale) as u32, (h as f64 * scale) as u32);
+    let root = BitMapBackend::new(path, (sw + 40, sh + 80)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let at = (20, 60);
+    for y in 0..sh as i32 {
+        for x in 0..sw as i32 {
+            let v = map.get_pixel(((x as f64 / scale) as u32).min(w - 1), ((y as f64 / scale) as u32).min(h - 1)).0[0];
+            let c = ViridisRGB::get_color_normalized(v.clamp(-0.2, 1.0) as f64, -0.2, 1.0);
+            root.draw_pixel((at.0 + x, at.1 + y), &c)?;
+        }
+    }
+    let b = k.record.result.best;
+    root.draw(&Circle::new((at.0 + (b.x * scale) as i32, at.1 + (b.y * scale) as i32), 8, RED.stroke_width(2)))?;
+    root.draw(&Text::new(
+        format!(
+            "NCC map of the tool template over the low-mag image ({w} x {h}), colour -0.2 (dark) .. 1 (yellow); peak {:.3} at ({:.2}, {:.2}) px, second {}",
+            b.score,
+            b.x,
+            b.y,
+            k.record.result.second.map_or("none".into(), |s| format!("{:.3}", s.score))
+        ),
+        (20, 15),
+        ("sans-serif", 16).into_font(),
+    ))?;
+    root.present()?;
+    Ok(())
+}
+
+fn fine_figure(
+    path: &Path,
+    k: &KeptImage,
+    s: &AcquireSettings,
+    r: &AcquireRun,
+    zoom: f64,
+) -> Result<(), Box<dyn Error>> {
+    let (w, h) = (k.image.width(), k.image.height());
+    let scale = zoom.min(1200.0 / w.max(h) as f64);
+    let (sw, sh) = ((w as f64 * scale) as u32, (h as f64 * scale) as u32);
+    let root = BitMapBackend::new(path, ((sw + 40).max(1100), sh + 110)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let at = (20, 90);
+    blit(&root, &k.image, at, scale)?;
+    let m = &k.record;
+    let req = &m.request;
+    let sp = |p: (f64, f64)| {
+        let (u, v) = req.stage_to_pixel(p);
+        (at.0 + ((u + 0.5) * scale) as i32, at.1 + ((v + 0.5) * scale) as i32)
+    };
+    // The first line pair, centred on the hand-over position.
+    let c = m.best_stage_nm;
+    let half = s.tracker.line_length_nm / 2.0;
+    let orange = RGBColor(240, 140, 20);
+    root.draw(&PathElement::new(vec![sp((c.0 - half, c.1)), sp((c.0 + half, c.1))], orange.stroke_width(2)))?;
+    root.draw(&PathElement::new(vec![sp((c.0, c.1 - half)), sp((c.0, c.1 + half))], orange.stroke_width(2)))?;
+    let (tw, th) = (k.template.width() as f64, k.template.height() as f64);
+    let b = m.result.best;
+    let green = RGBColor(40, 200, 40);
+    root.draw(&Rectangle::new(
+        [
+            (at.0 + (b.x * scale) as i32, at.1 + (b.y * scale) as i32),
+            (at.0 + ((b.x + tw) * scale) as i32, at.1 + ((b.y + th) * scale) as i32),
+        ],
+        green.stroke_width(1),
+    ))?;
+    root.draw(&Circle::new(sp(r.truth_nm), 4, RGBColor(40, 120, 255).stroke_width(2)))?;
+    let f = ("sans-serif", 17).into_font();
+    root.draw(&Text::new(
+        format!(
+            "High-magnification window: {} x {} px at {:.1} nm/px in the {} µm tracking field, avg {}",
+            w,
+            h,
+            req.pixel_nm(),
+            req.view.fov_um,
+            req.plan.avg
+        ),
+        (20, 10),
+        f.clone(),
+    ))?;
+    root.draw(&Text::new(
+        format!(
+            "ring: peak NCC {:.3}, ratio {:.2}; orange: the first line scans ({} nm) at the hand-over, blue: true ring",
+            b.score, m.result.ratio, s.tracker.line_length_nm
+        ),
+        (20, 36),
+        f.clone(),
+    ))?;
+    root.draw(&Text::new(
+        format!(
+            "hand-over {:.1} nm from the ring; error at lock (first tracked position) {}",
+            r.handover_error_nm.unwrap_or(f64::NAN),
+            r.lock_error_nm.map_or("-".into(), |e| format!("{e:.1} nm"))
+        ),
+        (20, 62),
+        f,
+    ))?;
+    root.present()?;
+    Ok(())
+}
