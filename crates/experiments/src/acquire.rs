@@ -123,8 +123,8 @@ pub fn start_pose(seed: u64, range_nm: f64) -> (f64, f64) {
 }
 
 /// Templates from the specimen model, each at its image's pixel size: indirect: the tool (110 x 50 um, its
-/// whole outline with margin) and the tool's ring (4 um, 64 pixels at 62.5 nm); direct: the particle (3 um in
-/// both images).
+/// whole outline with margin) and the tool's ring (3 um, 48 pixels at 62.5 nm: the 2 um ring and 0.5 um of the
+/// tool's top around it); direct: the particle (3 um in both images).
 pub fn templates_for(sem: &SemConfig, acq: &AcquireConfig) -> Result<(Gray16, Gray16), ExpError> {
     let cp = acq.coarse_pixel_nm();
     let fp = acq.window_pixel_nm;
@@ -133,7 +133,7 @@ pub fn templates_for(sem: &SemConfig, acq: &AcquireConfig) -> Result<(Gray16, Gr
     match acq.mode {
         Mode::Indirect { .. } => Ok((
             r(TemplateKind::Tool, cp, px(110_000.0, cp), px(50_000.0, cp))?,
-            r(TemplateKind::ToolRing, fp, px(4_000.0, fp), px(4_000.0, fp))?,
+            r(TemplateKind::ToolRing, fp, px(3_000.0, fp), px(3_000.0, fp))?,
         )),
         Mode::Direct => Ok((
             r(TemplateKind::Particle, cp, px(3_000.0, cp), px(3_000.0, cp))?,
@@ -397,7 +397,8 @@ pub fn run(s: &AcquireSettings) -> Result<AcquireRun, ExpError> {
                 r.lock = Some((**lock).clone());
                 if !r.false_lock {
                     let cal = lock.view.calibration()?;
-                    let mut fw = Tracker::new(s.tracker.clone(), cal, lag)?;
+                    let tcfg = TrackerConfig { alpha: s.acq.tracker_alpha, ..s.tracker.clone() };
+                    let mut fw = Tracker::new(tcfg, cal, lag)?;
                     let p = fw.add_pattern(nalgebra::Point2::new(lock.field_nm.0, lock.field_nm.1))?;
                     let mut lp = Loop::new(fw, c);
                     let handover = c.cycle();

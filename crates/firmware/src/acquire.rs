@@ -13,11 +13,12 @@
 //!    settle)                            ▼
 //!            predicted target = match position + known offset (indirect: tool -> ring; direct: 0)
 //!                                       ▼
-//!  tracking view centred so that the target lands at `target_field_nm` (SetView, settle)
+//!  tracking view centred on the prediction (SetView, settle)
 //!                                       ▼
 //!  window around the prediction ──► match (fine template) ──► not found: window x grow, up to the whole field,
 //!   (Image, constant pixel size)        │                         then back to the coarse view
 //!                                       ▼ found
+//!             (target_field_nm != 0: shift the view so that the ring lands there; SetView, settle)
 //!                               Done(Locked): position in the tracking field -> Tracker::add_pattern
 //! ```
 //!
@@ -265,8 +266,10 @@ pub struct AcquireConfig {
     pub coarse_match: MatchConfig,
     /// Field of view of tracking (um). Default 20 (the tracker's default calibration). Range 1 ..= 2000.
     pub track_fov_um: f64,
-    /// Where in the tracking field (field frame, nm) the target should appear: the view is centred on the
-    /// prediction minus this. Default (0, 0); the square experiment puts it at the path's start.
+    /// Where in the tracking field (field frame, nm) the target should appear at the hand-over. The windows are
+    /// imaged in a view centred on the prediction; if this is not (0, 0), the view is then shifted (one more
+    /// settle) so that the refined position lands here. Default (0, 0); the square experiment puts it at the
+    /// path's start (near the field's edge, where a window could not hold the template).
     pub target_field_nm: (f64, f64),
     /// First window around the prediction (nm, square). Default 10 000. Range > 0 ..= the tracking field.
     pub window_nm: f64,
@@ -281,6 +284,14 @@ pub struct AcquireConfig {
     /// `fov_settle_ms`). Range 0 ..= 10000.
     pub settle_ms: f64,
     pub budget: MatchBudget,
+    /// Threshold fraction alpha the tracker gets at the hand-over ([`crate::TrackerConfig::alpha`]): its
+    /// thresholds are primed for the target's surroundings. Indirect default 0.4: a ring milled into the tool's
+    /// top has the tool's brighter top around it (tungsten preset, law (4): trench ~1880, tool top ~3770,
+    /// column ~4060, walls ~8500 LSB), so the tracker's default 0.25 (T ~3530) puts the whole background above
+    /// T; 0.4 gives T ~4530, above the top. Measured (`scangen square --init image --golden-only`, seed 1,
+    /// tracking noise in motion): alpha 0.25: 48 nm, 0.3: 34, 0.4: 19, 0.5: 28, 0.6: 40 nm. Direct default 0.25
+    /// (the particle lies on the substrate, as in the tracking experiments). Range 0 ..< 1.
+    pub tracker_alpha: f64,
 }
 
 impl AcquireConfig {
@@ -302,6 +313,7 @@ impl AcquireConfig {
             fine_match: MatchConfig { min_score: 0.5, min_ratio: 1.1, exclusion_px: 0 },
             settle_ms: 20.0,
             budget: MatchBudget::default(),
+            tracker_alpha: 0.4,
         }
     }
 
@@ -312,6 +324,7 @@ impl AcquireConfig {
             mode: Mode::Direct,
             coarse_view: View { fov_um: 40.0, centre_nm: expected_nm },
             coarse_match: MatchConfig { min_score: 0.5, min_ratio: 1.1, exclusion_px: 0 },
+            tracker_alpha: 0.25,
             ..AcquireConfig::indirect()
         }
     }
@@ -392,6 +405,9 @@ impl AcquireConfig {
                     return Err(bad(f, v, "-1000000 ..= 1000000 nm"));
                 }
             }
+        }
+        if !(self.tracker_alpha.is_finite() && (0.0..1.0).contains(&self.tracker_alpha)) {
+            return Err(bad("tracker_alpha", self.tracker_alpha, "0 ..< 1"));
         }
         if !(self.settle_ms.is_finite() && (0.0..=10_000.0).contains(&self.settle_ms)) {
             return Err(bad("settle_ms", self.settle_ms, "0 ..= 10000 ms"));
@@ -733,8 +749,8 @@ impl Acquisition {
                     let tv = match self.track_view {
                         Some(v) => v,
                         None => {
-                            let t = self.cfg.target_field_nm;
-                            let v = View { fov_um: self.cfg.track_fov_um, centre_nm: (target.0 - t.0, target.1 - t.1) };
+                            // Windows in a view centred on the prediction: the ring far from the field's edges.
+                            let v = View { fov_um: self.cfg.track_fov_um, centre_nm: target };
                             self.track_view = Some(v);
                             v
                         }
@@ -743,14 +759,28 @@ impl Acquisition {
                     St::SetView { view: tv, then: Box::new(St::Window { centre: target, side_nm: self.cfg.window_nm }) }
                 }
                 Stage::Fine => {
+                    let t = self.cfg.target_field_nm;
+                    // Initialisation with a target off the field's centre: shift the view (image shift, one more
+                    // settle) so that the ring lands there; a recovery stays in the view it tracks in.
+                    let shift = !self.recovery && t != (0.0, 0.0);
+                    let final_view = if shift {
+                        View { fov_um: view.fov_um, centre_nm: (refp.0 - t.0, refp.1 - t.1) }
+                    } else {
+                        view
+                    };
                     let lock = Lock {
-                        view,
-                        field_nm: view.stage_to_field(refp),
+                        view: final_view,
+                        field_nm: final_view.stage_to_field(refp),
                         stage_nm: refp,
                         coarse: self.coarse_found.clone(),
                         fine: rec,
                     };
-                    self.finish(Outcome::Locked(Box::new(lock)))
+                    let done = self.finish(Outcome::Locked(Box::new(lock)));
+                    if shift {
+                        St::SetView { view: final_view, then: Box::new(done) }
+                    } else {
+                        done
+                    }
                 }
             }
         };

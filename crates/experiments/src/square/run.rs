@@ -584,7 +584,8 @@ fn drive<C: SquareCore>(
                 priming_ms: f64::NAN,
                 matching_wall_ms: d.matching_wall_ms,
             };
-            let fw = Tracker::new(cfg.tracker.clone(), lock.view.calibration()?, delay)?;
+            let tcfg = scan_firmware::TrackerConfig { alpha: ii.acq.tracker_alpha, ..cfg.tracker.clone() };
+            let fw = Tracker::new(tcfg, lock.view.calibration()?, delay)?;
             (fw, lock.field_nm, lock.view, Some(rep), Some(ii))
         }
     };
