@@ -295,6 +295,9 @@ pub fn locked_on(sem: &Sem, p: (f64, f64), capture_nm: f64) -> (LockedOn, f64) {
     (best.0, target)
 }
 
+/// The tracker's first measuring pair: (available cycle, position) or why it was lost.
+type FirstPair = Result<(u64, (f64, f64)), String>;
+
 /// Simulated time per phase (ms).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct LockTimes {
@@ -402,7 +405,7 @@ pub fn run(s: &AcquireSettings) -> Result<AcquireRun, ExpError> {
                     let p = fw.add_pattern(nalgebra::Point2::new(lock.field_nm.0, lock.field_nm.1))?;
                     let mut lp = Loop::new(fw, c);
                     let handover = c.cycle();
-                    let mut got: Option<Result<(u64, (f64, f64)), String>> = None;
+                    let mut got: Option<FirstPair> = None;
                     let mut thr = None;
                     let limit = handover + 10 * s.tracker.update_period_cycles;
                     lp.run(c, limit, &mut |_, _| {}, &mut |_fw, ev, _| match ev {

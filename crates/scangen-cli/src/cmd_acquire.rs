@@ -67,7 +67,8 @@ pub struct AcquireArgs {
     pub golden_only: bool,
     #[arg(long, value_enum, default_value_t = ModeArg::Indirect)]
     pub mode: ModeArg,
-    /// Start of the tool's reference point (um, stage frame), instead of the random pose of --seed.
+    /// Start of the tool's reference point (um, stage frame; negative: --start-um=-100,50), instead of the
+    /// random pose of --seed.
     #[arg(long, value_parser = parse_point, allow_negative_numbers = true, value_name = "X,Y")]
     pub start_um: Option<(f64, f64)>,
     /// Field of view of the coarse image (um; indirect 200 ..= 2000, default 1200).

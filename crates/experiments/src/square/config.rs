@@ -274,7 +274,8 @@ pub enum Init {
     /// From the truth: the ring alone on the specimen at the path's start, the tracker started there.
     Truth,
     /// From images (paper Section III-C): the work cell ([`sem_sim::SceneConfig::workcell`]) with the tool's
-    /// reference point at `start_nm` (stage; None: random from the seed, [`crate::acquire::start_pose`]), the
+    /// reference point at `start_nm` (stage; None: random from the seed, [`crate::acquire::start_pose`] within
+    /// 50 um of the working range's edge), the
     /// firmware's [`scan_firmware::acquire::Acquisition`] finds the tool at low magnification and zooms onto its
     /// first ring, centring the tracking view so that the ring appears at the path's start; the robot carries the
     /// tool. `acq.target_field_nm` is set to the path's start at run time.

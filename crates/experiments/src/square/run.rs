@@ -166,7 +166,10 @@ pub fn run_observed(cfg: &SquareConfig, obs: &mut dyn SquareObserver) -> Result<
         Init::Image { acq, start_nm } => {
             let sc = cfg.scene_sem();
             let scene = sc.scene.clone().expect("scene_sem has a scene");
-            let tool = start_nm.unwrap_or_else(|| crate::acquire::start_pose(cfg.seed, scene.half_range_nm()));
+            // Random starts keep 50 um from the working range's edge: the path (at most 20 um) must not carry the
+            // tool's reference point out of it.
+            let tool =
+                start_nm.unwrap_or_else(|| crate::acquire::start_pose(cfg.seed, scene.half_range_nm() - 50_000.0));
             let mut sem = Sem::new(sc.clone(), cfg.seed)?;
             sem.set_tool_pose(tool.0, tool.1, 0.0)?;
             let ring = sem.pattern_positions_nm()[0];
