@@ -12,8 +12,9 @@ SHELL := /bin/sh
 
 # FPGA part: xc3s1000-4fg320 (XEM3010-1000) or xc3s1500-4fg320 (XEM3010-1500).
 PART      ?= xc3s1000-4fg320
-# The main job `make run` runs (scangen subcommand and its options).
-MAIN_JOB  ?= square
+# The main job `make run` runs (scangen subcommand and its options): the paper's square from an unknown start
+# (image initialisation through the core). `make run MAIN_JOB="square --init truth"` is the run from the truth.
+MAIN_JOB  ?= square --init image
 VERILATOR ?= verilator
 IVERILOG  ?= iverilog
 VVP       ?= vvp

@@ -263,6 +263,13 @@ pub struct AcquireConfig {
     pub coarse_avg: u32,
     /// Coarse attempts before giving up; each further one doubles the averaging. Default 2. Range 1 ..= 8.
     pub coarse_attempts: u32,
+    /// Found / not found in the coarse image. Indirect default: peak NCC >= 0.25, peak-to-second >= 1.2. The
+    /// low-magnification image samples the tool's 1 um rim and 8 um jaws with 2.34 um pixels (points along y,
+    /// two samples along x), while the template averages each pixel's footprint, so the true tool scores only
+    /// 0.28 ... 0.65 (`scangen acquire --golden-only --seeds 0..200`: with min_score 0.5, 24 of 200 starts were
+    /// "not found" at peaks 0.28-0.47 on the tool); the ratio keeps ambiguous scenes out, and a wrong coarse
+    /// hit has no ring where the fine stage looks (not found there, then the windows grow, then one more coarse
+    /// round).
     pub coarse_match: MatchConfig,
     /// Field of view of tracking (um). Default 20 (the tracker's default calibration). Range 1 ..= 2000.
     pub track_fov_um: f64,
@@ -303,7 +310,7 @@ impl AcquireConfig {
             coarse_pixels: 512,
             coarse_avg: 2,
             coarse_attempts: 2,
-            coarse_match: MatchConfig { min_score: 0.5, min_ratio: 1.2, exclusion_px: 0 },
+            coarse_match: MatchConfig { min_score: 0.25, min_ratio: 1.2, exclusion_px: 0 },
             track_fov_um: 20.0,
             target_field_nm: (0.0, 0.0),
             window_nm: 10_000.0,

@@ -13,6 +13,9 @@
 //!   continue tasks) that the core's beam transform rotates to follow the measured angle (paper Section II-B).
 //! * [`imaging`]: raster images through the core (IMAGE-mode rows over a region of interest, averaging,
 //!   optional rotation by the beam transform) and the assembly of the pixel stream with every drop counted.
+//! * [`acquire`]: image-based initialisation (direct on the object, indirect through the tool and its known
+//!   pattern offset) and recovery after a lost pattern, coarse to fine, every phase's simulated time accounted;
+//!   the matching is `scan-vision`'s.
 //! * [`config`]: the tracker's settings with their defaults (paper values where the paper has one) and
 //!   validation errors that name the field and its allowed range.
 //! * [`crlb`]: the Cramer-Rao lower bound of the position from one line, for a detector model passed in as a
