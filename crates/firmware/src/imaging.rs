@@ -13,16 +13,26 @@
 //! [`PlannedImage::pixel_dac`] gives the exact mean DAC code of every pixel (through the transform, with the
 //! hardware's truncations, SPEC section 12), for comparing with ground truth.
 //!
+//! **Line averaging** ([`ImagePlan::line_avg`] = L > 1) scans L sub-rows per image row, spread over the
+//! pixel's height about the same centre, and the assembler averages them: at low magnification a row is
+//! several um apart from the next and would hit or miss a tool's 1 um rim; with L = 4 a 3.66 um pixel sees its
+//! whole footprint (peak NCC of the tool template 0.82 instead of 0.41 in `tests/imaging_match.rs` of
+//! scan-experiments).
+//!
 //! # Run-in and settle
 //! After the jump to a line's start the scan coils lag the DAC (the simulated SEM: tau = 8 samples; a full-range
 //! flyback of 16384 codes decays to 0.014 codes in 64 + 48 samples). Each task therefore starts with `settle`
 //! cycles at its start (default 64) and `P = ceil(run_in_samples / A)` run-in pixels (default run-in 48 samples,
 //! six coil time constants) before the first image pixel, so that the coil lag has reached its steady state,
-//! which the beam-delay register D compensates, when pixel 0 is taken. The run-in pixels are part of the task
-//! (index 0 .. P-1 of each line) and discarded by [`ImageAssembler`]. Where the region starts so close to code 0
-//! (or, rotated, to an edge of the DAC range) that P pixels do not fit, P is reduced to what fits (0 at x0 = 0);
-//! the first pixels of each row then carry the coil's start-up transient (the beam is ahead of its steady-state
-//! lag by up to about 3 samples, decaying with tau).
+//! which the beam-delay register D compensates, when pixel 0 is taken. Likewise each row continues for `Q = ceil(run_out_samples / A)`
+//! run-out pixels past x1 (default run-out 16 samples, more than the beam delay D = 9): the ADC code paired with
+//! the last image sample is taken D samples after it, and the row must still be ramping then, not flying back to
+//! the next row. Run-in and run-out pixels are part of the task (indices 0 .. P-1 and P+W .. P+W+Q-1) and
+//! discarded by [`ImageAssembler`]. Where the region lies so close to an edge of the DAC range (or, rotated,
+//! maps so close to one) that P or Q pixels do not fit, they are reduced to what fits (0 at x0 = 0 or
+//! x1 = 16383.99993896): the first pixels of each row then carry the coil's start-up transient (the beam is
+//! ahead of its steady-state lag by up to about 3 samples, decaying with tau), the last ceil(D / A) pixels the
+//! start of the flyback. For clean edges keep x0 >= P p_x and x1 <= 16384 - Q p_x.
 //!
 //! # Rotation
 //! With `rotation_rad = Some(theta)` the raster is rotated by theta about the region's centre r_c through the
@@ -43,9 +53,10 @@
 //! ([`AssembledImage::missing`] counts those inside the image).
 //!
 //! # Time
-//! One row costs settle + (P + W) A cycles; rows follow each other without gaps (the task FIFO holds 4), so an
-//! image takes [`PlannedImage::raster_cycles`] = H (settle + (P + W) A) cycles (40 ns each) plus the pipeline
-//! (about D + 10 cycles). Default 512 x 512, A = 1: 512 (64 + 560) = 319 488 cycles = 12.8 ms.
+//! One row costs settle + (P + W + Q) A cycles; rows follow each other without gaps (the task FIFO holds 4), so
+//! an image takes [`PlannedImage::raster_cycles`] = H (settle + (P + W + Q) A) cycles (40 ns each) plus the
+//! pipeline (about D + 10 cycles). 512 x 512, A = 4, defaults: 512 (64 + (12 + 512 + 4) 4) = 1 114 112 cycles
+//! = 44.6 ms.
 //!
 //! ```
 //! use scan_firmware::imaging::{DacRect, ImagePlan};
@@ -149,12 +160,31 @@ pub struct ImagePlan {
     /// Samples of run-in before pixel 0 of each row, 0 ..= 16384. Default 48 (6 coil time constants: the coil
     /// lag is within 0.25 % of its steady state).
     pub run_in_samples: u32,
+    /// Samples of run-out after the last pixel of each row, 0 ..= 16384. Default 16 (at least the beam delay D,
+    /// 9 for the simulated SEM, plus margin).
+    pub run_out_samples: u32,
+    /// Line averaging L, 1 ..= 64: each image row is the mean of L scanned rows spread over the pixel's height
+    /// (sub-row r at y0 + (j + r / L + c - (L - 1) / (2 L)) p_y, so the pixel's centre stays at y0 + (j + c) p_y),
+    /// as an SEM's line averaging: features thinner than a row (a tool's rim at low magnification) are
+    /// averaged over the pixel's footprint instead of hit or missed. Default 1. With L > A the first sub-row
+    /// lies below y0 (the plan is refused if that leaves the DAC range).
+    pub line_avg: u32,
 }
 
 impl ImagePlan {
     /// A plan with the default settle (64 cycles) and run-in (48 samples), no rotation.
     pub fn new(roi: DacRect, width: u32, height: u32, avg: u32) -> ImagePlan {
-        ImagePlan { roi, width, height, avg, rotation_rad: None, settle_cycles: 64, run_in_samples: 48 }
+        ImagePlan {
+            roi,
+            width,
+            height,
+            avg,
+            rotation_rad: None,
+            settle_cycles: 64,
+            run_in_samples: 48,
+            run_out_samples: 16,
+            line_avg: 1,
+        }
     }
 
     /// Checks the fields (not the path: [`ImagePlan::plan`] does both).
@@ -190,6 +220,15 @@ impl ImagePlan {
         }
         if self.run_in_samples > 16384 {
             return Err(bad("run_in_samples", self.run_in_samples, "0 ..= 16384 samples"));
+        }
+        if !(1..=64).contains(&self.line_avg) {
+            return Err(bad("line_avg", self.line_avg, "1 ..= 64 rows per image row"));
+        }
+        if self.height as u64 * self.line_avg as u64 > IMAGE_MAX_ROWS as u64 * 64 {
+            return Err(bad("height", self.height, "height * line_avg <= 1048576"));
+        }
+        if self.run_out_samples > 16384 {
+            return Err(bad("run_out_samples", self.run_out_samples, "0 ..= 16384 samples"));
         }
         let step = r.width() / self.width as f64 / self.avg as f64;
         if (step * 16384.0).floor() < 1.0 {
@@ -231,23 +270,43 @@ impl ImagePlan {
         let dx_raw = ((px / self.avg as f64) * 16384.0).floor() as i64;
         let x0_raw = (self.roi.x0 * 16384.0).floor() as i64;
         let c = (self.avg - 1) as f64 / (2.0 * self.avg as f64);
-        let rows: Vec<u32> =
-            (0..self.height).map(|j| ((self.roi.y0 + (j as f64 + c) * py) * 16384.0).floor() as u32).collect();
-        let wanted = self.run_in_samples.div_ceil(self.avg).min(IMAGE_MAX_PIXELS - self.width);
-        let fits_left = (x0_raw / (a * dx_raw)).min(wanted as i64) as u32;
-        // Largest run-in whose every row maps inside the DAC range (identity: every row fits once x >= 0).
-        let mut p = fits_left;
-        loop {
-            let start = x0_raw - p as i64 * a * dx_raw;
-            let end = x0_raw + self.width as i64 * a * dx_raw;
-            let ok = rows.iter().all(|&y| xf.check_line((start as u32, y), (end as u32, y), "row").is_ok());
-            if ok || p == 0 {
-                break;
-            }
+        let l = self.line_avg as f64;
+        let rows_f: Vec<f64> = (0..self.height * self.line_avg)
+            .map(|t| {
+                let (j, r) = ((t / self.line_avg) as f64, (t % self.line_avg) as f64);
+                (self.roi.y0 + (j + c + r / l - (l - 1.0) / (2.0 * l)) * py) * 16384.0
+            })
+            .collect();
+        if let Some(&y) = rows_f.first().filter(|y| **y < 0.0) {
+            return Err(bad(
+                "line_avg",
+                self.line_avg,
+                format!("<= avg at roi.y0 = {} (first sub-row at {})", self.roi.y0, y / 16384.0),
+            ));
+        }
+        let rows: Vec<u32> = rows_f.iter().map(|y| y.floor() as u32).collect();
+        let step = a * dx_raw; // raw 14.14 per pixel
+        let room = IMAGE_MAX_PIXELS - self.width;
+        let want_in = self.run_in_samples.div_ceil(self.avg).min(room);
+        let want_out = self.run_out_samples.div_ceil(self.avg).min(room - want_in);
+        let end0 = x0_raw + self.width as i64 * step;
+        let fits = |p: u32, q: u32| {
+            let (s, e) = (x0_raw - p as i64 * step, end0 + q as i64 * step);
+            s >= 0
+                && e <= POS_MAX_RAW as i64
+                && rows.iter().all(|&y| xf.check_line((s as u32, y), (e as u32, y), "row").is_ok())
+        };
+        // Largest run-in, then largest run-out, with which every row maps inside the DAC range.
+        let mut p = want_in.min((x0_raw / step) as u32);
+        while p > 0 && !fits(p, 0) {
             p -= 1;
         }
-        let start_x = (x0_raw - p as i64 * a * dx_raw) as u32;
-        let n = self.width + p;
+        let mut q = want_out.min(((POS_MAX_RAW as i64 - end0) / step).max(0) as u32);
+        while q > 0 && !fits(p, q) {
+            q -= 1;
+        }
+        let start_x = (x0_raw - p as i64 * step) as u32;
+        let n = self.width + p + q;
         let mut planner = BeamPlanner::new();
         let mut park = None;
         if self.rotation_rad.is_some() {
@@ -284,6 +343,7 @@ impl ImagePlan {
             park,
             lines,
             preroll_pixels: p,
+            runout_pixels: q,
             incr_raw: dx_raw,
             start_x_raw: start_x,
             rows_raw: rows,
@@ -308,11 +368,13 @@ pub struct PlannedImage {
     pub lines: Vec<HwTask>,
     /// Run-in pixels P at the start of every row (discarded).
     pub preroll_pixels: u32,
+    /// Run-out pixels Q at the end of every row (discarded).
+    pub runout_pixels: u32,
     /// Raw 14.14 per-sample x increment.
     pub incr_raw: i64,
     /// Raw 14.14 x of every row's first sample (run-in included).
     pub start_x_raw: u32,
-    /// Raw 14.14 y of every row.
+    /// Raw 14.14 y of every scanned row (H * L of them: image row j is scanned rows j L .. j L + L - 1).
     pub rows_raw: Vec<u32>,
 }
 
@@ -333,44 +395,52 @@ impl PlannedImage {
         self.rotated().then(|| XfRegs::identity().writes())
     }
 
-    /// Pixels per task (run-in + W).
+    /// Pixels per task P + W + Q.
     pub fn pixels_per_line(&self) -> u32 {
-        self.plan.width + self.preroll_pixels
+        self.plan.width + self.preroll_pixels + self.runout_pixels
     }
 
-    /// Cycles of the raster from the first row's pop to the last row's last sample: H (settle + (P + W) A).
+    /// Cycles of the raster from the first row's pop to the last row's last sample:
+    /// H L (settle + (P + W + Q) A).
     pub fn raster_cycles(&self) -> u64 {
         let p = &self.plan;
-        p.height as u64 * (p.settle_cycles as u64 + self.pixels_per_line() as u64 * p.avg as u64)
+        (p.height as u64 * p.line_avg as u64) * (p.settle_cycles as u64 + self.pixels_per_line() as u64 * p.avg as u64)
     }
 
-    /// Position-space raw 14.14 position of sample `k` (0 = first run-in sample) of row `j`.
+    /// Position-space raw 14.14 position of sample `k` (0 = first run-in sample) of scanned row `j` (image row
+    /// j / L).
     pub fn sample_raw(&self, j: u32, k: u64) -> (u32, u32) {
         ((self.start_x_raw as i64 + k as i64 * self.incr_raw) as u32, self.rows_raw[j as usize])
     }
 
-    /// The DAC code shown for sample `k` of row `j`: SPEC section 12 exactly (q = floor((p - c) / 2^11),
+    /// The DAC code shown for sample `k` of scanned row `j` (image row j / L): SPEC section 12 exactly (q = floor((p - c) / 2^11),
     /// dac = o + floor((m q) / 2^19), clamped to 0 ..= 16383; the identity gives floor(p)).
     pub fn sample_dac(&self, j: u32, k: u64) -> (u16, u16) {
         xf_apply(&self.xf, self.sample_raw(j, k))
     }
 
-    /// Mean DAC code (x, y) of image pixel (`i`, `j`) over its A samples: where the pixel really looked.
+    /// Mean DAC code (x, y) of image pixel (`i`, `j`) over its A samples and L sub-rows: where the pixel really
+    /// looked.
     pub fn pixel_dac(&self, i: u32, j: u32) -> (f64, f64) {
         let a = self.plan.avg as u64;
+        let l = self.plan.line_avg;
         let k0 = (self.preroll_pixels as u64 + i as u64) * a;
         let (mut sx, mut sy) = (0.0, 0.0);
-        for k in k0..k0 + a {
-            let (x, y) = self.sample_dac(j, k);
-            sx += x as f64;
-            sy += y as f64;
+        for r in j * l..j * l + l {
+            for k in k0..k0 + a {
+                let (x, y) = self.sample_dac(r, k);
+                sx += x as f64;
+                sy += y as f64;
+            }
         }
-        (sx / a as f64, sy / a as f64)
+        let n = (a * l as u64) as f64;
+        (sx / n, sy / n)
     }
 
     /// The assembler for this plan's pixel stream.
     pub fn assembler(&self) -> ImageAssembler {
-        ImageAssembler::new(self.plan.width, self.plan.height, self.preroll_pixels)
+        ImageAssembler::with_runout(self.plan.width, self.plan.height, self.preroll_pixels, self.runout_pixels)
+            .with_line_avg(self.plan.line_avg)
     }
 }
 
@@ -391,8 +461,11 @@ pub struct ImageAssembler {
     width: u32,
     height: u32,
     preroll: u32,
+    runout: u32,
+    line_avg: u32,
     image: Gray16,
-    got: Vec<bool>,
+    sums: Vec<u32>,
+    counts: Vec<u8>,
     line: usize,
     last_index: Option<u16>,
     started: bool,
@@ -407,9 +480,9 @@ pub struct ImageAssembler {
 pub struct AssembledImage {
     /// W x H, row j = image row j (increasing DAC y), column i = increasing position-space x.
     pub image: Gray16,
-    /// Pixels of the plan's tasks (run-in included) that never arrived: the PIXDROP count.
+    /// Pixels of the plan's rows (run-in and run-out included) that never arrived: the PIXDROP count.
     pub pixdrop: u64,
-    /// Image pixels (run-in excluded) that never arrived; left 0 in `image`.
+    /// Image pixels (run-in excluded) of which no sub-row arrived; left 0 in `image`.
     pub missing: u64,
     /// Pixels that did not belong to the plan (unknown id order, index beyond the line); 0 in a clean run.
     pub stray: u64,
@@ -418,14 +491,23 @@ pub struct AssembledImage {
 }
 
 impl ImageAssembler {
-    /// An assembler for `width` x `height` images with `preroll` run-in pixels per row.
+    /// An assembler for `width` x `height` images with `preroll` run-in pixels and no run-out per row.
     pub fn new(width: u32, height: u32, preroll: u32) -> ImageAssembler {
+        ImageAssembler::with_runout(width, height, preroll, 0)
+    }
+
+    /// An assembler for `width` x `height` images with `preroll` run-in and `runout` run-out pixels per row
+    /// (what [`PlannedImage::assembler`] builds).
+    pub fn with_runout(width: u32, height: u32, preroll: u32, runout: u32) -> ImageAssembler {
         ImageAssembler {
             width,
             height,
             preroll,
+            runout,
+            line_avg: 1,
             image: Gray16::new(width, height),
-            got: vec![false; width as usize * height as usize],
+            sums: vec![0; width as usize * height as usize],
+            counts: vec![0; width as usize * height as usize],
             line: 0,
             last_index: None,
             started: false,
@@ -436,9 +518,20 @@ impl ImageAssembler {
         }
     }
 
-    /// Pixels the plan's rows emit: H (P + W).
+    /// Line averaging: each image row is the mean of `l` scanned rows (1 ..= 64; what
+    /// [`PlannedImage::assembler`] sets from the plan).
+    pub fn with_line_avg(mut self, l: u32) -> ImageAssembler {
+        self.line_avg = l.clamp(1, 64);
+        self
+    }
+
+    fn scanned_rows(&self) -> usize {
+        self.height as usize * self.line_avg as usize
+    }
+
+    /// Pixels the plan's rows emit: H L (P + W + Q).
     pub fn expected_pixels(&self) -> u64 {
-        self.height as u64 * (self.width + self.preroll) as u64
+        self.scanned_rows() as u64 * (self.width + self.preroll + self.runout) as u64
     }
 
     pub fn received(&self) -> u64 {
@@ -464,27 +557,32 @@ impl ImageAssembler {
             self.started = true;
             self.last_index = None;
         }
-        let n = self.width + self.preroll;
-        if self.line >= self.height as usize || p.index as u32 >= n {
+        let n = self.width + self.preroll + self.runout;
+        if self.line >= self.scanned_rows() || p.index as u32 >= n {
             self.stray += 1;
             return;
         }
         self.last_index = Some(p.index);
         self.received += 1;
-        if p.index as u32 >= self.preroll {
-            let i = p.index as u32 - self.preroll;
-            let j = self.line as u32;
-            self.image.put_pixel(i, j, Luma([p.value]));
-            self.got[j as usize * self.width as usize + i as usize] = true;
+        if p.index as u32 >= self.preroll && (p.index as u32) < self.preroll + self.width {
+            let i = (p.index as u32 - self.preroll) as usize;
+            let j = self.line / self.line_avg as usize;
+            let k = j * self.width as usize + i;
+            self.sums[k] += p.value as u32;
+            self.counts[k] += 1;
         }
-        if self.line + 1 == self.height as usize && p.index as u32 == n - 1 {
+        if self.line + 1 == self.scanned_rows() && p.index as u32 == n - 1 {
             self.last_seen = true;
         }
     }
 
     /// The image and the losses.
-    pub fn finish(self) -> AssembledImage {
-        let missing = self.got.iter().filter(|g| !**g).count() as u64;
+    pub fn finish(mut self) -> AssembledImage {
+        let missing = self.counts.iter().filter(|c| **c == 0).count() as u64;
+        // The mean of the sub-rows that arrived, rounded down like the core's pixel averaging.
+        for (px, (s, c)) in self.image.iter_mut().zip(self.sums.iter().zip(&self.counts)) {
+            *px = if *c == 0 { 0 } else { (*s / *c as u32) as u16 };
+        }
         AssembledImage {
             pixdrop: self.expected_pixels().saturating_sub(self.received),
             missing,
@@ -512,7 +610,8 @@ mod tests {
         assert_eq!(p.preroll_pixels, 12);
         assert_eq!(p.incr_raw, (2.5 * 16384.0) as i64);
         let t = &p.lines[0];
-        assert_eq!(t.n, 76);
+        assert_eq!(p.runout_pixels, 4);
+        assert_eq!(t.n, 80);
         assert_eq!(t.avg, 2); // log2(4)
         assert_eq!(t.mode, MODE_IMAGE);
         assert_eq!(t.x, ((1000.0 - 12.0 * 10.0) * 16384.0) as u32);
@@ -522,7 +621,7 @@ mod tests {
         assert_eq!(p.lines[5].id, 5);
         // Pixel (0, 0) samples x = 1000, 1002.5, 1005, 1007.5 -> DAC 1000, 1002, 1005, 1007: mean 1003.5.
         assert_eq!(p.pixel_dac(0, 0), (1003.5, 2003.0));
-        assert_eq!(p.raster_cycles(), 32 * (64 + 76 * 4));
+        assert_eq!(p.raster_cycles(), 32 * (64 + 80 * 4));
         assert!(p.park.is_none() && p.transform_writes().is_none());
     }
 
@@ -536,17 +635,24 @@ mod tests {
             DacRect::full(),
         ] {
             let p = ImagePlan::new(roi, 64, 64, 1).plan().unwrap_or_else(|e| panic!("{roi:?}: {e}"));
-            let last = p.pixels_per_line() as u64 - 1;
+            let last = (p.preroll_pixels + 64) as u64 - 1; // the last image sample (A = 1)
             let (x, _) = p.sample_dac(63, last);
-            // The last sample is one sample step before the final step, which lands on x1 (within 2^-14 per
-            // sample of rounding down the increment); the DAC shows its floor.
+            // The last image sample is one sample step before x1 (within 2^-14 per sample of rounding down the
+            // increment); the DAC shows its floor.
             let step = roi.width() / 64.0;
             let (lo, hi) = (roi.x1 - step - 1.0, roi.x1 - step);
             assert!(x as f64 >= lo && x as f64 <= hi, "{roi:?}: last sample at {x}, expected {lo} ..= {hi}");
         }
-        // At x0 = 0 there is no room for a run-in; at x0 = 24 (pitch 1) 24 of the 48 fit.
-        assert_eq!(ImagePlan::new(DacRect::new(0.0, 0.0, 64.0, 64.0), 64, 64, 1).plan().unwrap().preroll_pixels, 0);
-        assert_eq!(ImagePlan::new(DacRect::new(24.0, 0.0, 88.0, 64.0), 64, 64, 1).plan().unwrap().preroll_pixels, 24);
+        // At x0 = 0 there is no room for a run-in; at x0 = 24 (pitch 1) 24 of the 48 fit; likewise the run-out
+        // at the top of the range.
+        let pq = |x0: f64, x1: f64| {
+            let p = ImagePlan::new(DacRect::new(x0, 0.0, x1, 64.0), 64, 64, 1).plan().unwrap();
+            (p.preroll_pixels, p.runout_pixels)
+        };
+        assert_eq!(pq(0.0, 64.0), (0, 16));
+        assert_eq!(pq(24.0, 88.0), (24, 16));
+        assert_eq!(pq(ROI_MAX - 64.0, ROI_MAX), (48, 0));
+        assert_eq!(pq(ROI_MAX - 74.0, ROI_MAX - 10.0), (48, 10)); // the final step may land on the top code
     }
 
     #[test]
@@ -595,21 +701,46 @@ mod tests {
 
     #[test]
     fn assembler_places_pixels_and_counts_losses() {
-        let mut a = ImageAssembler::new(3, 2, 1);
+        let mut a = ImageAssembler::with_runout(3, 2, 1, 1);
         a.push(px(PARK_ID, 0, 9, true));
-        for (i, v) in [(0u16, 1u16), (1, 10), (2, 11), (3, 12)] {
-            a.push(px(0, i, v, i == 3));
+        for (i, v) in [(0u16, 1u16), (1, 10), (2, 11), (3, 12), (4, 13)] {
+            a.push(px(0, i, v, i == 4));
         }
         // row 1: index 2 dropped
         a.push(px(1, 0, 5, false));
         a.push(px(1, 1, 20, false));
-        a.push(px(1, 3, 22, true));
+        a.push(px(1, 3, 22, false));
+        assert!(!a.done());
+        a.push(px(1, 4, 23, true));
         assert!(a.done());
         let r = a.finish();
         assert_eq!(r.pixdrop, 1);
         assert_eq!(r.missing, 1);
         assert_eq!(r.stray, 0);
         assert_eq!(r.image.as_raw(), &vec![10, 11, 12, 20, 0, 22]);
+    }
+
+    #[test]
+    fn line_averaging_scans_sub_rows_and_averages_them() {
+        let plan = ImagePlan { line_avg: 4, ..ImagePlan::new(DacRect::new(1000.0, 2000.0, 1640.0, 2320.0), 64, 32, 4) };
+        let p = plan.plan().unwrap();
+        assert_eq!(p.lines.len(), 128);
+        assert_eq!(p.raster_cycles(), 128 * (64 + 80 * 4));
+        // Image row 0: sub-rows at y0 + (3/8 + r/4 - 3/8) 10 = 2000, 2002.5, 2005, 2007.5; their floors average
+        // to 2003.5, the same centre as x (A = 4).
+        assert_eq!(p.pixel_dac(0, 0), (1003.5, 2003.5));
+        assert_eq!(p.lines[5].id, 5);
+        let mut a = ImageAssembler::with_runout(1, 2, 0, 0).with_line_avg(2);
+        for (id, v) in [(0u8, 10u16), (1, 13), (2, 20)] {
+            a.push(px(id, 0, v, true));
+        }
+        let r = a.finish();
+        assert_eq!(r.image.as_raw(), &vec![11, 20]); // floor((10 + 13) / 2); row 1 has only one sub-row
+        assert_eq!((r.pixdrop, r.missing), (1, 0));
+        let e = ImagePlan { line_avg: 8, ..ImagePlan::new(DacRect::new(0.0, 0.0, 64.0, 64.0), 8, 8, 1) };
+        assert!(e.plan().unwrap_err().to_string().contains("`line_avg` = 8"));
+        let e = ImagePlan { line_avg: 0, ..plan };
+        assert!(e.plan().unwrap_err().to_string().contains("1 ..= 64"));
     }
 
     #[test]

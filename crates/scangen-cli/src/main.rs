@@ -6,6 +6,7 @@ mod cmd_acquire;
 mod cmd_cosim;
 mod cmd_crlb;
 mod cmd_errmap;
+mod cmd_image;
 mod cmd_plot;
 mod cmd_rotate;
 mod cmd_scan;
@@ -47,6 +48,8 @@ enum Cmd {
     /// Automated initialisation from an unknown start: find the tool at low magnification, zoom onto its ring,
     /// lock (template matching on images the core acquires); single run with figures, or a sweep over seeds.
     Acquire(cmd_acquire::AcquireArgs),
+    /// Acquire a raster image of the work cell through the core at a chosen field of view (16-bit PNG).
+    Image(cmd_image::ImageArgs),
 }
 
 fn main() {
@@ -61,6 +64,7 @@ fn main() {
         Cmd::Square(a) => cmd_square::run(a),
         Cmd::Rotate(a) => cmd_rotate::run(a),
         Cmd::Acquire(a) => cmd_acquire::run(a),
+        Cmd::Image(a) => cmd_image::run(a),
     };
     match r {
         Ok(code) => std::process::exit(code),
