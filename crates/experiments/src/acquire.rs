@@ -147,7 +147,8 @@ pub fn templates_for(sem: &SemConfig, acq: &AcquireConfig) -> Result<(Gray16, Gr
 pub struct KeptImage {
     pub image: Gray16,
     pub record: MatchRecord,
-    pub template: Gray16,
+    /// The template it was matched with (`scan-vision`'s image type).
+    pub template: scan_firmware::acquire::VisionImage,
 }
 
 /// What [`drive`] did.
@@ -214,7 +215,7 @@ pub fn drive(
                     let record = acq.matches().last().expect("on_image records its match").clone();
                     let (ct, ft) = acq.templates();
                     let k =
-                        |template: &Gray16| KeptImage { image: img.image.clone(), record, template: template.clone() };
+                        |template: &scan_firmware::acquire::VisionImage| KeptImage { image: img.image.clone(), record, template: template.clone() };
                     match req.stage {
                         scan_firmware::acquire::Stage::Coarse if coarse_image.is_none() => coarse_image = Some(k(ct)),
                         scan_firmware::acquire::Stage::Coarse => {}

@@ -56,7 +56,17 @@
 //! of a failed match is kept for figures but never used. Errors ([`AcquireError`]) are bad settings, a template
 //! that does not fit the image, or an image of the wrong size.
 
-use scan_vision::{match_template, Gray16, MatchConfig, MatchResult};
+use scan_vision::{match_template, MatchConfig, MatchResult};
+
+/// The project's 16-bit images (those [`crate::imaging`] assembles and `sem_sim` renders).
+pub use crate::imaging::Gray16;
+/// The image type of `scan-vision` (its own `image` version); [`to_vision`] converts.
+pub type VisionImage = scan_vision::Gray16;
+
+/// The same pixels as `scan-vision`'s image type.
+pub fn to_vision(img: &Gray16) -> VisionImage {
+    VisionImage::from_raw(img.width(), img.height(), img.as_raw().clone()).expect("same size")
+}
 
 use crate::config::{SettingsError, CLOCK_HZ};
 use crate::coords::{Calibration, CalibrationError};
@@ -522,8 +532,8 @@ enum St {
 #[derive(Clone, Debug)]
 pub struct Acquisition {
     cfg: AcquireConfig,
-    coarse_template: Gray16,
-    fine_template: Gray16,
+    coarse_template: VisionImage,
+    fine_template: VisionImage,
     state: St,
     /// The view the microscope is in (as this firmware last set it, or as it was given).
     view: View,
@@ -559,8 +569,8 @@ impl Acquisition {
         };
         Ok(Acquisition {
             cfg,
-            coarse_template,
-            fine_template,
+            coarse_template: to_vision(&coarse_template),
+            fine_template: to_vision(&fine_template),
             state,
             view: current,
             track_view: None,
@@ -597,7 +607,7 @@ impl Acquisition {
     }
 
     /// The coarse and the fine template.
-    pub fn templates(&self) -> (&Gray16, &Gray16) {
+    pub fn templates(&self) -> (&VisionImage, &VisionImage) {
         (&self.coarse_template, &self.fine_template)
     }
 
@@ -714,7 +724,7 @@ impl Acquisition {
             Stage::Coarse => (&self.coarse_template, &self.cfg.coarse_match),
             Stage::Fine => (&self.fine_template, &self.cfg.fine_match),
         };
-        let result = match_template(img, tpl, mc)?;
+        let result = match_template(&to_vision(img), tpl, mc)?;
         self.breakdown.imaging_cycles += now.saturating_sub(since);
         self.breakdown.images += 1;
         let mcyc = self.cfg.budget.cycles(w as u64 * h as u64);
@@ -819,7 +829,6 @@ impl Acquisition {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use scan_vision::image;
 
     /// A synthetic work cell: a bright 60 x 24 um tool body with a brighter 12 x 8 um jaw block (so that the
     /// outline is not symmetric), and a 2 um disk (the "ring") at `offset` from the tool's reference point.

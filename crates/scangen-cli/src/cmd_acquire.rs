@@ -9,7 +9,8 @@ use clap::{Args, ValueEnum};
 use plotters::prelude::*;
 use scan_experiments::acquire::{self, AcquireRun, AcquireSettings, AcquireSweep, KeptImage, MedMax};
 use scan_firmware::acquire::{AcquireConfig, Mode, Outcome};
-use scan_vision::Gray16;
+use scan_firmware::acquire::to_vision;
+use sem_sim::Gray16;
 
 use crate::cmd_plot::{init_fonts, lockstep_exit, num, positive_f64, stats_json, stats_lines, PresetArg};
 
@@ -161,7 +162,8 @@ pub fn settings_of(a: &AcquireArgs) -> Result<AcquireSettings, Box<dyn Error>> {
 
 /// A template file: readable, greyscale, no larger than the image it is matched in.
 fn load(p: &Path, opt: &str, w: u32, h: u32) -> Result<Gray16, Box<dyn Error>> {
-    let t = scan_vision::load_template(p).map_err(|e| format!("{opt} {}: {e}", p.display()))?;
+    let v = scan_vision::load_template(p).map_err(|e| format!("{opt} {}: {e}", p.display()))?;
+    let t = Gray16::from_raw(v.width(), v.height(), v.into_raw()).expect("same size");
     if t.width() > w || t.height() > h {
         return Err(format!(
             "{opt} {}: template of {} x {} pixels is larger than the {w} x {h} image it is matched in (allowed 1 ..= {w} x 1 ..= {h})",
@@ -480,7 +482,7 @@ fn coarse_figure(path: &Path, k: &KeptImage, r: &AcquireRun) -> Result<(), Box<d
 }
 
 fn ncc_figure(path: &Path, k: &KeptImage) -> Result<(), Box<dyn Error>> {
-    let map = scan_vision::ncc_map(&k.image, &k.template)?;
+    let map = scan_vision::ncc_map(&to_vision(&k.image), &k.template)?;
     let (w, h) = (map.width(), map.height());
     let scale = (900.0 / w.max(h) as f64).min(2.0);
     let (sw, sh) = ((w as f64 * scale) as u32, (h as f64 * scale) as u32);
