@@ -214,8 +214,11 @@ pub fn drive(
                 if keep {
                     let record = acq.matches().last().expect("on_image records its match").clone();
                     let (ct, ft) = acq.templates();
-                    let k =
-                        |template: &scan_firmware::acquire::VisionImage| KeptImage { image: img.image.clone(), record, template: template.clone() };
+                    let k = |template: &scan_firmware::acquire::VisionImage| KeptImage {
+                        image: img.image.clone(),
+                        record,
+                        template: template.clone(),
+                    };
                     match req.stage {
                         scan_firmware::acquire::Stage::Coarse if coarse_image.is_none() => coarse_image = Some(k(ct)),
                         scan_firmware::acquire::Stage::Coarse => {}

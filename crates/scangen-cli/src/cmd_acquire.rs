@@ -8,8 +8,8 @@ use std::path::{Path, PathBuf};
 use clap::{Args, ValueEnum};
 use plotters::prelude::*;
 use scan_experiments::acquire::{self, AcquireRun, AcquireSettings, AcquireSweep, KeptImage, MedMax};
-use scan_firmware::acquire::{AcquireConfig, Mode, Outcome};
 use scan_firmware::acquire::to_vision;
+use scan_firmware::acquire::{AcquireConfig, Mode, Outcome};
 use sem_sim::Gray16;
 
 use crate::cmd_plot::{init_fonts, lockstep_exit, num, positive_f64, stats_json, stats_lines, PresetArg};
