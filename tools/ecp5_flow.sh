@@ -41,6 +41,11 @@ FMAX_MIN="${ECP5_FMAX_MIN:-50}"
 SEED="${ECP5_SEED:-1}"
 VENV="${ECP5_VENV:-$ROOT/build/venv-ecp5}"
 cd "$ROOT"
+# Paths handed to the YoWASP tools are relative to $ROOT: they run in a WebAssembly sandbox that sees the host
+# through preopened directories and maps its own temporary directory over /tmp, so an absolute path under /tmp
+# (a checkout in /tmp/...) would not be the host's file.
+REL_OUT="build/ecp5"
+REL_LPF="rtl/board_ecp5/ulx3s.lpf"
 
 die() { echo "bitstream: error: $*" >&2; exit 1; }
 
@@ -96,7 +101,7 @@ warm_pid=$!
 SRCS="$(ls rtl/*.v | tr '\n' ' ')rtl/board/board_rst_sync.v rtl/board/host_rx.v rtl/board/host_tx.v $(ls rtl/board_ecp5/*.v | tr '\n' ' ')"
 YOSYS_VERSION="$("$YOSYS_ECP5" -V 2>/dev/null | head -n 1 | cut -d' ' -f1-2)"
 echo "bitstream: $YOSYS_VERSION: read_verilog -D ULX3S_PRIMS $SRCS; script tools/synth_ecp5.ys"
-if ! "$YOSYS_ECP5" -q -l "$OUT/yosys.log" -p "read_verilog -D ULX3S_PRIMS $SRCS; script tools/synth_ecp5.ys" \
+if ! "$YOSYS_ECP5" -q -l "$REL_OUT/yosys.log" -p "read_verilog -D ULX3S_PRIMS $SRCS; script tools/synth_ecp5.ys" \
         >"$OUT/yosys.stdout" 2>&1; then
     cat "$OUT/yosys.stdout" >&2
     die "yosys synth_ecp5 failed (log: build/ecp5/yosys.log)"
@@ -115,8 +120,8 @@ wait "$warm_pid" || true
 NPR_VERSION="$("$NEXTPNR_ECP5" --version 2>&1 | grep -o 'nextpnr-[0-9][^ )]*' | head -n 1)"
 echo "bitstream: $NPR_VERSION --$ECP5_PART --package CABGA381 --speed 6 --seed $SEED (log: build/ecp5/nextpnr.log)"
 if ! "$NEXTPNR_ECP5" "--$ECP5_PART" --package CABGA381 --speed 6 --seed "$SEED" \
-        --json "$OUT/$TOP.json" --lpf "$LPF" --textcfg "$OUT/$TOP.config" --report "$OUT/report.json" \
-        -l "$OUT/nextpnr.log" -q >"$OUT/nextpnr.stdout" 2>&1; then
+        --json "$REL_OUT/$TOP.json" --lpf "$REL_LPF" --textcfg "$REL_OUT/$TOP.config" --report "$REL_OUT/report.json" \
+        -l "$REL_OUT/nextpnr.log" -q >"$OUT/nextpnr.stdout" 2>&1; then
     rm -f "$OUT/$TOP.config" "$OUT/report.json"
     grep -E '^ERROR|(TRELLIS_COMB|TRELLIS_FF|TRELLIS_RAMW|DP16KD|MULT18X18D|TRELLIS_IO):' "$OUT/nextpnr.log" \
         | head -n 12 >&2 || true   # the error and the utilisation of the main resources
@@ -147,7 +152,7 @@ fi
 
 # --- bitstream: temporary name, renamed on success ---------------------------------------------------------
 echo "bitstream: ecppack --compress build/ecp5/$TOP.config"
-if ! "$ECPPACK" --compress --input "$OUT/$TOP.config" --bit "$BIT.tmp" >"$OUT/ecppack.log" 2>&1; then
+if ! "$ECPPACK" --compress --input "$REL_OUT/$TOP.config" --bit "$REL_OUT/$TOP.bit.tmp" >"$OUT/ecppack.log" 2>&1; then
     rm -f "$BIT.tmp"
     cat "$OUT/ecppack.log" >&2
     die "ecppack failed (build/ecp5/ecppack.log)"
