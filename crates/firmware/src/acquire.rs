@@ -60,7 +60,8 @@ use scan_vision::{match_template, MatchConfig, MatchResult};
 
 /// The project's 16-bit images (those [`crate::imaging`] assembles and `sem_sim` renders).
 pub use crate::imaging::Gray16;
-/// The image type of `scan-vision` (its own `image` version); [`to_vision`] converts.
+/// The image type of `scan-vision`: the same `image` 0.25 buffer as [`Gray16`] since the workspace uses one
+/// `image` version; [`to_vision`] is the (copying) boundary between firmware and matcher.
 pub type VisionImage = scan_vision::Gray16;
 
 /// The same pixels as `scan-vision`'s image type.
