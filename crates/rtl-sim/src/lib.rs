@@ -1,8 +1,18 @@
 //! Safe Rust binding to the Verilator models of `scan_core` (`rtl/`).
 //!
-//! This is the only crate of the workspace that knows about Verilator or C++. `build.rs` verilates the RTL and
-//! compiles it with a small C shim (`csrc/`) into a static library; this module wraps it in [`RtlCore`], which
-//! implements [`scan_iface::ScanCoreModel`]: set inputs, one rising edge, read outputs, one FFI call per cycle.
+//! This is the only crate of the workspace that knows about Verilator or C++. `build.rs` verilates the RTL
+//! through `vl-bind`, which generates the port structs and the C++ shim from Verilator's model header and
+//! compiles each model as one translation unit; this module wraps them in [`RtlCore`], which implements
+//! [`scan_iface::ScanCoreModel`]: set inputs, one rising edge, read outputs, one FFI call per cycle.
+//!
+//! Tracing: the default build has the model twice, without tracing code (`scan_core_fast`, used unless a
+//! waveform is asked for, and by the plain C++ loop) and with it (`scan_core_traced`). [`RtlCore::trace_to`]
+//! on an untraced instance switches to the traced model *from the start of the run*: a fresh traced instance
+//! (same options, so the same initial state) replays the inputs of every edge so far (kept for the first
+//! [`REPLAY_MAX`] edges, a bound), its outputs must equal the untraced one's, and the trace file covers the whole
+//! run from edge 0. Later than that, or after [`RtlCore::plain_cpp_loop`], it is [`RtlError::TraceLate`]:
+//! create the instance with [`RtlCore::with_options_traced`]. A step is a `match` over this build's models with
+//! direct calls into the model's own translation unit (no virtual call).
 //!
 //! Models ([`Variant`]): the default one (X as 0, `-O3`) is always built; the `variants` feature adds an
 //! X-unique build (initial values and explicit X drawn from a seeded random reset, [`RandReset`]), the FIFO
@@ -14,8 +24,9 @@
 //! * every [`RtlCore`] owns its own `VerilatedContext`, so instances in different threads (parallel tests) never
 //!   share simulation state; the random reset state of an instance depends only on its seed;
 //! * [`RtlCore`] is `Send` but not `Sync`: one thread steps it at a time;
-//! * the struct layouts of [`scan_iface::Inputs`]/[`scan_iface::Outputs`] are checked against the C++ side when
-//!   an instance is created;
+//! * [`scan_iface::Inputs`]/[`scan_iface::Outputs`] have exactly the fields, types and layout of the structs
+//!   vl-bind generates from the RTL's port list (checked at compile time: a port added to `scan_core` without
+//!   its field in scan-iface, or a width that changes a field's type, fails the build naming the field);
 //! * an RTL invariant check (`SCAN_ASSERT` + `$stop` in `rtl/*.v`) that fires makes [`ScanCoreModel::step`]
 //!   panic with its message (unless [`Options::panic_on_violation`] is off; then [`RtlCore::violation`] tells).
 
@@ -26,28 +37,16 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 use scan_iface::{Inputs, Outputs, ScanCoreModel};
 
-mod built {
-    include!(concat!(env!("OUT_DIR"), "/variants.rs"));
+mod models {
+    include!(concat!(env!("OUT_DIR"), "/models.rs"));
 }
+use models::{with_model, Kind};
 
-#[repr(C)]
-struct ScCore {
-    _private: [u8; 0],
-}
+/// The Verilator release this crate was built with (from its `verilated_config.h`), e.g. "5.006".
+pub const VERILATOR_VERSION: &str = env!("VL_BIND_VERILATOR_VERSION");
 
-extern "C" {
-    fn sc_new(in_size: usize, out_size: usize, variant: i32, rand_reset: i32, seed: i32) -> *mut ScCore;
-    fn sc_free(c: *mut ScCore);
-    fn sc_step(c: *mut ScCore, i: *const Inputs, o: *mut Outputs) -> i32;
-    fn sc_outputs(c: *const ScCore, o: *mut Outputs);
-    fn sc_trace_open(c: *mut ScCore, path: *const c_char) -> i32;
-    fn sc_trace_close(c: *mut ScCore);
-    fn sc_trace_is_fst() -> i32;
-    fn sc_violations(c: *const ScCore, msg: *mut c_char, cap: usize, cycle: *mut u64) -> u64;
-    fn sc_coverage_built() -> i32;
-    fn sc_coverage_write(c: *mut ScCore, path: *const c_char) -> i32;
-    fn sc_plain_loop(c: *mut ScCore, trace: *const Inputs, n: usize, cycles: u64) -> u64;
-}
+/// Edges kept for a switch to the traced model ([`RtlCore::trace_to`] after the first step): 40 bytes each.
+pub const REPLAY_MAX: usize = 1 << 16;
 
 /// Which Verilated model of `scan_core` an instance runs.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -71,7 +70,7 @@ impl Variant {
     pub const ALL: [Variant; 5] =
         [Variant::Default, Variant::XUnique, Variant::DepthMin, Variant::DepthMax, Variant::FaultCredit];
 
-    /// The name build.rs gives the model (`Vsc_<name>`; `Vscan_core` for the default).
+    /// The variant name build.rs lists the model under (model `sc_<name>`; `scan_core_fast`/`_traced` for the default).
     pub fn name(self) -> &'static str {
         match self {
             Variant::Default => "default",
@@ -93,11 +92,19 @@ impl Variant {
 
     /// Whether this build compiled the model (the non-default ones need the `variants` feature).
     pub fn built(self) -> bool {
-        built::BUILT.contains(&self.name())
+        models::MODELS.iter().any(|(_, n, _)| *n == self.name())
     }
 
-    fn index(self) -> Option<i32> {
-        built::BUILT.iter().position(|n| *n == self.name()).map(|k| k as i32)
+    /// The model of this variant: untraced if built and `!traced`, else the traced one.
+    fn kind(self, traced: bool) -> Option<(Kind, bool)> {
+        let all: Vec<_> = models::MODELS.iter().filter(|(_, n, _)| *n == self.name()).collect();
+        all.iter().find(|(_, _, t)| *t == traced).or_else(|| all.iter().find(|(_, _, t)| *t)).map(|(k, _, t)| (*k, *t))
+    }
+
+    fn built_names() -> Vec<&'static str> {
+        let mut v: Vec<&str> = models::MODELS.iter().map(|(_, n, _)| *n).collect();
+        v.dedup();
+        v
     }
 }
 
@@ -143,6 +150,11 @@ pub enum RtlError {
     Seed(u32),
     /// Coverage was asked of a build without it, or the file could not be written.
     Coverage(String),
+    /// A waveform asked of an untraced instance after the edges kept for the switch ([`REPLAY_MAX`]) or after
+    /// [`RtlCore::plain_cpp_loop`].
+    TraceLate { cycles: u64 },
+    /// The traced model's replay of the run so far did not reproduce the untraced model's outputs.
+    Replay { cycle: u64 },
 }
 
 impl std::fmt::Display for RtlError {
@@ -161,10 +173,20 @@ impl std::fmt::Display for RtlError {
                 f,
                 "rtl-sim: model variant `{}` not in this build (compiled: {:?}); build with `--features rtl-sim/variants`",
                 v.name(),
-                built::BUILT
+                Variant::built_names()
             ),
             RtlError::Seed(s) => write!(f, "rtl-sim: random reset seed {s} out of range, allowed 1 ..= 2147483647"),
             RtlError::Coverage(m) => write!(f, "rtl-sim: coverage: {m}"),
+            RtlError::TraceLate { cycles } => write!(
+                f,
+                "rtl-sim: trace requested after {cycles} edges of an untraced instance (the switch to the traced \
+                 model replays at most {REPLAY_MAX} edges, and none after plain_cpp_loop): create it with \
+                 RtlCore::with_options_traced"
+            ),
+            RtlError::Replay { cycle } => write!(
+                f,
+                "rtl-sim: the traced model replaying the run diverged from the untraced one (after edge {cycle})"
+            ),
         }
     }
 }
@@ -194,10 +216,15 @@ impl std::fmt::Display for Violation {
 
 /// One instance of a Verilated `scan_core`, with its own `VerilatedContext`.
 pub struct RtlCore {
-    raw: *mut ScCore,
+    raw: *mut std::ffi::c_void,
+    kind: Kind,
+    traced: bool,
     last: Outputs,
     cycles: u64,
     opts: Options,
+    /// Inputs of the edges so far, for a switch to the traced model (untraced instances, first REPLAY_MAX
+    /// edges); `None` once that switch is no longer possible.
+    history: Option<Vec<Inputs>>,
 }
 
 // SAFETY: the model and its context are owned exclusively by this value and touched only through `&mut self`
@@ -206,6 +233,15 @@ pub struct RtlCore {
 unsafe impl Send for RtlCore {}
 
 static COVERAGE_FILES: AtomicU64 = AtomicU64::new(0);
+
+fn reset_args(r: RandReset) -> Result<(i32, i32), RtlError> {
+    match r {
+        RandReset::Zeros => Ok((0, 1)),
+        RandReset::Ones => Ok((1, 1)),
+        RandReset::Random(s) if (1..=i32::MAX as u32).contains(&s) => Ok((2, s as i32)),
+        RandReset::Random(s) => Err(RtlError::Seed(s)),
+    }
+}
 
 impl RtlCore {
     /// A fresh default model in its power-up state. Apply a reset cycle before relying on any output.
@@ -218,22 +254,45 @@ impl RtlCore {
         RtlCore::with_options(Options { variant, ..Options::default() })
     }
 
+    /// The untraced model of `opts.variant` when this build has one (the default variant), else its traced one.
     pub fn with_options(opts: Options) -> Result<RtlCore, RtlError> {
-        let index = opts.variant.index().ok_or(RtlError::NotBuilt(opts.variant))?;
-        let (mode, seed) = match opts.rand_reset {
-            RandReset::Zeros => (0, 1),
-            RandReset::Ones => (1, 1),
-            RandReset::Random(s) if (1..=i32::MAX as u32).contains(&s) => (2, s as i32),
-            RandReset::Random(s) => return Err(RtlError::Seed(s)),
-        };
+        RtlCore::build(opts, false)
+    }
+
+    /// The traced model of `opts.variant`: [`RtlCore::trace_to`] works at any edge, at the traced model's speed.
+    pub fn with_options_traced(opts: Options) -> Result<RtlCore, RtlError> {
+        RtlCore::build(opts, true)
+    }
+
+    fn build(opts: Options, traced: bool) -> Result<RtlCore, RtlError> {
+        let (kind, traced) = opts.variant.kind(traced).ok_or(RtlError::NotBuilt(opts.variant))?;
+        let (mode, seed) = reset_args(opts.rand_reset)?;
+        let sizes_ok = with_model!(kind, m => {
+            let (mut si, mut so) = (0usize, 0usize);
+            // SAFETY: writes two sizes.
+            unsafe { m::ffi::sizes(&mut si, &mut so) };
+            si == std::mem::size_of::<Inputs>() && so == std::mem::size_of::<Outputs>()
+        });
+        if !sizes_ok {
+            return Err(RtlError::Layout);
+        }
         // SAFETY: plain constructor; a null return is handled.
-        let raw = unsafe { sc_new(std::mem::size_of::<Inputs>(), std::mem::size_of::<Outputs>(), index, mode, seed) };
+        let raw = with_model!(kind, m => unsafe { m::ffi::new(mode, seed) as *mut std::ffi::c_void });
         if raw.is_null() {
             return Err(RtlError::Layout);
         }
-        let mut c = RtlCore { raw, last: Outputs::default(), cycles: 0, opts };
-        // SAFETY: raw is valid.
-        unsafe { sc_outputs(c.raw, &mut c.last) };
+        let has_traced_twin = !traced && opts.variant.kind(true).is_some_and(|(_, t)| t);
+        let mut c = RtlCore {
+            raw,
+            kind,
+            traced,
+            last: Outputs::default(),
+            cycles: 0,
+            opts,
+            history: has_traced_twin.then(Vec::new),
+        };
+        // SAFETY: raw valid, of model `kind`; Outputs has that model's layout (checked at compile time).
+        with_model!(kind, m => unsafe { m::ffi::outputs(c.raw as *const m::ffi::Raw, &mut c.last as *mut Outputs as *mut m::Outputs) });
         Ok(c)
     }
 
@@ -241,20 +300,55 @@ impl RtlCore {
         self.opts
     }
 
+    /// Whether this instance runs a traced model.
+    pub fn is_traced(&self) -> bool {
+        self.traced
+    }
+
     /// The trace format of this build: "VCD", or "FST" with the `fst` feature.
     pub fn trace_format() -> &'static str {
-        // SAFETY: pure function.
-        if unsafe { sc_trace_is_fst() } != 0 {
+        if cfg!(feature = "fst") {
             "FST"
         } else {
             "VCD"
         }
     }
 
-    /// Trace every RTL signal (internals included) from now on: 40 ns per cycle under a 1 ns timescale (25 MHz),
-    /// inputs of edge k (counted from the model's creation) applied at 40 k ns, its rising edge at 40 k + 20 ns.
-    /// The format follows the file name: `.vcd`, or `.fst` in a build with the `fst` feature; a name ending in
-    /// the other format's extension is an error.
+    /// Switch an untraced instance to the traced model from edge 0 (see the crate docs).
+    fn switch_to_traced(&mut self, path: &std::ffi::CStr, shown: &str) -> Result<(), RtlError> {
+        let hist = self.history.take().ok_or(RtlError::TraceLate { cycles: self.cycles })?;
+        let mut t = RtlCore::build(self.opts, true)?;
+        if !t.traced {
+            return Err(RtlError::TraceLate { cycles: self.cycles });
+        }
+        t.open_trace(path, shown)?;
+        let panic_on_violation = t.opts.panic_on_violation;
+        t.opts.panic_on_violation = false;
+        for i in &hist {
+            t.step(i);
+        }
+        t.opts.panic_on_violation = panic_on_violation;
+        if t.last != self.last || t.cycles != self.cycles || t.violation() != self.violation() {
+            return Err(RtlError::Replay { cycle: self.cycles });
+        }
+        std::mem::swap(self, &mut t);
+        Ok(())
+    }
+
+    fn open_trace(&mut self, c: &std::ffi::CStr, shown: &str) -> Result<(), RtlError> {
+        // SAFETY: raw valid, c a NUL-terminated string that outlives the call.
+        let rc = with_model!(self.kind, m => unsafe { m::ffi::trace_open(self.raw as *mut m::ffi::Raw, c.as_ptr()) });
+        if rc != 0 {
+            return Err(RtlError::Trace(shown.to_string()));
+        }
+        Ok(())
+    }
+
+    /// Trace every RTL signal (internals included): 40 ns per cycle under a 1 ns timescale (25 MHz), inputs of
+    /// edge k (counted from the model's creation) applied at 40 k ns, its rising edge at 40 k + 20 ns. The
+    /// format follows the file name: `.vcd`, or `.fst` in a build with the `fst` feature; a name ending in the
+    /// other format's extension is an error. On a traced instance the trace starts now; on an untraced one the
+    /// instance switches to the traced model and the trace covers the run from edge 0 (crate docs).
     pub fn trace_to(&mut self, path: &Path) -> Result<(), RtlError> {
         let s = path.to_string_lossy().to_string();
         let ext = path.extension().map(|e| e.to_string_lossy().to_ascii_lowercase());
@@ -264,18 +358,17 @@ impl RtlCore {
             return Err(RtlError::TraceFormat { path: s, built });
         }
         let c = CString::new(s.clone()).map_err(|_| RtlError::Trace(s.clone()))?;
-        // SAFETY: raw valid, c a NUL-terminated string that outlives the call.
-        let rc = unsafe { sc_trace_open(self.raw, c.as_ptr()) };
-        if rc != 0 {
-            return Err(RtlError::Trace(s));
+        if self.traced {
+            self.open_trace(&c, &s)
+        } else {
+            self.switch_to_traced(&c, &s)
         }
-        Ok(())
     }
 
     /// Stop tracing and flush the trace file.
     pub fn trace_close(&mut self) {
         // SAFETY: raw valid.
-        unsafe { sc_trace_close(self.raw) };
+        with_model!(self.kind, m => unsafe { m::ffi::trace_close(self.raw as *mut m::ffi::Raw) });
     }
 
     /// Number of edges applied so far.
@@ -288,7 +381,9 @@ impl RtlCore {
         let mut buf = vec![0u8; 1024];
         let mut cycle = 0u64;
         // SAFETY: raw valid; buf has the capacity passed.
-        let n = unsafe { sc_violations(self.raw, buf.as_mut_ptr() as *mut c_char, buf.len(), &mut cycle) };
+        let n = with_model!(self.kind, m => unsafe {
+            m::ffi::violations(self.raw as *const m::ffi::Raw, buf.as_mut_ptr() as *mut c_char, buf.len(), &mut cycle)
+        });
         if n == 0 {
             return None;
         }
@@ -298,8 +393,7 @@ impl RtlCore {
 
     /// Whether this build's default model carries line/toggle coverage (the `coverage` feature).
     pub fn coverage_built() -> bool {
-        // SAFETY: pure function.
-        unsafe { sc_coverage_built() != 0 }
+        cfg!(feature = "coverage")
     }
 
     /// Write the line/toggle coverage this instance collected (a `verilator_coverage` data file).
@@ -312,21 +406,28 @@ impl RtlCore {
         let s = path.to_string_lossy().to_string();
         let c = CString::new(s.clone()).map_err(|_| RtlError::Coverage(format!("bad path {s}")))?;
         // SAFETY: raw valid, c NUL-terminated.
-        if unsafe { sc_coverage_write(self.raw, c.as_ptr()) } != 0 {
-            return Err(RtlError::Coverage(format!("cannot write {s}")));
+        let rc =
+            with_model!(self.kind, m => unsafe { m::ffi::coverage_write(self.raw as *mut m::ffi::Raw, c.as_ptr()) });
+        if rc != 0 {
+            return Err(RtlError::Coverage(format!("cannot write {s} (model without coverage)")));
         }
         Ok(())
     }
 
-    /// The benchmark ceiling: run `cycles` edges in a plain C++ loop, replaying `trace` (wrapping around).
-    /// Returns a checksum of the outputs so the loop cannot be optimised away.
+    /// The benchmark ceiling: run `cycles` edges in a plain C++ loop, replaying `trace` (wrapping around), on
+    /// this instance's model (the untraced one unless created traced). Returns a checksum of the outputs so the
+    /// loop cannot be optimised away. A later [`RtlCore::trace_to`] is [`RtlError::TraceLate`] unless traced.
     pub fn plain_cpp_loop(&mut self, trace: &[Inputs], cycles: u64) -> u64 {
         assert!(!trace.is_empty(), "plain_cpp_loop needs a non-empty input trace");
-        // SAFETY: raw valid; the trace pointer/length describe a live slice.
-        let sum = unsafe { sc_plain_loop(self.raw, trace.as_ptr(), trace.len(), cycles) };
+        self.history = None;
+        let raw = self.raw;
+        // SAFETY: raw valid; the trace pointer/length describe a live slice of the model's input layout.
+        let sum = with_model!(self.kind, m => unsafe {
+            let s = m::ffi::plain_loop(raw as *mut m::ffi::Raw, trace.as_ptr() as *const m::Inputs, trace.len(), cycles);
+            m::ffi::outputs(raw as *const m::ffi::Raw, &mut self.last as *mut Outputs as *mut m::Outputs);
+            s
+        });
         self.cycles += cycles;
-        // SAFETY: raw valid.
-        unsafe { sc_outputs(self.raw, &mut self.last) };
         sum
     }
 
@@ -339,13 +440,32 @@ impl RtlCore {
             }
         }
     }
+
+    #[cold]
+    #[inline(never)]
+    fn record(&mut self, inputs: &Inputs) {
+        if let Some(h) = &mut self.history {
+            if h.len() < REPLAY_MAX {
+                h.push(*inputs);
+            } else {
+                self.history = None;
+            }
+        }
+    }
 }
 
 impl ScanCoreModel for RtlCore {
     #[inline]
     fn step(&mut self, inputs: &Inputs) -> Outputs {
-        // SAFETY: raw valid; both pointers reference live, correctly laid out structs (checked in `new`).
-        let fired = unsafe { sc_step(self.raw, inputs, &mut self.last) };
+        if self.history.is_some() {
+            self.record(inputs);
+        }
+        let raw = self.raw;
+        // SAFETY: raw valid, of model `kind`; both pointers reference live structs whose layout is that model's
+        // (checked at compile time against the generated structs).
+        let fired = with_model!(self.kind, m => unsafe {
+            m::ffi::step(raw as *mut m::ffi::Raw, inputs as *const Inputs as *const m::Inputs, &mut self.last as *mut Outputs as *mut m::Outputs)
+        });
         self.cycles += 1;
         if fired != 0 {
             self.on_violation();
@@ -371,7 +491,7 @@ impl Drop for RtlCore {
                 }
             }
         }
-        // SAFETY: raw came from sc_new and is freed exactly once.
-        unsafe { sc_free(self.raw) };
+        // SAFETY: raw came from the model's new and is freed exactly once.
+        with_model!(self.kind, m => unsafe { m::ffi::free(self.raw as *mut m::ffi::Raw) });
     }
 }

@@ -1,0 +1,39 @@
+// vl-bind: the model-independent part of one simulation instance, shared by every generated shim of a build.
+#pragma once
+#include <cstddef>
+#include <cstdint>
+#include <memory>
+#include <mutex>
+#include <string>
+
+#include "verilated.h"
+
+#define VLB_EXPORT __attribute__((visibility("default")))
+
+struct VlbInst {
+    std::unique_ptr<VerilatedContext> ctx;
+    uint64_t time = 0;     // ns at the start of the next edge
+    uint64_t cycles = 0;   // edges applied
+    uint64_t tscale = 1;   // context time units per ns
+    // $stop calls: how many, the first one's message and edge.
+    uint64_t stops = 0;
+    uint64_t first_stop_cycle = 0;
+    std::string first_msg;
+    std::string pending_msg;          // the last matching $display line, waiting for its $stop
+    const char* stop_prefix = "";     // only lines starting with this are kept as $stop messages ("" = any)
+    virtual ~VlbInst() = default;
+};
+
+// The instance being evaluated on this thread (set around every eval): the $stop and $display hooks, which
+// Verilator calls without a model pointer, find it here.
+extern thread_local VlbInst* vlb_current;
+
+// One model construction at a time: with --x-initial unique the constructor draws initial values from the
+// thread's random state, which Verilator reseeds whenever any context calls randSeed.
+std::mutex& vlb_construct_mutex();
+
+// Context time units per ns for a context whose models are constructed (from its time precision).
+uint64_t vlb_time_scale(const VerilatedContext* ctx);
+
+// Copy the first $stop message (NUL-terminated, truncated to cap - 1) and its edge; returns the $stop count.
+uint64_t vlb_violations(const VlbInst* c, char* msg, size_t cap, uint64_t* cycle);
