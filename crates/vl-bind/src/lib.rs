@@ -27,19 +27,17 @@
 //! `build.rs` of a crate binding a counter `rtl/counter.v` (ports `clk`, `rst`, `en`, `q[11:0]`):
 //!
 //! ```no_run
-//! // build.rs
-//! fn main() {
-//!     let v = vl_bind::Verilator::find().unwrap_or_else(|e| panic!("{e}"));
-//!     let mut b = vl_bind::Build::new(v);
-//!     b.model(
-//!         vl_bind::Model::new("counter", "counter_fast")
-//!             .file("rtl/counter.v")
-//!             .verilator_arg("-O3")
-//!             .cpp_opt_level(3),
-//!     );
-//!     b.model(vl_bind::Model::new("counter", "counter_traced").file("rtl/counter.v").traced(true));
-//!     b.compile("counter_verilated").unwrap_or_else(|e| panic!("{e}"));
-//! }
+//! // build.rs (the body of its `main`)
+//! let v = vl_bind::Verilator::find().unwrap_or_else(|e| panic!("{e}"));
+//! let mut b = vl_bind::Build::new(v);
+//! b.model(
+//!     vl_bind::Model::new("counter", "counter_fast")
+//!         .file("rtl/counter.v")
+//!         .verilator_arg("-O3")
+//!         .cpp_opt_level(3),
+//! );
+//! b.model(vl_bind::Model::new("counter", "counter_traced").file("rtl/counter.v").traced(true));
+//! b.compile("counter_verilated").unwrap_or_else(|e| panic!("{e}"));
 //! ```
 //!
 //! ```ignore
@@ -448,6 +446,8 @@ pub struct Verilated {
     pub clock: String,
     pub reset: String,
     pub reset_active_low: bool,
+    /// The Verilator that verilated it.
+    pub version: Version,
 }
 
 fn is_ident(s: &str) -> bool {
@@ -481,7 +481,7 @@ pub fn check_model(m: &Model) -> Result<(), Error> {
     if m.cpp_opt > 3 {
         return Err(cfg("cpp_opt_level", format!("{} out of range, allowed 0 ..= 3", m.cpp_opt)));
     }
-    if m.period_ns < 2 || m.period_ns % 2 != 0 {
+    if m.period_ns < 2 || !m.period_ns.is_multiple_of(2) {
         return Err(cfg("period_ns", format!("{} not allowed: an even number of ns, >= 2", m.period_ns)));
     }
     if m.stop_prefix.contains(['"', '\\', '\n']) {
@@ -675,7 +675,16 @@ impl Build {
             fs::read_to_string(&hpath).map_err(|e| Error::Header(format!("cannot read {}: {e}", hpath.display())))?;
         let ports = header::parse_ports(&h, &m.top)?;
         let (clock, reset, reset_active_low) = classify(m, &ports)?;
-        let v = Verilated { model: m.clone(), prefix, mdir, ports, clock, reset, reset_active_low };
+        let v = Verilated {
+            model: m.clone(),
+            prefix,
+            mdir,
+            ports,
+            clock,
+            reset,
+            reset_active_low,
+            version: self.verilator.version,
+        };
         codegen::check_names(&v)?;
         Ok(v)
     }
@@ -779,5 +788,47 @@ impl Build {
         println!("cargo:rustc-env=VL_BIND_VERILATOR_VERSION={}", self.verilator.version);
         println!("cargo:verilator_version={}", self.verilator.version);
         Ok(done)
+    }
+}
+
+impl Verilated {
+    /// The Rust module `compile` writes for this model.
+    pub fn rust_source(&self, tf: TraceFormat) -> String {
+        codegen::rust_module(self, tf, self.version)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn version_from_the_binary_or_the_runtime_header() {
+        assert_eq!(
+            parse_version_output("Verilator 5.006 2023-01-22 rev (Debian 5.006-3)"),
+            Some(Version { major: 5, minor: 6 })
+        );
+        assert_eq!(parse_version_output("Verilator 5.048 devel rev vUNKNOWN"), Some(Version { major: 5, minor: 48 }));
+        assert_eq!(parse_version_output("Verilator rev vUNKNOWN"), None);
+        let h = "#define VERILATOR_PRODUCT \"Verilator\"\n#define VERILATOR_VERSION \"5.048 2025-01-01\"\n\
+                 #define VERILATOR_VERSION_INTEGER 5048000\n";
+        assert_eq!(parse_config_header(h), Some(Version { major: 5, minor: 48 }));
+        assert_eq!(
+            parse_config_header("#define VERILATOR_VERSION \"4.038 2020-07-11\"\n"),
+            Some(Version { major: 4, minor: 38 })
+        );
+        assert_eq!(parse_config_header("nothing here"), None);
+        assert_eq!(Version { major: 5, minor: 6 }.to_string(), "5.006");
+        assert!(Version { major: 4, minor: 228 } < MIN_VERSION);
+    }
+
+    #[test]
+    fn the_installed_verilator_is_found_with_its_version() {
+        let v = Verilator::find().unwrap();
+        assert!(v.version >= MIN_VERSION);
+        assert!(v.include_dir().join("verilated.h").is_file());
+        // VERILATOR_ROOT pointing nowhere useful is an error naming it, not a later C++ failure.
+        let e = Verilator::at(v.bin.clone(), PathBuf::from("/nonexistent-root")).unwrap_err().to_string();
+        assert!(e.contains("/nonexistent-root/include has no verilated.h"), "{e}");
     }
 }
