@@ -125,3 +125,46 @@ fn fst_trace_is_written() {
     assert_eq!(body.first(), Some(&0u8), "FST files start with a header block (type 0)");
     assert!(body.len() > 1000, "FST trace of 201 cycles is only {} bytes", body.len());
 }
+
+#[test]
+fn trace_to_mid_run_switches_to_the_traced_model_from_edge_0() {
+    let ext = if RtlCore::trace_format() == "FST" { "fst" } else { "vcd" };
+    let path = std::env::temp_dir().join(format!("rtl-sim-switch-{}.{ext}", std::process::id()));
+    let mut c = RtlCore::new().unwrap();
+    let mut plain = RtlCore::new().unwrap();
+    assert!(!c.is_traced() || RtlCore::coverage_built(), "the default instance runs the untraced model");
+    c.step(&reset());
+    plain.step(&reset());
+    for k in 0..100 {
+        assert_eq!(c.step(&inputs(k)), plain.step(&inputs(k)), "edge {k}");
+    }
+    c.trace_to(&path).unwrap();
+    assert!(c.is_traced());
+    assert_eq!(c.cycles(), 101, "the switch keeps the edge count");
+    for k in 100..200 {
+        assert_eq!(c.step(&inputs(k)), plain.step(&inputs(k)), "edge {k} after the switch");
+    }
+    c.trace_close();
+    if ext == "vcd" {
+        let body = std::fs::read_to_string(&path).unwrap();
+        let times: Vec<u64> = body.lines().filter_map(|l| l.strip_prefix('#')).map(|t| t.parse().unwrap()).collect();
+        assert_eq!(&times[..2], &[0, 20], "the trace starts at edge 0, before trace_to was called");
+        assert_eq!(*times.last().unwrap(), 200 * 40 + 20, "all 201 edges traced");
+    }
+    let _ = std::fs::remove_file(&path);
+
+    // After the plain C++ loop the inputs are not known: a clear error naming the way out.
+    let mut d = RtlCore::new().unwrap();
+    d.plain_cpp_loop(&[reset()], 10);
+    if !d.is_traced() {
+        let e = d.trace_to(&path).unwrap_err();
+        assert!(matches!(e, RtlError::TraceLate { cycles: 10 }), "{e}");
+        assert!(e.to_string().contains("with_options_traced"), "{e}");
+    }
+    let mut t = RtlCore::with_options_traced(rtl_sim::Options::default()).unwrap();
+    assert!(t.is_traced());
+    t.plain_cpp_loop(&[reset()], 10);
+    t.trace_to(&path).unwrap();
+    t.trace_close();
+    let _ = std::fs::remove_file(&path);
+}

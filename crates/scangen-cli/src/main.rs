@@ -15,10 +15,17 @@ mod cmd_track;
 
 use clap::{Parser, Subcommand};
 
+/// The crate version and the Verilator release the RTL models were built with (rtl-sim reads it from the
+/// runtime's verilated_config.h).
+fn version() -> &'static str {
+    static V: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+    V.get_or_init(|| format!("{} (Verilator {})", env!("CARGO_PKG_VERSION"), rtl_sim::VERILATOR_VERSION))
+}
+
 #[derive(Parser)]
 #[command(
     name = "scangen",
-    version,
+    version = version(),
     about = "Cycle-accurate co-simulation of the SEM scan generator: RTL (Verilator) in lockstep with the Rust golden model"
 )]
 struct Cli {
