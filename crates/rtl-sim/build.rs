@@ -9,7 +9,8 @@
 //!   deliberately broken copy of the RTL). Every RTL file is a `rerun-if-changed` input.
 //! * Models of the default build: `scan_core_fast` (no tracing code: the model of every run that writes no
 //!   waveform, and of the plain C++ loop) and `scan_core_traced` (`--trace`, chosen when a waveform is asked
-//!   for), both C++ -O3 with -fno-semantic-interposition.
+//!   for), both C++ -O3 with -fno-semantic-interposition (the traced one at -O1 when `SCAN_RTL_DIR` is set:
+//!   the mutation campaign rebuilds rtl-sim per mutant).
 //! * Features (all off by default, so that the normal build and every mutant rebuild pay for two models only):
 //!   - `variants`: four more models, traced, each its own translation unit at -O1: `x_unique` (default depths,
 //!     `--x-assign unique --x-initial unique`, for seeded random reset values), `depth_min` / `depth_max` (the
@@ -34,6 +35,7 @@ fn fail(msg: &str) -> ! {
 fn main() {
     let manifest = PathBuf::from(env::var("CARGO_MANIFEST_DIR").unwrap());
     let out = PathBuf::from(env::var("OUT_DIR").unwrap());
+    let mutant = env::var_os("SCAN_RTL_DIR").is_some();
     let rtl = env::var("SCAN_RTL_DIR")
         .map(PathBuf::from)
         .unwrap_or_else(|_| manifest.join("../../rtl").canonicalize().expect("rtl/ directory"));
@@ -83,7 +85,9 @@ fn main() {
         list.push(("scan_core_cov", "default", true));
     } else {
         b.model(core("scan_core_fast", &fast).cpp_opt_level(3));
-        b.model(core("scan_core_traced", &fast).traced(true).cpp_opt_level(3));
+        // A build against another RTL directory (the mutation campaign rebuilds rtl-sim once per mutant) compiles
+        // the traced model at -O1: same behaviour, a shorter C++ build; waveform runs there are short tests.
+        b.model(core("scan_core_traced", &fast).traced(true).cpp_opt_level(if mutant { 1 } else { 3 }));
         b.runtime_opt_level(3);
         list.push(("scan_core_fast", "default", false));
         list.push(("scan_core_traced", "default", true));
