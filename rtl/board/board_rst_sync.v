@@ -26,8 +26,12 @@ module board_rst_sync #(
     end
 `endif
 
-    // Shift chain; all ones = in reset. Power-up value all ones (FPGA configuration loads it).
-    reg  [STAGES-1:0] sync_q = {STAGES{1'b1}};
+    // Shift chain; all ones = in reset. Power-up value all ones (FPGA configuration loads it), set in an initial
+    // block rather than on the declaration: the same meaning in Verilog-2005, but Verilator >= 5.04x flags the
+    // declaration form (PROCASSINIT) as a possibly mistaken reset; here it is the configuration value that holds
+    // the core in reset before the clock runs, which the asynchronous reset below cannot replace.
+    reg  [STAGES-1:0] sync_q;
+    initial sync_q = {STAGES{1'b1}};
     wire [STAGES-1:0] sync_d = {sync_q[STAGES-2:0], 1'b0};   // shift a 0 (released) in
 
     always @(posedge clk_i or posedge arst_i) begin

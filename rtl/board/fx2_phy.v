@@ -319,13 +319,27 @@ module fx2_phy #(
     // anyway, and its timing is not critical (it switches one idle cycle before SLOE or the first SLWR, see the
     // direction-change rules above; xem3010.ucf gives it a relaxed OFFSET OUT).
 
-    reg        slrd_n_q   = 1'b1;
-    reg        slwr_n_q   = 1'b1;
-    reg        pktend_n_q = 1'b1;
-    reg        sloe_n_q   = 1'b0;
-    reg [1:0]  fifoadr_q  = ADR_EP2;
-    reg [15:0] fd_out_q   = 16'h0000;
-    reg        fd_oe_q    = 1'b0;
+    reg        slrd_n_q;
+    reg        slwr_n_q;
+    reg        pktend_n_q;
+    reg        sloe_n_q;
+    reg [1:0]  fifoadr_q;
+    reg [15:0] fd_out_q;
+    reg        fd_oe_q;
+
+    // Power-up (configuration) values, in an initial block rather than on the declarations: they are what the
+    // FX2 sees from configuration until the first falling clock edge (the clock may not run yet: DCM not
+    // locked), so no reset could replace them. Verilog-2005 gives both forms the same meaning; Verilator >= 5.04x
+    // flags the declaration form (PROCASSINIT) as a possible mistaken reset, the explicit block states the intent.
+    initial begin
+        slrd_n_q   = 1'b1;
+        slwr_n_q   = 1'b1;
+        pktend_n_q = 1'b1;
+        sloe_n_q   = 1'b0;
+        fifoadr_q  = ADR_EP2;
+        fd_out_q   = 16'h0000;
+        fd_oe_q    = 1'b0;
+    end
 
     always @(negedge clk_i) begin
         slrd_n_q   <= ~rd_q;
