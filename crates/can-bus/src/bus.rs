@@ -36,7 +36,8 @@ impl Default for Faults {
     }
 }
 
-/// A frame-sized piece of bus traffic, from a SOF edge to the next 11 recessive bits, as the monitor decoded it.
+/// A frame-sized piece of bus traffic, from a SOF to the next 11 recessive bits (or to a dominant bit after 10
+/// recessive ones, the next SOF), as the monitor decoded it.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Segment {
     /// Clock of the SOF edge.
@@ -188,11 +189,20 @@ impl<M: CanNodeModel> Bus<M> {
         match self.seg_start {
             None => {
                 if !self.wire {
-                    self.begin_segment();
+                    self.begin_segment(self.clock);
                 }
             }
             Some(_) => {
                 if self.clock == self.next_sample {
+                    if !self.wire && self.recessive_run >= 10 {
+                        // A dominant bit after 10 recessive ones (after EOF or an error delimiter plus two
+                        // intermission bits) is a start of frame (ISO 11898-1): a new segment begins with it.
+                        self.end_segment();
+                        self.begin_segment(self.clock - bc / 2);
+                        self.bits.push(false);
+                        self.next_sample += bc;
+                        return;
+                    }
                     self.bits.push(self.wire);
                     self.next_sample += bc;
                     self.recessive_run = if self.wire { self.recessive_run + 1 } else { 0 };
@@ -205,12 +215,12 @@ impl<M: CanNodeModel> Bus<M> {
     }
 
     /// A SOF edge: draw this frame's faults.
-    fn begin_segment(&mut self) {
+    fn begin_segment(&mut self, start: u64) {
         let bc = self.bit_clocks();
-        self.seg_start = Some(self.clock);
+        self.seg_start = Some(start);
         self.bits.clear();
         self.recessive_run = 0;
-        self.next_sample = self.clock + bc / 2;
+        self.next_sample = start + bc / 2;
         self.forced_bit = None;
         self.force = None;
         let f = &self.faults;

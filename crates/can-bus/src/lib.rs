@@ -7,6 +7,7 @@ pub mod bus;
 pub mod controller;
 pub mod decoder;
 pub mod frame;
+pub mod link;
 
 pub mod node;
 pub mod rtl;
@@ -16,5 +17,6 @@ pub use bus::{Bus, Faults, Segment};
 pub use controller::{ControllerRx, PositionUpdate, RxStats};
 pub use decoder::{decode, encode, DecodeError, Decoded};
 pub use frame::{Frame, PositionFrame};
+pub use link::{CanLink, LinkReport, NodeModel};
 pub use node::{CanInputs, CanNodeModel, CanOutputs, ErrorState, Node};
 pub use timing::{BitTiming, TimingError};

@@ -613,14 +613,14 @@ impl CanNodeModel for Node {
             return self.outputs();
         }
         let cfg = BitTiming::from_reg(i.cfg & 0x1_FFFF);
-        let cfg_legal = cfg.validate().is_ok();
+        let cfg_legal = i.cfg_we != 0 && cfg.validate().is_ok();
         let cfg_bad = i.cfg_we != 0 && !cfg_legal;
-        let dlc_bad = i.q_we != 0 && i.q_dlc > 8;
+        let dlc_bad = i.q_we != 0 && (i.q_dlc & 15) > 8;
         let full = self.queue.len() == QDEPTH;
         let push = i.q_we != 0 && !dlc_bad && !full;
         let ovf = i.q_we != 0 && !dlc_bad && full;
         // Engine (or the configuration write that replaces it at this edge) on the queue before the edge.
-        if i.cfg_we != 0 && cfg_legal {
+        if cfg_legal {
             self.timing = cfg;
             self.presc = 0;
             self.pos = 0;
