@@ -94,6 +94,20 @@ pub struct SquareArgs {
     /// --init image: a lost pattern ends the run instead of being recovered by images.
     #[arg(long)]
     pub no_recover: bool,
+    /// How the positions reach the robot controller: `direct` (Rust values, the default) or `can` (a CAN 2.0A
+    /// frame per position at 1 Mbit/s through the golden CAN node, the bus and the controller's receiver).
+    #[arg(long, value_enum)]
+    pub link: Option<LinkArg>,
+    /// --link can: run the CAN node's RTL in lockstep with its golden model (slower) instead of the golden model.
+    #[arg(long)]
+    pub can_rtl: bool,
+}
+
+/// `--link`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum LinkArg {
+    Direct,
+    Can,
 }
 
 /// The configuration the options (and the scenario) describe.
@@ -167,6 +181,14 @@ pub fn config_of(a: &SquareArgs) -> Result<SquareConfig, Box<dyn Error>> {
     }
     if a.no_recover {
         cfg.recover = false;
+    }
+    match a.link {
+        Some(LinkArg::Can) => cfg.link = square::Link::can(a.can_rtl),
+        Some(LinkArg::Direct) => cfg.link = square::Link::Direct,
+        None => {}
+    }
+    if a.can_rtl && !matches!(cfg.link, square::Link::Can { .. }) {
+        return Err("--can-rtl runs the CAN node's RTL: add --link can".into());
     }
     if a.vcd.is_some() && cfg.golden_only {
         return Err("--vcd traces the Verilated RTL: drop --golden-only (and golden_only in the scenario)".into());
@@ -408,6 +430,13 @@ fn print_summary(cfg: &SquareConfig, r: &SquareResult) {
         "  robot: {} steps, {} slips; line placements clamped to the DAC range: {}",
         r.robot_steps, r.robot_slips, r.placements_clamped
     );
+    if let Some(c) = &r.can {
+        println!(
+            "  CAN link (1 Mbit/s{}): {} position frames, {} lost, {} duplicated, {} CRC errors, {} error frames; position age (ready -> accepted) median {:.3} ms, max {:.3} ms",
+            if c.lockstep_cycles > 0 { ", RTL node in lockstep" } else { ", golden node" },
+            c.frames, c.lost, c.duplicated, c.crc_errors, c.rejected, c.position_age_ms.median, c.position_age_ms.max
+        );
+    }
     match &r.init {
         None => println!("  initialisation: from the truth (ring placed at the path's start)"),
         Some(i) => println!(
@@ -506,6 +535,14 @@ fn json(
         })
         .collect::<Vec<_>>();
     let bc = &r.bc;
+    // --link can: the issue-13 names (frames, lost, duplicated, crc_errors, position_age_ms) and more.
+    let can_j = r.can.map(|c| {
+        serde_json::json!({
+            "frames": c.frames, "lost": c.lost, "duplicated": c.duplicated, "crc_errors": c.crc_errors,
+            "position_age_ms": {"median": c.position_age_ms.median, "max": c.position_age_ms.max},
+            "rejected": c.rejected, "repeats_dropped": c.repeats_dropped, "in_flight": c.in_flight,
+            "tec": c.tec, "overflows": c.overflows, "rtl_lockstep_cycles": c.lockstep_cycles})
+    });
     serde_json::json!({
         "command": "square", "seed": cfg.seed, "preset": cfg.preset.name(), "path": cfg.path.describe(),
         "edges": r.edges.iter().map(|e| serde_json::json!({
@@ -536,6 +573,7 @@ fn json(
             "firmware_final": [bc.fw_final.0, bc.fw_final.1],
         },
         "init": init_j, "slip": slip_j, "recoveries": rec_j,
+        "link": cfg.link.name(), "can": can_j,
         "csv": csv, "csv_trace": csv_trace, "png": png, "vcd": vcd, "stats": stats_json(&r.stats),
     })
 }

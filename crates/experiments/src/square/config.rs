@@ -266,6 +266,34 @@ pub struct SquareConfig {
     pub recover: bool,
     /// At most this many recoveries per run. Default 10. Range 0 ..= 1000.
     pub max_recoveries: u32,
+    /// How positions reach the robot controller (issue 13). Default [`Link::Direct`].
+    pub link: Link,
+}
+
+/// How the firmware's positions reach the robot controller.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Link {
+    /// As Rust values, at the cycle the firmware has them (the run before issue 13).
+    Direct,
+    /// Over CAN (crates/can-bus): a position frame per update, queued in the node when ready, applied when the
+    /// controller's receiver accepted it. `rtl`: the RTL node in lockstep with the golden model (else the golden
+    /// model alone); `timing`: the node's bit timing (default 1 Mbit/s at 25 MHz); `faults` on the bus.
+    Can { rtl: bool, timing: can_bus::BitTiming, faults: can_bus::Faults },
+}
+
+impl Link {
+    /// CAN at 1 Mbit/s, a clean bus, the golden node (`rtl` false) or the RTL in lockstep.
+    pub fn can(rtl: bool) -> Link {
+        Link::Can { rtl, timing: can_bus::BitTiming::default(), faults: can_bus::Faults::default() }
+    }
+
+    /// The name `--link` takes.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Link::Direct => "direct",
+            Link::Can { .. } => "can",
+        }
+    }
 }
 
 /// How the loop knows where the ring is at the start.
@@ -334,6 +362,7 @@ impl SquareConfig {
             slip: None,
             recover: true,
             max_recoveries: 10,
+            link: Link::Direct,
         }
     }
 
@@ -453,6 +482,11 @@ impl SquareConfig {
                 if !(v.is_finite() && v.abs() <= 20_000.0) {
                     return Err(setting(f, v / 1000.0, "-20 ..= 20 um"));
                 }
+            }
+        }
+        if let Link::Can { timing, .. } = &self.link {
+            if let Err(e) = timing.validate() {
+                return Err(setting("link.can.timing", format!("{timing:?}"), &e.to_string()));
             }
         }
         if self.max_recoveries > 1000 {

@@ -38,6 +38,8 @@ pub enum SquareError {
     Command(nanorobot::CommandError),
     /// Image initialisation did not find the ring (an outcome of the run, not a bad setting): every reason.
     NotFound(String),
+    /// The CAN link (`--link can`): a position out of the frame's range, or the RTL node left the golden model.
+    Can(can_bus::link::LinkError),
 }
 
 impl std::fmt::Display for SquareError {
@@ -48,6 +50,7 @@ impl std::fmt::Display for SquareError {
             SquareError::Robot(e) => write!(f, "{e}"),
             SquareError::Command(e) => write!(f, "robot: {e}"),
             SquareError::NotFound(why) => write!(f, "initialisation: the ring was not found: {why}"),
+            SquareError::Can(e) => write!(f, "{e}"),
         }
     }
 }
@@ -294,6 +297,8 @@ pub(super) struct Live<'a> {
     recovering: Option<Recovering>,
     pub(super) recoveries: Vec<Recovery>,
     pub(super) init: Option<InitReport>,
+    /// `--link can`: the CAN link positions travel over to the controller.
+    pub(super) can: Option<can_bus::CanLink>,
 }
 
 pub(super) fn cyc_s(c: u64) -> f64 {
@@ -412,6 +417,21 @@ impl Live<'_> {
         self.robot.advance_to(cyc_s(stamp))?;
         let true_at_stamp = self.true_field();
         let m = (u.position_nm.x, u.position_nm.y);
+        // --link can: the position travels as a frame (queued when ready), the controller acts when its receiver
+        // has accepted it, on the value it received (1/16 nm on the wire).
+        let (m, avail) = match self.can.as_mut() {
+            None => (m, u.available_cycle),
+            Some(link) => {
+                let got = link
+                    .send(u.available_cycle, 0, m.0, m.1, can_bus::frame::status::VALID)
+                    .map_err(SquareError::Can)?;
+                match got.last() {
+                    Some(g) => ((g.position.x_nm, g.position.y_nm), g.accept_clock),
+                    // Not accepted within the link's wait bound: the controller has nothing new.
+                    None => return Ok(()),
+                }
+            }
+        };
         if let Some(init) = &mut self.init {
             if init.lock_cycle.is_none() {
                 init.lock_cycle = Some(u.available_cycle);
@@ -454,7 +474,7 @@ impl Live<'_> {
         // old command acts until the new one does, the robot's speed is |d| along d).
         let d_new = if self.stopped { (0.0, 0.0) } else { out.control_nm_per_s };
         if cfg.predict_lines && !self.stopped {
-            let t_act = cyc_s(u.available_cycle) + cfg.robot.latency_s;
+            let t_act = cyc_s(avail) + cfg.robot.latency_s;
             let next_issue = u.available_cycle.max(u.issued_cycle + cfg.tracker.update_period_cycles);
             let mut pred = [m.0, m.1];
             for (a, l) in u.lines.iter().enumerate() {
@@ -509,7 +529,12 @@ impl Live<'_> {
                 },
             }
         }
-        self.pending.push_back(Pending::Apply { at: u.available_cycle, cmd: Some(cmd), b_fw, c_fw });
+        if avail != u.available_cycle {
+            // The firmware's own settings take effect when it has them; the command when the controller has the
+            // position.
+            self.pending.push_back(Pending::Apply { at: u.available_cycle, cmd: None, b_fw, c_fw });
+        }
+        self.pending.push_back(Pending::Apply { at: avail, cmd: Some(cmd), b_fw, c_fw });
         let (b_sem, c_sem, g_sem) = self.effective(b_fw, c_fw, self.path_t(u.available_cycle));
         let dev = |p: (f64, f64)| self.path.distance_to_polyline_nm(p);
         let p = SeriesPoint {
@@ -632,6 +657,13 @@ fn drive<C: SquareCore>(
         recovering: None,
         recoveries: Vec::new(),
         init: report,
+        can: match &cfg.link {
+            super::Link::Direct => None,
+            super::Link::Can { rtl, timing, faults } => {
+                let model = if *rtl { can_bus::NodeModel::RtlLockstep } else { can_bus::NodeModel::Golden };
+                Some(can_bus::CanLink::new(model, *timing, faults.clone(), CLOCK_HZ, c.cycle()))
+            }
+        },
     });
     let total_s = cfg.run_s();
     let base_end = (total_s * CLOCK_HZ).round() as u64;

@@ -239,6 +239,8 @@ pub struct SquareResult {
     pub recoveries: Vec<Recovery>,
     /// The forced slip: path time (s) and displacement (nm), if it happened.
     pub slip: Option<(f64, (f64, f64))>,
+    /// The CAN link's report (`--link can`).
+    pub can: Option<can_bus::LinkReport>,
 }
 
 impl SquareResult {
@@ -416,6 +418,7 @@ pub(super) fn summarise(
         init: live.init,
         recoveries: live.recoveries,
         slip: live.slipped_at.map(|t| (t, live.slip_nm)),
+        can: live.can.as_ref().map(|l| l.report()),
         path,
     }
 }
