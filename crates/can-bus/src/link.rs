@@ -82,6 +82,17 @@ pub struct LinkReport {
     pub lockstep_cycles: u64,
 }
 
+/// Nominal time (s) from queueing a position frame on an idle bus to its acceptance by a receiver: the stuffed
+/// length from SOF through the 6th EOF bit of the position frame at the origin (reference encoder) plus one bit
+/// for the wait to the next bit boundary, at `timing` and `clock_hz`. Used by the controller's look-ahead.
+pub fn nominal_frame_s(timing: &BitTiming, clock_hz: f64) -> f64 {
+    let f = PositionFrame { pattern: 0, x_nm: 0.0, y_nm: 0.0, seq: 0, status: crate::frame::status::VALID }
+        .encode()
+        .expect("the origin is in range");
+    let bits = crate::decoder::encode(&f, true).len() - 1 + 1;
+    bits as f64 * timing.clocks_per_bit() as f64 / clock_hz
+}
+
 /// Longest `send` runs the bus waiting for its position, in node clocks (10 ms); a position not accepted by then
 /// stays queued and arrives with a later call.
 pub const MAX_WAIT_CLOCKS: u64 = 250_000;

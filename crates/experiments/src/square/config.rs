@@ -375,7 +375,12 @@ impl SquareConfig {
     /// Time from a measurement's time stamp (the pair's second result) to the robot acting on the command
     /// computed from it: the firmware's compute time plus the robot's latency (180 us by default).
     pub fn actuation_delay_s(&self) -> f64 {
-        self.tracker.compute_cycles as f64 / CLOCK_HZ + self.robot.latency_s
+        let link = match &self.link {
+            Link::Direct => 0.0,
+            // The controller knows its link: a position frame's nominal time on the bus (SOF to acceptance).
+            Link::Can { timing, .. } => can_bus::link::nominal_frame_s(timing, CLOCK_HZ),
+        };
+        self.tracker.compute_cycles as f64 / CLOCK_HZ + self.robot.latency_s + link
     }
 
     /// The controller: `controller` if set, else [`ControllerConfig::for_robot`] with the robot's step
