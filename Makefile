@@ -68,6 +68,9 @@ help:
 $(HW_BUILD):
 	@mkdir -p $@ && { [ -f build/.gitignore ] || printf '*\n' > build/.gitignore; }
 
+# CAN 2.0A position transmitter (rtl/can, contract rtl/CAN_SPEC.md; golden model and lockstep in crates/can-bus).
+RTL_CAN    := $(sort $(wildcard rtl/can/*.v))
+
 # Second board target, the ULX3S (ECP5, open flow): rtl/board_ecp5 + the shared host-link and reset modules.
 RTL_ECP5   := $(sort $(wildcard rtl/board_ecp5/*.v))
 RTL_SHARED := rtl/board/board_rst_sync.v rtl/board/host_rx.v rtl/board/host_tx.v
@@ -79,6 +82,7 @@ lint: | $(HW_BUILD)
 	$(VERILATOR) --lint-only -Wall --top-module scan_core $(LINT_VLT) $(RTL_CORE)
 	$(VERILATOR) --lint-only -Wall --top-module xem3010_top $(LINT_VLT) $(RTL_CORE) $(RTL_BOARD)
 	$(VERILATOR) --lint-only -Wall --top-module ulx3s_top $(LINT_VLT) $(RTL_CORE) $(RTL_SHARED) $(RTL_ECP5)
+	$(VERILATOR) --lint-only -Wall --top-module can_tx $(LINT_VLT) $(RTL_CAN)
 	@if command -v $(IVERILOG) >/dev/null 2>&1; then \
 	    echo "$(IVERILOG) -g2005 -s xem3010_top -o $(HW_BUILD)/elab.vvp rtl/*.v rtl/board/*.v" && \
 	    $(IVERILOG) -g2005 -s xem3010_top -o $(HW_BUILD)/elab.vvp $(RTL_CORE) $(RTL_BOARD) && \
@@ -187,3 +191,17 @@ mutants-campaign: deps
 
 mutants-merge:
 	python3 tools/mutants.py merge build/mutants/report-*.json
+
+# ------------------------------------------------------------------------------------------------------------
+# CAN link (rtl/can, crates/can-bus): resources of the CAN node alone on the Spartan-3
+# ------------------------------------------------------------------------------------------------------------
+
+.PHONY: synth-can
+help: help-can
+help-can:
+	@echo "CAN targets:"
+	@echo "  make synth-can  Yosys synth_xilinx -family xc3s of rtl/can/can_tx.v alone -> $(HW_BUILD)/can_tx_stat.txt"
+
+synth-can: | $(HW_BUILD)
+	$(YOSYS) -q -p "read_verilog $(RTL_CAN); synth_xilinx -family xc3s -top can_tx; tee -o $(HW_BUILD)/can_tx_stat.txt stat"
+	@grep -E "Number of cells|FD|LUT|RAMB" $(HW_BUILD)/can_tx_stat.txt
