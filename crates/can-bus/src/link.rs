@@ -120,7 +120,7 @@ impl CanLink {
     pub fn new(model: NodeModel, timing: BitTiming, faults: Faults, clock_hz: f64, origin: u64) -> CanLink {
         let node = match model {
             NodeModel::Golden => AnyNode::Golden(Node::new()),
-            NodeModel::RtlLockstep => AnyNode::Lockstep(Box::new(Lockstep::new())),
+            NodeModel::RtlLockstep => AnyNode::Lockstep(Box::default()),
         };
         CanLink {
             bus: Bus::new(node, timing, faults),

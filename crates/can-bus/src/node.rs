@@ -403,7 +403,7 @@ impl Node {
                 } else {
                     self.cnt += 1;
                     // At 14, 22, 30, ... dominant bits: +8 (CAN_SPEC section 4).
-                    if self.cnt >= 14 && (self.cnt - 14) % 8 == 0 {
+                    if self.cnt >= 14 && (self.cnt - 14).is_multiple_of(8) {
                         if self.txing {
                             self.tec += 8;
                             if self.tec >= 256 {
@@ -650,7 +650,7 @@ impl CanNodeModel for Node {
         if i.flags_clr != 0 {
             self.flags = 0;
         }
-        self.flags |= (ovf as u8) * flag::OVF | (dlc_bad as u8) * flag::DLCERR | (cfg_bad as u8) * flag::CFGERR;
+        self.flags |= ((ovf as u8) * flag::OVF) | ((dlc_bad as u8) * flag::DLCERR) | ((cfg_bad as u8) * flag::CFGERR);
         self.outputs()
     }
 }

@@ -101,12 +101,12 @@ impl BitTiming {
         if !(0.5..=0.9).contains(&sample_point) {
             return Err(TimingError::SamplePoint(sample_point));
         }
-        if bitrate == 0 || clock_hz % bitrate != 0 {
+        if bitrate == 0 || !clock_hz.is_multiple_of(bitrate) {
             return Err(TimingError::Unreachable { clock_hz, bitrate });
         }
         let clocks = clock_hz / bitrate;
         for n in (8..=25u64).rev() {
-            if clocks % n != 0 || clocks / n > 64 {
+            if !clocks.is_multiple_of(n) || clocks / n > 64 {
                 continue;
             }
             let brp = (clocks / n) as u32;

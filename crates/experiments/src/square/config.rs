@@ -491,7 +491,7 @@ impl SquareConfig {
         }
         if let Link::Can { timing, .. } = &self.link {
             if let Err(e) = timing.validate() {
-                return Err(setting("link.can.timing", format!("{timing:?}"), &e.to_string()));
+                return Err(setting("link.can.timing", format!("{timing:?}"), e.to_string()));
             }
         }
         if self.max_recoveries > 1000 {
