@@ -236,3 +236,17 @@ impl CanLink {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn nominal_frame_time_is_a_position_frame_at_1_mbit() {
+        // 107 unstuffed bits from SOF to the 6th EOF bit plus the stuff bits of the origin frame plus one, 1 us each;
+        // a frame has at most 23 stuff bits (CAN_SPEC section 8).
+        let t = nominal_frame_s(&BitTiming::default(), 25e6);
+        println!("nominal position frame time {:.1} us", t * 1e6);
+        assert!((108e-6..=131e-6).contains(&t), "{t}");
+    }
+}
