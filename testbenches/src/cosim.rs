@@ -7,7 +7,7 @@ use scan_iface::{AdcSource, Outputs, ScanCoreModel};
 
 use crate::coverage::Coverage;
 use crate::driver::Driver;
-use crate::lockstep::{Lockstep, Report, RunInfo, Unchecked};
+use crate::lockstep::{Lockstep, OverlapLockstep, Report, RunInfo, Unchecked};
 use crate::source::SyntheticSource;
 use crate::stimulus::{RandomStream, StreamConfig};
 
@@ -100,6 +100,66 @@ impl<S: AdcSource, D: ScanCoreModel, R: ScanCoreModel> Cosim<S, D, R> {
             self.step();
         }
         pred(&self.prev)
+    }
+
+    pub fn finish(&mut self) -> Report {
+        self.ls.finish()
+    }
+}
+
+/// A driver feeding the overlapped lockstep ([`OverlapLockstep`]): the device on this thread, the reference
+/// and the compare on a second one. The same driving API as [`Cosim`]; the mismatch count lags until
+/// [`OverlapCosim::sync`] or [`OverlapCosim::finish`].
+pub struct OverlapCosim<S: AdcSource, D: ScanCoreModel = RtlCore, R: ScanCoreModel + Send + 'static = Golden> {
+    pub ls: OverlapLockstep<D, R>,
+    pub drv: Driver<S>,
+    prev: Outputs,
+}
+
+impl<S: AdcSource> OverlapCosim<S, RtlCore, Golden> {
+    /// The Verilated RTL against the golden model (on a second thread), after one reset edge.
+    pub fn rtl_vs_golden(source: S, info: RunInfo) -> Self {
+        let rtl = RtlCore::new().expect("rtl-sim layout");
+        OverlapCosim::new(rtl, Golden::new(), source, info)
+    }
+}
+
+impl<S: AdcSource, D: ScanCoreModel, R: ScanCoreModel + Send + 'static> OverlapCosim<S, D, R> {
+    /// Wire up and apply one reset edge (edge 0).
+    pub fn new(dut: D, reference: R, source: S, info: RunInfo) -> Self {
+        let seed = info.seed;
+        let mut c = OverlapCosim {
+            ls: OverlapLockstep::new(dut, reference, info),
+            drv: Driver::new(source, seed),
+            prev: Outputs::default(),
+        };
+        c.drv.push_reset(0);
+        c.step();
+        c
+    }
+
+    /// One edge. Returns the device's outputs after it.
+    #[inline]
+    pub fn step(&mut self) -> Outputs {
+        let i = self.drv.inputs(&self.prev);
+        self.prev = self.ls.step(&i);
+        self.prev
+    }
+
+    /// The outputs after the last edge.
+    pub fn outputs(&self) -> &Outputs {
+        &self.prev
+    }
+
+    pub fn run(&mut self, cycles: u64) {
+        for _ in 0..cycles {
+            self.step();
+        }
+    }
+
+    /// Wait until the checker has compared every edge so far.
+    pub fn sync(&mut self) {
+        self.ls.sync();
     }
 
     pub fn finish(&mut self) -> Report {

@@ -22,11 +22,11 @@ pub mod source;
 pub mod stimulus;
 
 pub use cosim::{
-    drive_random, drive_random_covered, random_source, run_random, run_random_covered, Cosim, GoldenSide,
+    drive_random, drive_random_covered, random_source, run_random, run_random_covered, Cosim, GoldenSide, OverlapCosim,
     RandomRunStats,
 };
 pub use coverage::Coverage;
-pub use lockstep::{Lockstep, Mismatch, Report, RunInfo, Unchecked};
+pub use lockstep::{Lockstep, Mismatch, Mode, OverlapLockstep, Report, RunInfo, Unchecked};
 
 /// The seed of a test: `SCAN_SEED` from the environment if set (to replay a failure), else `default`.
 pub fn seed_or(default: u64) -> u64 {

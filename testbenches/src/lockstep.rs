@@ -12,7 +12,9 @@ use std::path::{Path, PathBuf};
 
 use scan_iface::{Inputs, Outputs, ScanCoreModel, INPUT_PORTS, OUTPUT_PORTS};
 
+pub mod overlap;
 pub mod window;
+pub use overlap::{Mode, OverlapLockstep};
 pub use window::{WaveSummary, Windows, WINDOW};
 
 /// Mismatches listed in full in a report (all are counted).

@@ -202,6 +202,7 @@ pub fn acquire_image_with(
         }
     }
     let a = asm.finish();
+    let mismatching_cycles = c.mismatching_cycles() - mism0;
     let sem = c.sem_ref();
     Ok(AcquiredImage {
         image: a.image,
@@ -211,7 +212,7 @@ pub fn acquire_image_with(
         pixdrop: a.pixdrop,
         hw_pixdrop,
         missing: a.missing,
-        mismatching_cycles: c.mismatching_cycles() - mism0,
+        mismatching_cycles,
         lockstep: c.compares(),
         raster_start_cycle: start,
         raster_end_cycle: end,

@@ -8,7 +8,7 @@ use scan_firmware::{Event, FirmwareError, Tracker};
 use scan_golden::Golden;
 use scan_iface::{HwTask, Outputs, Pixel, ResultRecord, ScanCoreModel, REG_DELAY};
 use scan_testbench::driver::RegWrite;
-use scan_testbench::{Cosim, Report, RunInfo, Unchecked};
+use scan_testbench::{Cosim, Mode, OverlapCosim, Report, RunInfo, Unchecked};
 use sem_sim::{ConfigError, Sem, SemConfig};
 
 /// Why an experiment could not run (as opposed to what it measured).
@@ -174,8 +174,9 @@ pub trait CoreLoop {
     fn outputs(&self) -> &Outputs;
     fn compares(&self) -> bool;
     fn finish(&mut self) -> Report;
-    /// Lockstep cycles with a difference so far (0 when not compared).
-    fn mismatching_cycles(&self) -> u64;
+    /// Lockstep cycles with a difference so far (0 when not compared); the overlapped lockstep first waits for
+    /// its checker to reach the current cycle.
+    fn mismatching_cycles(&mut self) -> u64;
     /// Tasks queued in the driver, not yet accepted by the core.
     fn queued_tasks(&self) -> usize;
     /// How often the pixel consumer is ready (per mille per cycle; 1000 = always, the default).
@@ -220,7 +221,57 @@ impl<D: ScanCoreModel, R: ScanCoreModel> CoreLoop for Cosim<Sem, D, R> {
     fn finish(&mut self) -> Report {
         Cosim::finish(self)
     }
-    fn mismatching_cycles(&self) -> u64 {
+    fn mismatching_cycles(&mut self) -> u64 {
+        self.ls.mismatching_cycles()
+    }
+    fn queued_tasks(&self) -> usize {
+        self.drv.queued()
+    }
+    fn set_pix_ready_per_mille(&mut self, per_mille: u32) {
+        self.drv.policy.pix_ready_per_mille = per_mille;
+    }
+}
+
+impl CoreLoop for OverlapCosim<Sem, RtlCore, Golden> {
+    #[inline]
+    fn step(&mut self) {
+        OverlapCosim::step(self);
+    }
+    #[inline]
+    fn cycle(&self) -> u64 {
+        self.drv.cycle()
+    }
+    #[inline]
+    fn sem(&mut self) -> &mut Sem {
+        &mut self.drv.source
+    }
+    fn sem_ref(&self) -> &Sem {
+        &self.drv.source
+    }
+    fn push_task(&mut self, t: HwTask) {
+        self.drv.push_task(t);
+    }
+    fn push_reg(&mut self, w: RegWrite) {
+        self.drv.push_reg(w);
+    }
+    #[inline]
+    fn results(&self) -> &[(u64, ResultRecord)] {
+        &self.drv.log.results
+    }
+    fn pixels(&self) -> &[(u64, Pixel)] {
+        &self.drv.log.pixels
+    }
+    fn outputs(&self) -> &Outputs {
+        OverlapCosim::outputs(self)
+    }
+    fn compares(&self) -> bool {
+        self.ls.compares()
+    }
+    fn finish(&mut self) -> Report {
+        OverlapCosim::finish(self)
+    }
+    fn mismatching_cycles(&mut self) -> u64 {
+        self.ls.sync();
         self.ls.mismatching_cycles()
     }
     fn queued_tasks(&self) -> usize {
@@ -245,11 +296,39 @@ pub fn with_core<T>(
         c.ls.set_vcd_dir(None);
         program_delay(&mut c, delay)?;
         f(&mut c)
+    } else if lockstep_mode() == Mode::Overlap {
+        let mut c: OverlapCosim<Sem, RtlCore, Golden> = OverlapCosim::rtl_vs_golden(sem, info);
+        program_delay(&mut c, delay)?;
+        f(&mut c)
     } else {
         let mut c: Cosim<Sem, RtlCore, Golden> = Cosim::rtl_vs_golden(sem, info);
         program_delay(&mut c, delay)?;
         f(&mut c)
     }
+}
+
+/// How the experiments run the RTL-golden lockstep: `SCAN_LOCKSTEP` = `single` (one thread), `overlap` (golden
+/// model and compare on a second thread) or `auto` (the default: overlap when the machine has two hardware
+/// threads). Results are identical; only the speed differs. An unknown value panics with the allowed ones.
+/// [`set_lockstep_mode`] overrides it for the whole process (the benchmark measures both modes in one run).
+pub fn lockstep_mode() -> Mode {
+    match MODE_OVERRIDE.load(std::sync::atomic::Ordering::Relaxed) {
+        1 => Mode::Single,
+        2 => Mode::Overlap,
+        _ => Mode::from_env().unwrap_or_else(|e| panic!("{e}")).resolve(),
+    }
+}
+
+static MODE_OVERRIDE: std::sync::atomic::AtomicU8 = std::sync::atomic::AtomicU8::new(0);
+
+/// Override `SCAN_LOCKSTEP` for the experiments run after this call (`None`: back to the environment).
+pub fn set_lockstep_mode(mode: Option<Mode>) {
+    let v = match mode.map(Mode::resolve) {
+        None => 0,
+        Some(Mode::Single) => 1,
+        Some(_) => 2,
+    };
+    MODE_OVERRIDE.store(v, std::sync::atomic::Ordering::Relaxed);
 }
 
 /// Write DELAY (the core is idle after reset) and check that it took.

@@ -1,16 +1,20 @@
 //! `scangen bench`: lockstep speed against the practical ceiling, a plain C++ Verilator main loop over the same
-//! RTL and the same input trace, all measured in the same run.
+//! RTL and the same input trace, all measured in the same run, plus the closed loop of the track experiment
+//! (simulated SEM + firmware + lockstep) in both lockstep modes. Each row has a short `id` (the JSON key).
 
 use std::time::Instant;
 
 use clap::Args;
 use rtl_sim::RtlCore;
+use scan_experiments::rig::set_lockstep_mode;
+use scan_experiments::track::{self, TrackConfig};
+use scan_experiments::Preset;
 use scan_golden::Golden;
 use scan_iface::{Inputs, Outputs, ScanCoreModel};
 use scan_testbench::driver::Driver;
 use scan_testbench::source::SyntheticSource;
 use scan_testbench::stimulus::{RandomStream, StreamConfig};
-use scan_testbench::{drive_random, Cosim, Lockstep, RunInfo};
+use scan_testbench::{drive_random, Cosim, Lockstep, Mode, OverlapLockstep, RunInfo};
 
 #[derive(Args)]
 pub struct BenchArgs {
@@ -61,16 +65,40 @@ fn best<F: FnMut() -> u64>(reps: u32, mut f: F) -> (f64, u64) {
     (best, chk)
 }
 
+/// One measured loop: a short id (the JSON key), what it is, its best time for `cycles` edges.
+struct Row {
+    id: &'static str,
+    what: &'static str,
+    cycles: u64,
+    seconds: f64,
+}
+
+/// The closed loop of the track experiment (SEM + firmware + RTL/golden lockstep), `cycles` edges long, in the
+/// given lockstep mode. Returns (seconds, simulated cycles, mismatching cycles) as the experiment measured them.
+fn track_loop(cycles: u64, seed: u64, mode: Mode) -> Result<(f64, u64, u64), Box<dyn std::error::Error>> {
+    let mut cfg = TrackConfig::new(Preset::Tungsten, seed);
+    cfg.sweep_um_s.clear();
+    cfg.duration_ms = (cycles as f64 / 25_000.0).max(1.0);
+    set_lockstep_mode(Some(mode));
+    let r = track::run(&cfg);
+    set_lockstep_mode(None);
+    let st = r?.stats;
+    Ok((st.wall_s, st.cycles, st.mismatching_cycles))
+}
+
 pub fn run(a: BenchArgs) -> Result<i32, Box<dyn std::error::Error>> {
     let trace = record_trace(a.trace, a.seed);
     let n = a.cycles;
     let replay = |k: u64| &trace[(k % trace.len() as u64) as usize];
+    let mut rows: Vec<Row> = Vec::new();
+    let mut row = |id, what, cycles, seconds| rows.push(Row { id, what, cycles, seconds });
 
     let (t_cpp, _) = best(a.reps, || {
         let mut r = RtlCore::new().unwrap();
         r.plain_cpp_loop(&trace, n)
     });
-    let (t_rtl, _) = best(a.reps, || {
+    row("plain_cpp", "plain C++ Verilator loop (ceiling)", n, t_cpp);
+    let (t, _) = best(a.reps, || {
         let mut r = RtlCore::new().unwrap();
         let mut s = 0u64;
         for k in 0..n {
@@ -78,7 +106,8 @@ pub fn run(a: BenchArgs) -> Result<i32, Box<dyn std::error::Error>> {
         }
         s
     });
-    let (t_gold, _) = best(a.reps, || {
+    row("rtl", "RTL alone, one FFI call per cycle", n, t);
+    let (t, _) = best(a.reps, || {
         let mut g = Golden::new();
         let mut s = 0u64;
         for k in 0..n {
@@ -86,46 +115,70 @@ pub fn run(a: BenchArgs) -> Result<i32, Box<dyn std::error::Error>> {
         }
         s
     });
+    row("golden", "golden model alone", n, t);
     let mut mism = 0;
-    let (t_ls, _) = best(a.reps, || {
+    let (t, m) = best(a.reps, || {
         let mut ls = Lockstep::new(RtlCore::new().unwrap(), Golden::new(), RunInfo::default());
         ls.set_vcd_dir(None);
         for k in 0..n {
             ls.step(replay(k));
         }
-        mism = ls.mismatching_cycles();
-        mism
+        ls.mismatching_cycles()
     });
-    let (t_full, _) = best(a.reps, || {
+    mism += m;
+    row("lockstep", "lockstep RTL + golden + compare, one thread", n, t);
+    let (t, m) = best(a.reps, || {
+        let mut ls = OverlapLockstep::new(RtlCore::new().unwrap(), Golden::new(), RunInfo::default());
+        ls.set_vcd_dir(None);
+        for k in 0..n {
+            ls.step(replay(k));
+        }
+        ls.finish().mismatching_cycles
+    });
+    mism += m;
+    row("lockstep_overlap", "lockstep, golden + compare on a second thread", n, t);
+    let (t, m) = best(a.reps, || {
         let info = RunInfo { name: "bench".into(), seed: a.seed, replay: String::new() };
         let mut c = Cosim::rtl_vs_golden(SyntheticSource::new(a.seed, 3), info);
         c.ls.set_vcd_dir(None);
-        let st = drive_random(&mut c, StreamConfig::default(), a.seed, n);
-        mism += c.ls.mismatching_cycles();
-        st.tasks
+        drive_random(&mut c, StreamConfig::default(), a.seed, n);
+        c.ls.mismatching_cycles()
     });
+    mism += m;
+    row("stimulus_lockstep", "random stimulus + synthetic ADC + lockstep", n, t);
+    for (id, what, mode) in [
+        ("closed_loop_single", "closed loop (track): SEM + firmware + lockstep, one thread", Mode::Single),
+        ("closed_loop", "closed loop (track): SEM + firmware + overlapped lockstep", Mode::Overlap),
+    ] {
+        let mut bt = f64::INFINITY;
+        let mut cyc = 0;
+        for _ in 0..a.reps {
+            let (t, c, m) = track_loop(n, a.seed, mode)?;
+            mism += m;
+            if t < bt {
+                (bt, cyc) = (t, c);
+            }
+        }
+        row(id, what, cyc, bt);
+    }
 
-    let rate = |t: f64| n as f64 / t;
-    let rows = [
-        ("plain C++ Verilator loop (ceiling)", t_cpp),
-        ("RTL alone, one FFI call per cycle", t_rtl),
-        ("golden model alone", t_gold),
-        ("lockstep RTL + golden + compare", t_ls),
-        ("closed loop: stimulus + ADC source + lockstep", t_full),
-    ];
+    let rate = |r: &Row| r.cycles as f64 / r.seconds;
+    let cpp_rate = n as f64 / t_cpp;
     if a.json {
         let j = serde_json::json!({
             "cycles": n, "trace": a.trace, "reps": a.reps, "seed": a.seed, "mismatching_cycles": mism,
-            "rows": rows.iter().map(|(k, t)| serde_json::json!({"loop": k, "seconds": t, "cycles_per_second": rate(*t), "ratio_to_plain_cpp": t_cpp / t})).collect::<Vec<_>>(),
+            "rows": rows.iter().map(|r| serde_json::json!({
+                "id": r.id, "loop": r.what, "cycles": r.cycles, "seconds": r.seconds,
+                "cycles_per_second": rate(r), "ratio_to_plain_cpp": rate(r) / cpp_rate,
+            })).collect::<Vec<_>>(),
         });
         println!("{}", serde_json::to_string_pretty(&j)?);
     } else {
         println!("scangen bench: {n} cycles per loop, best of {}, trace {} cycles, seed {}", a.reps, a.trace, a.seed);
-        println!("{:<48} {:>14} {:>10}", "loop", "cycles/s", "ratio");
-        for (k, t) in rows {
-            println!("{:<48} {:>14.0} {:>10.3}", k, rate(t), t_cpp / t);
+        println!("{:<20} {:<60} {:>14} {:>10}", "id", "loop", "cycles/s", "ratio");
+        for r in &rows {
+            println!("{:<20} {:<60} {:>14.0} {:>10.3}", r.id, r.what, rate(r), rate(r) / cpp_rate);
         }
-        println!("lockstep ratio to plain C++: {:.3} (target >= 0.5)", t_cpp / t_ls);
         if mism != 0 {
             println!("WARNING: {mism} mismatching cycles during the bench");
         }

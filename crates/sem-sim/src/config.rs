@@ -264,8 +264,20 @@ pub(crate) fn check_unit(field: &str, v: f64) -> Result<(), ConfigError> {
     check_range(field, v, 0.0, 1.0, "(fraction of the SEM's 0..100 % setting)")
 }
 
+/// Allowed pattern positions (nm, each axis) and angles (rad).
+const POSE_NM_MAX: f64 = 1e7;
+const POSE_RAD_MAX: f64 = 1e6;
+
+/// Whether [`check_pose`] accepts `p`, without building its field names: the experiments move a pattern every
+/// few cycles, and formatting the three names each time cost about a tenth of a closed loop's run time.
+#[inline]
+pub(crate) fn pose_ok(p: Pose) -> bool {
+    let ok = |v: f64, m: f64| v.is_finite() && (-m..=m).contains(&v);
+    ok(p.x_nm, POSE_NM_MAX) && ok(p.y_nm, POSE_NM_MAX) && ok(p.angle_rad, POSE_RAD_MAX)
+}
+
 pub(crate) fn check_pose(field: &str, p: Pose) -> Result<(), ConfigError> {
-    check_range(&format!("{field}.x_nm"), p.x_nm, -1e7, 1e7, "nm")?;
-    check_range(&format!("{field}.y_nm"), p.y_nm, -1e7, 1e7, "nm")?;
-    check_range(&format!("{field}.angle_rad"), p.angle_rad, -1e6, 1e6, "rad")
+    check_range(&format!("{field}.x_nm"), p.x_nm, -POSE_NM_MAX, POSE_NM_MAX, "nm")?;
+    check_range(&format!("{field}.y_nm"), p.y_nm, -POSE_NM_MAX, POSE_NM_MAX, "nm")?;
+    check_range(&format!("{field}.angle_rad"), p.angle_rad, -POSE_RAD_MAX, POSE_RAD_MAX, "rad")
 }

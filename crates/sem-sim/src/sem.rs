@@ -4,7 +4,7 @@ use rand_distr::{Distribution, StandardNormal};
 use scan_iface::AdcSource;
 
 use crate::config::{
-    alpha_of, check_detector_gain, check_pose, check_unit, ConfigError, SemConfig, CODES, CODE_MAX,
+    alpha_of, check_detector_gain, check_pose, check_unit, pose_ok, ConfigError, SemConfig, CODES, CODE_MAX,
     QUANTISATION_VARIANCE_LSB2, SAMPLE_PERIOD_NS,
 };
 use crate::law4;
@@ -227,7 +227,9 @@ impl Sem {
 
     /// Moves and rotates a pattern (nm, rad); takes effect from the next sample. Panics on an unknown `id`.
     pub fn set_pattern_pose(&mut self, id: PatternId, pose: Pose) -> Result<(), ConfigError> {
-        check_pose(&format!("patterns[{}].pose", id.0), pose)?;
+        if !pose_ok(pose) {
+            check_pose(&format!("patterns[{}].pose", id.0), pose)?;
+        }
         self.patterns[id.0].set_pose(pose);
         self.cfg.patterns[id.0].pose = pose;
         Ok(())

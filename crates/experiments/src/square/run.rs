@@ -12,7 +12,7 @@ use scan_firmware::{Event, PositionUpdate, Tracker, CLOCK_HZ};
 use scan_golden::Golden;
 use scan_iface::REG_DELAY;
 use scan_testbench::driver::RegWrite;
-use scan_testbench::{Cosim, RunInfo, Unchecked};
+use scan_testbench::{Cosim, Mode, OverlapCosim, RunInfo, Unchecked};
 use sem_sim::{PatternId, PatternSpec, PlacedPattern, Pose, Sem};
 
 use scan_firmware::acquire::{AcquireConfig, Acquisition, Outcome, View};
@@ -21,7 +21,7 @@ use sem_sim::Gray16;
 use super::config::Init;
 use super::scoring::{summarise, InitReport, LostEvent, Recovery, SeriesPoint, SquareResult, TruePoint};
 use super::{SquareConfig, LOST_GRACE_MS};
-use crate::rig::{calibration_of, CoreLoop, ExpError, Flow, Loop, RunStats};
+use crate::rig::{calibration_of, lockstep_mode, CoreLoop, ExpError, Flow, Loop, RunStats};
 
 // ----- errors ------------------------------------------------------------------------------------------------
 
@@ -126,6 +126,12 @@ impl SquareCore for Cosim<Sem, RtlCore, Golden> {
     }
 }
 
+impl SquareCore for OverlapCosim<Sem, RtlCore, Golden> {
+    fn rtl(&mut self) -> Option<&mut RtlCore> {
+        Some(&mut self.ls.dut)
+    }
+}
+
 impl SquareCore for Cosim<Sem, Golden, Unchecked> {
     fn rtl(&mut self) -> Option<&mut RtlCore> {
         None
@@ -190,6 +196,10 @@ pub fn run_observed(cfg: &SquareConfig, obs: &mut dyn SquareObserver) -> Result<
     if cfg.golden_only {
         let mut c: Cosim<Sem, Golden, Unchecked> = Cosim::golden_only(sem, info);
         c.ls.set_vcd_dir(None);
+        program_delay(&mut c, delay)?;
+        drive(&mut c, cfg, parts, obs)
+    } else if lockstep_mode() == Mode::Overlap {
+        let mut c: OverlapCosim<Sem, RtlCore, Golden> = OverlapCosim::rtl_vs_golden(sem, info);
         program_delay(&mut c, delay)?;
         drive(&mut c, cfg, parts, obs)
     } else {
