@@ -1,0 +1,170 @@
+//! The overlapped lockstep (reference and compare on a second thread) must find exactly what the single-thread
+//! lockstep finds: the same first cycle, the same listed mismatches, the same windows and the same waveform,
+//! also when the divergence falls in the middle of a batch; a panicking reference must fail the run; the queue
+//! must bound how far the device runs ahead.
+
+use scan_golden::Golden;
+use scan_iface::{Inputs, Outputs, ScanCoreModel};
+use scan_testbench::driver::Driver;
+use scan_testbench::lockstep::overlap::{BATCH, QUEUE_BATCHES};
+use scan_testbench::source::SyntheticSource;
+use scan_testbench::stimulus::{RandomStream, StreamConfig};
+use scan_testbench::{Lockstep, OverlapLockstep, RunInfo};
+
+/// Inputs of a seeded random run driven against the golden model.
+fn trace(len: usize, seed: u64) -> Vec<Inputs> {
+    let mut g = Golden::new();
+    let mut drv = Driver::new(SyntheticSource::new(seed, 2), seed);
+    drv.keep_log = false;
+    let mut stream = RandomStream::new(StreamConfig::default(), seed);
+    drv.push_reset(0);
+    let mut prev = Outputs::default();
+    (0..len)
+        .map(|_| {
+            stream.feed_after(&mut drv, Some(&prev));
+            let i = drv.inputs(&prev);
+            prev = g.step(&i);
+            i
+        })
+        .collect()
+}
+
+/// The golden model, wrong in `res_sv` on valid results from cycle `at` on, and in `dac_x` at cycle `at2`.
+struct Broken {
+    g: Golden,
+    cycle: u64,
+    at: u64,
+    at2: u64,
+}
+
+impl ScanCoreModel for Broken {
+    fn step(&mut self, i: &Inputs) -> Outputs {
+        let mut o = self.g.step(i);
+        if self.cycle >= self.at && o.res_valid != 0 {
+            o.res_sv ^= 1;
+        }
+        if self.cycle == self.at2 {
+            o.dac_x ^= 4;
+        }
+        self.cycle += 1;
+        o
+    }
+    fn outputs(&self) -> Outputs {
+        self.g.outputs()
+    }
+}
+
+#[test]
+fn overlap_reports_exactly_what_the_single_thread_lockstep_reports() {
+    // 2000 + BATCH / 2: the first divergence is not at a batch boundary.
+    let (at2, at) = (2000 + BATCH as u64 / 2, 30_000);
+    let tr = trace(60_000, 9);
+    let dir = std::env::temp_dir().join(format!("scan-overlap-test-{}", std::process::id()));
+    let info = |name: &str| RunInfo { name: name.into(), seed: 9, replay: "replay".into() };
+    let broken = || Broken { g: Golden::new(), cycle: 0, at, at2 };
+
+    let mut single = Lockstep::new(Golden::new(), broken(), info("single"));
+    single.set_vcd_dir(Some(dir.join("single")));
+    let mut over = OverlapLockstep::new(Golden::new(), broken(), info("single"));
+    over.set_vcd_dir(Some(dir.join("overlap")));
+    for i in &tr {
+        assert_eq!(single.step(i), over.step(i), "the device outputs are the caller's in both modes");
+    }
+    assert_eq!(over.cycles(), tr.len() as u64);
+    over.sync();
+    assert_eq!(over.checked_cycles(), tr.len() as u64);
+    assert_eq!(over.mismatching_cycles(), single.mismatching_cycles());
+    let (a, b) = (single.finish(), over.finish());
+
+    assert!(!a.passed() && a.mismatching_cycles > 1, "the planted bugs must show: {a}");
+    let first = a.first().unwrap();
+    assert_eq!((first.cycle, first.port), (at2, "dac_x_o"));
+    assert_eq!(b.cycles, a.cycles);
+    assert_eq!(b.mismatching_cycles, a.mismatching_cycles);
+    assert_eq!(b.mismatching_ports, a.mismatching_ports);
+    assert_eq!(b.listed, a.listed);
+    assert_eq!(b.windows, a.windows);
+    assert!(a.windows >= 2, "the later res_sv mismatches open more windows");
+    assert_eq!(b.uncaptured_mismatches, a.uncaptured_mismatches);
+    let (va, vb) = (a.vcd.clone().unwrap().unwrap(), b.vcd.clone().unwrap().unwrap());
+    assert_eq!(va.file_name(), vb.file_name());
+    assert_eq!(std::fs::read(&va).unwrap(), std::fs::read(&vb).unwrap(), "the same waveform");
+    let text = b.to_string();
+    assert!(text.contains(&format!("first divergence: cycle {at2} port dac_x_o")), "{text}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn identical_models_pass_overlapped() {
+    let tr = trace(20_000, 4);
+    let mut over = OverlapLockstep::new(Golden::new(), Golden::new(), RunInfo::default());
+    over.set_vcd_dir(None);
+    for i in &tr {
+        over.step(i);
+    }
+    let r = over.finish();
+    assert!(r.passed(), "{r}");
+    assert_eq!(r.cycles, 20_000);
+}
+
+/// A reference that panics at one cycle.
+struct Panics(u64);
+
+impl ScanCoreModel for Panics {
+    fn step(&mut self, _: &Inputs) -> Outputs {
+        self.0 -= 1;
+        if self.0 == 0 {
+            panic!("reference model failed on purpose");
+        }
+        Outputs::default()
+    }
+    fn outputs(&self) -> Outputs {
+        Outputs::default()
+    }
+}
+
+#[test]
+#[should_panic(expected = "reference model failed on purpose")]
+fn a_panic_of_the_reference_fails_the_run() {
+    let mut over = OverlapLockstep::new(Golden::new(), Panics(3 * BATCH as u64 + 7), RunInfo::default());
+    over.set_vcd_dir(None);
+    let i = Inputs { rst: 1, ..Inputs::default() };
+    for _ in 0..(QUEUE_BATCHES as u64 + 8) * BATCH as u64 {
+        over.step(&i);
+    }
+    over.finish();
+}
+
+/// A reference much slower than the device.
+struct Slow(Golden);
+
+impl ScanCoreModel for Slow {
+    fn step(&mut self, i: &Inputs) -> Outputs {
+        let mut x = 0u64;
+        for k in 0..200u64 {
+            x = std::hint::black_box(x.wrapping_mul(31).wrapping_add(k));
+        }
+        std::hint::black_box(x);
+        self.0.step(i)
+    }
+    fn outputs(&self) -> Outputs {
+        self.0.outputs()
+    }
+}
+
+#[test]
+fn the_queue_bounds_how_far_the_device_runs_ahead() {
+    let tr = trace(40 * BATCH, 5);
+    let mut over = OverlapLockstep::new(Golden::new(), Slow(Golden::new()), RunInfo::default());
+    over.set_vcd_dir(None);
+    // Queued batches, the one being checked, the one being filled.
+    let bound = ((QUEUE_BATCHES + 2) * BATCH) as u64;
+    let mut max_ahead = 0;
+    for i in &tr {
+        over.step(i);
+        max_ahead = max_ahead.max(over.cycles() - over.checked_cycles());
+    }
+    assert!(max_ahead <= bound, "device ran {max_ahead} cycles ahead of the checker (bound {bound})");
+    assert!(max_ahead > BATCH as u64, "the slow checker must fall behind by more than a batch: {max_ahead}");
+    assert!(over.finish().passed());
+}
