@@ -31,6 +31,10 @@ pub struct BenchArgs {
     pub seed: u64,
     #[arg(long)]
     pub json: bool,
+    /// Write the recorded input trace (raw `scan_iface::Inputs` structs, native byte order, 40 bytes each) to this
+    /// file and exit: the input of `tools/vl_speedlab.sh`.
+    #[arg(long)]
+    pub dump_trace: Option<std::path::PathBuf>,
 }
 
 /// Record the inputs of a random run (driven against the golden model), starting with a reset edge so that
@@ -54,15 +58,28 @@ fn record_trace(len: u64, seed: u64) -> Vec<Inputs> {
     trace
 }
 
-fn best<F: FnMut() -> u64>(reps: u32, mut f: F) -> (f64, u64) {
-    let mut best = f64::INFINITY;
+/// CPU time of the calling thread (s): on this shared machine the wall clock also counts other builds' time
+/// slices, this does not (and it leaves out the overlapped lockstep's second thread).
+fn thread_cpu_s() -> f64 {
+    let mut t = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: valid clock id and a live timespec to write.
+    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut t) };
+    t.tv_sec as f64 + t.tv_nsec as f64 * 1e-9
+}
+
+/// Best of `reps` (wall seconds, calling-thread CPU seconds of that rep, the last value of `f`).
+fn best<F: FnMut() -> u64>(reps: u32, mut f: F) -> (f64, f64, u64) {
+    let mut best = (f64::INFINITY, 0.0);
     let mut chk = 0;
     for _ in 0..reps {
-        let t = Instant::now();
+        let (t, c) = (Instant::now(), thread_cpu_s());
         chk = f();
-        best = best.min(t.elapsed().as_secs_f64());
+        let w = t.elapsed().as_secs_f64();
+        if w < best.0 {
+            best = (w, thread_cpu_s() - c);
+        }
     }
-    (best, chk)
+    (best.0, best.1, chk)
 }
 
 /// One measured loop: a short id (the JSON key), what it is, its best time for `cycles` edges.
@@ -71,6 +88,7 @@ struct Row {
     what: &'static str,
     cycles: u64,
     seconds: f64,
+    cpu_seconds: f64,
 }
 
 /// The closed loop of the track experiment (SEM + firmware + RTL/golden lockstep), `cycles` edges long, in the
@@ -88,17 +106,32 @@ fn track_loop(cycles: u64, seed: u64, mode: Mode) -> Result<(f64, u64, u64), Box
 
 pub fn run(a: BenchArgs) -> Result<i32, Box<dyn std::error::Error>> {
     let trace = record_trace(a.trace, a.seed);
+    if let Some(p) = &a.dump_trace {
+        let mut bytes = Vec::with_capacity(trace.len() * std::mem::size_of::<Inputs>());
+        for i in &trace {
+            // SAFETY: Inputs is repr(C) and Copy; its fields fill all 40 bytes (the 2 spare ones are the `_pad`
+            // field), so every byte is initialised.
+            bytes.extend_from_slice(unsafe {
+                std::slice::from_raw_parts((i as *const Inputs).cast::<u8>(), std::mem::size_of::<Inputs>())
+            });
+        }
+        std::fs::write(p, bytes).map_err(|e| format!("--dump-trace {}: {e}", p.display()))?;
+        eprintln!("wrote {} cycles of inputs to {}", trace.len(), p.display());
+        return Ok(0);
+    }
     let n = a.cycles;
     let replay = |k: u64| &trace[(k % trace.len() as u64) as usize];
     let mut rows: Vec<Row> = Vec::new();
-    let mut row = |id, what, cycles, seconds| rows.push(Row { id, what, cycles, seconds });
+    let mut row = |id, what, cycles, (seconds, cpu_seconds): (f64, f64)| {
+        rows.push(Row { id, what, cycles, seconds, cpu_seconds })
+    };
 
-    let (t_cpp, _) = best(a.reps, || {
+    let (t_cpp, c_cpp, _) = best(a.reps, || {
         let mut r = RtlCore::new().unwrap();
         r.plain_cpp_loop(&trace, n)
     });
-    row("plain_cpp", "plain C++ Verilator loop (ceiling)", n, t_cpp);
-    let (t, _) = best(a.reps, || {
+    row("plain_cpp", "plain C++ Verilator loop (ceiling)", n, (t_cpp, c_cpp));
+    let (t, c, _) = best(a.reps, || {
         let mut r = RtlCore::new().unwrap();
         let mut s = 0u64;
         for k in 0..n {
@@ -106,8 +139,8 @@ pub fn run(a: BenchArgs) -> Result<i32, Box<dyn std::error::Error>> {
         }
         s
     });
-    row("rtl", "RTL alone, one FFI call per cycle", n, t);
-    let (t, _) = best(a.reps, || {
+    row("rtl", "RTL alone, one FFI call per cycle", n, (t, c));
+    let (t, c, _) = best(a.reps, || {
         let mut g = Golden::new();
         let mut s = 0u64;
         for k in 0..n {
@@ -115,9 +148,9 @@ pub fn run(a: BenchArgs) -> Result<i32, Box<dyn std::error::Error>> {
         }
         s
     });
-    row("golden", "golden model alone", n, t);
+    row("golden", "golden model alone", n, (t, c));
     let mut mism = 0;
-    let (t, m) = best(a.reps, || {
+    let (t, c, m) = best(a.reps, || {
         let mut ls = Lockstep::new(RtlCore::new().unwrap(), Golden::new(), RunInfo::default());
         ls.set_vcd_dir(None);
         for k in 0..n {
@@ -126,8 +159,8 @@ pub fn run(a: BenchArgs) -> Result<i32, Box<dyn std::error::Error>> {
         ls.mismatching_cycles()
     });
     mism += m;
-    row("lockstep", "lockstep RTL + golden + compare, one thread", n, t);
-    let (t, m) = best(a.reps, || {
+    row("lockstep", "lockstep RTL + golden + compare, one thread", n, (t, c));
+    let (t, c, m) = best(a.reps, || {
         let mut ls = OverlapLockstep::new(RtlCore::new().unwrap(), Golden::new(), RunInfo::default());
         ls.set_vcd_dir(None);
         for k in 0..n {
@@ -136,8 +169,8 @@ pub fn run(a: BenchArgs) -> Result<i32, Box<dyn std::error::Error>> {
         ls.finish().mismatching_cycles
     });
     mism += m;
-    row("lockstep_overlap", "lockstep, golden + compare on a second thread", n, t);
-    let (t, m) = best(a.reps, || {
+    row("lockstep_overlap", "lockstep, golden + compare on a second thread", n, (t, c));
+    let (t, c, m) = best(a.reps, || {
         let info = RunInfo { name: "bench".into(), seed: a.seed, replay: String::new() };
         let mut c = Cosim::rtl_vs_golden(SyntheticSource::new(a.seed, 3), info);
         c.ls.set_vcd_dir(None);
@@ -145,40 +178,55 @@ pub fn run(a: BenchArgs) -> Result<i32, Box<dyn std::error::Error>> {
         c.ls.mismatching_cycles()
     });
     mism += m;
-    row("stimulus_lockstep", "random stimulus + synthetic ADC + lockstep", n, t);
+    row("stimulus_lockstep", "random stimulus + synthetic ADC + lockstep", n, (t, c));
     for (id, what, mode) in [
         ("closed_loop_single", "closed loop (track): SEM + firmware + lockstep, one thread", Mode::Single),
         ("closed_loop", "closed loop (track): SEM + firmware + overlapped lockstep", Mode::Overlap),
     ] {
-        let mut bt = f64::INFINITY;
+        let mut bt = (f64::INFINITY, 0.0);
         let mut cyc = 0;
         for _ in 0..a.reps {
+            let c0 = thread_cpu_s();
             let (t, c, m) = track_loop(n, a.seed, mode)?;
+            let cpu = thread_cpu_s() - c0;
             mism += m;
-            if t < bt {
-                (bt, cyc) = (t, c);
+            if t < bt.0 {
+                (bt, cyc) = ((t, cpu), c);
             }
         }
         row(id, what, cyc, bt);
     }
 
     let rate = |r: &Row| r.cycles as f64 / r.seconds;
+    let cpu_rate = |r: &Row| r.cycles as f64 / r.cpu_seconds;
     let cpp_rate = n as f64 / t_cpp;
+    let cpp_cpu_rate = n as f64 / c_cpp;
     if a.json {
         let j = serde_json::json!({
             "cycles": n, "trace": a.trace, "reps": a.reps, "seed": a.seed, "mismatching_cycles": mism,
             "rows": rows.iter().map(|r| serde_json::json!({
                 "id": r.id, "loop": r.what, "cycles": r.cycles, "seconds": r.seconds,
                 "cycles_per_second": rate(r), "ratio_to_plain_cpp": rate(r) / cpp_rate,
+                "cpu_seconds": r.cpu_seconds, "cycles_per_cpu_second": cpu_rate(r),
+                "cpu_ratio_to_plain_cpp": cpu_rate(r) / cpp_cpu_rate,
             })).collect::<Vec<_>>(),
         });
         println!("{}", serde_json::to_string_pretty(&j)?);
     } else {
         println!("scangen bench: {n} cycles per loop, best of {}, trace {} cycles, seed {}", a.reps, a.trace, a.seed);
-        println!("{:<20} {:<60} {:>14} {:>10}", "id", "loop", "cycles/s", "ratio");
+        println!("{:<19} {:<59} {:>11} {:>6} {:>11} {:>6}", "id", "loop", "cycles/s", "ratio", "/cpu-s", "ratio");
         for r in &rows {
-            println!("{:<20} {:<60} {:>14.0} {:>10.3}", r.id, r.what, rate(r), rate(r) / cpp_rate);
+            println!(
+                "{:<19} {:<59} {:>11.0} {:>6.3} {:>11.0} {:>6.3}",
+                r.id,
+                r.what,
+                rate(r),
+                rate(r) / cpp_rate,
+                cpu_rate(r),
+                cpu_rate(r) / cpp_cpu_rate
+            );
         }
+        println!("cycles/s: wall clock; /cpu-s: per CPU second of the calling thread (overlap: its second thread not counted)");
         if mism != 0 {
             println!("WARNING: {mism} mismatching cycles during the bench");
         }
