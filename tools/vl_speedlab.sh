@@ -25,20 +25,82 @@ vroot=$(verilator --getenv VERILATOR_ROOT)
 inc="$vroot/include"
 mkdir -p "$work"
 
-# The loop: the per-cycle apply/collect of rtl-sim's shim (csrc/shim_model.inc), two evals per edge, and the
-# checksum of sc_plain_loop.
+# The loop: scan_iface::Inputs / Outputs as C structs (repr(C), the trace file's records), the per-cycle
+# apply/collect of the binding (as rtl-sim's former hand-written shim had them), two evals per edge, and the
+# checksum of the bench's plain loop.
 cat >"$work/main.cpp" <<'EOF'
 #include <chrono>
+#include <cstdint>
 #include <cstdio>
 #include <cstdlib>
 #include <vector>
-#include "shim.h"
 #include "verilated.h"
 #include VMODEL_H
-EOF
-sed -n '/^template <typename M>/,/^}  \/\/ namespace/p' "$root/crates/rtl-sim/csrc/shim_model.inc" \
-    | awk '/^struct /{exit} {print}' >>"$work/main.cpp"
-cat >>"$work/main.cpp" <<'EOF'
+struct ScInputs {
+    uint32_t task_x, task_y, task_dx, task_dy, reg_wdata;
+    uint16_t task_n, task_settle, task_thresh, adc;
+    uint8_t rst, task_valid, task_avg, task_id, task_mode, task_cont, reg_we, reg_addr, res_ready, pix_ready;
+    uint8_t pad[2];
+};
+struct ScOutputs {
+    uint64_t res_sw;
+    uint32_t res_sv;
+    uint16_t dac_x, dac_y, res_pmin, res_pmax, res_count, res_nabove, pix_value, pix_index;
+    uint16_t cnt_sat, cnt_pixdrop, cnt_badtask, cnt_cfgerr, cnt_xfsat;
+    uint8_t task_ready, res_valid, res_id, res_flags, pix_valid, pix_id, pix_last, busy, err, delay;
+};
+template <typename M>
+inline void sc_apply(M* t, const ScInputs* in) {
+    t->rst_i = in->rst & 1u;
+    t->task_valid_i = in->task_valid & 1u;
+    t->task_x_i = in->task_x & 0xFFFFFFFu;
+    t->task_y_i = in->task_y & 0xFFFFFFFu;
+    t->task_dx_i = in->task_dx & 0xFFFFFFFu;
+    t->task_dy_i = in->task_dy & 0xFFFFFFFu;
+    t->task_n_i = in->task_n & 0x7FFFu;
+    t->task_avg_i = in->task_avg & 0xFu;
+    t->task_settle_i = in->task_settle;
+    t->task_thresh_i = in->task_thresh & 0x3FFFu;
+    t->task_id_i = in->task_id;
+    t->task_mode_i = in->task_mode & 3u;
+    t->task_cont_i = in->task_cont & 1u;
+    t->reg_we_i = in->reg_we & 1u;
+    t->reg_addr_i = in->reg_addr & 0xFu;
+    t->reg_wdata_i = in->reg_wdata;
+    t->adc_i = in->adc & 0x3FFFu;
+    t->res_ready_i = in->res_ready & 1u;
+    t->pix_ready_i = in->pix_ready & 1u;
+}
+
+template <typename M>
+inline void sc_collect(const M* t, ScOutputs* o) {
+    o->task_ready = t->task_ready_o;
+    o->dac_x = t->dac_x_o;
+    o->dac_y = t->dac_y_o;
+    o->res_valid = t->res_valid_o;
+    o->res_id = t->res_id_o;
+    o->res_sw = t->res_sw_o;
+    o->res_sv = t->res_sv_o;
+    o->res_pmin = t->res_pmin_o;
+    o->res_pmax = t->res_pmax_o;
+    o->res_count = t->res_count_o;
+    o->res_nabove = t->res_nabove_o;
+    o->res_flags = t->res_flags_o;
+    o->pix_valid = t->pix_valid_o;
+    o->pix_value = t->pix_value_o;
+    o->pix_index = t->pix_index_o;
+    o->pix_id = t->pix_id_o;
+    o->pix_last = t->pix_last_o;
+    o->busy = t->busy_o;
+    o->err = t->err_o;
+    o->cnt_sat = t->cnt_sat_o;
+    o->cnt_pixdrop = t->cnt_pixdrop_o;
+    o->cnt_badtask = t->cnt_badtask_o;
+    o->cnt_cfgerr = t->cnt_cfgerr_o;
+    o->cnt_xfsat = t->cnt_xfsat_o;
+    o->delay = t->delay_o;
+}
+static_assert(sizeof(ScInputs) == 40, "scan_iface::Inputs is 40 bytes");
 int main(int argc, char** argv) {
     FILE* f = std::fopen(argv[1], "rb");
     if (!f) { std::perror(argv[1]); return 2; }
@@ -99,7 +161,7 @@ runtime() { # dir flags...: the Verilator runtime, compiled once per flag set
 build() { # dir out flags...
     local d=$1 out=$2; shift 2
     g++ -std=c++17 -O3 -fno-semantic-interposition "$@" -I"$inc" -I"$inc/vltstd" -I"$d" \
-        -I"$root/crates/rtl-sim/csrc" -I"$work" -DVMODEL_H='"Vscan_core.h"' -DMODEL_ALL='"Vscan_core__ALL.cpp"' \
+        -I"$work" -DVMODEL_H='"Vscan_core.h"' -DMODEL_ALL='"Vscan_core__ALL.cpp"' \
         -DVL_THREADED=1 "$work/unity.cpp" "$d/rt.o" "$d/rt_thr.o" "$d/rt_vcd.o" -o "$out" -lpthread
 }
 
