@@ -1,0 +1,56 @@
+//! `scangen bench --json` as the issue asks for it: one row per loop keyed by a short id, each with its rate and
+//! its ratio to the plain C++ loop of the same run; `--dump-trace` writes the replayed trace.
+
+use std::process::Command;
+
+fn scangen(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_scangen")).args(args).output().expect("run scangen")
+}
+
+#[test]
+fn bench_json_has_every_row_with_rate_and_ratio() {
+    let o = scangen(&["bench", "--json", "--cycles", "3000", "--trace", "1000", "--reps", "1"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).expect("bench --json prints JSON");
+    assert_eq!(j["mismatching_cycles"], 0);
+    let rows = j["rows"].as_array().expect("rows");
+    let ids: Vec<&str> = rows.iter().map(|r| r["id"].as_str().expect("id")).collect();
+    assert_eq!(
+        ids,
+        [
+            "plain_cpp",
+            "rtl",
+            "golden",
+            "lockstep",
+            "lockstep_overlap",
+            "stimulus_lockstep",
+            "closed_loop_single",
+            "closed_loop"
+        ]
+    );
+    let cpp = rows[0]["cycles_per_second"].as_f64().unwrap();
+    for r in rows {
+        let rate = r["cycles_per_second"].as_f64().unwrap();
+        assert!(rate.is_finite() && rate > 0.0, "{r}");
+        let want = rate / cpp;
+        let got = r["ratio_to_plain_cpp"].as_f64().unwrap();
+        assert!((got - want).abs() <= 1e-9 * want, "{}: ratio {got}, rate / plain_cpp {want}", r["id"]);
+        let cycles = r["cycles"].as_u64().unwrap();
+        assert!((rate - cycles as f64 / r["seconds"].as_f64().unwrap()).abs() <= 1e-6 * rate, "{r}");
+    }
+    // The closed loops run the track experiment: at least 1 ms (25 000 cycles) of simulated time.
+    assert!(rows[7]["cycles"].as_u64().unwrap() >= 25_000);
+}
+
+#[test]
+fn dump_trace_writes_the_replayed_inputs() {
+    let p = std::env::temp_dir().join(format!("scangen-bench-trace-{}.bin", std::process::id()));
+    let o = scangen(&["bench", "--trace", "1000", "--dump-trace", p.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let b = std::fs::read(&p).unwrap();
+    let _ = std::fs::remove_file(&p);
+    assert_eq!(b.len(), 1000 * 40, "1000 records of scan_iface::Inputs (40 bytes)");
+    // Byte 28 of a record is `rst` (after five u32 and four u16): the trace starts with a reset edge, and only that.
+    assert_eq!(b[28], 1);
+    assert!(b.chunks(40).skip(1).all(|r| r[28] == 0));
+}
