@@ -30,7 +30,10 @@ pub const RESET_CYCLES: u32 = 4;
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Rx {
     Header,
-    Payload { op: u16, left: usize },
+    Payload {
+        op: u16,
+        left: usize,
+    },
     /// A decoded TASK waiting for `task_ready_o`.
     Task,
     /// A STATUS_REQ waiting for the transmitter to start the reply.

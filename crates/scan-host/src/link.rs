@@ -214,8 +214,7 @@ impl<T: Transport> HostLink<T> {
     }
 
     /// The transport's clock.
-    pub fn now(&self) -> Duration
-    {
+    pub fn now(&self) -> Duration {
         self.t.now()
     }
 
@@ -254,8 +253,7 @@ impl<T: Transport> HostLink<T> {
     }
 
     /// Receive once (waiting as `wait` says) and decode. Returns the number of packets decoded.
-    pub fn poll(&mut self, wait: Wait) -> Result<usize, HostError>
-    {
+    pub fn poll(&mut self, wait: Wait) -> Result<usize, HostError> {
         let mut n = self.drain_decoder()?;
         if self.queued() >= self.queue_limit {
             return Err(HostError::QueueFull { limit: self.queue_limit });
@@ -305,8 +303,7 @@ impl<T: Transport> HostLink<T> {
         timeout: Duration,
         slice: Duration,
         done: &mut dyn FnMut(&mut Self) -> bool,
-    ) -> Result<(), HostError>
-    {
+    ) -> Result<(), HostError> {
         let t0 = self.t.now();
         while !done(self) {
             let waited = self.t.now().saturating_sub(t0);
@@ -319,8 +316,7 @@ impl<T: Transport> HostLink<T> {
     }
 
     /// Request a STATUS and wait for its reply (results and pixels that arrive meanwhile stay queued).
-    pub fn status(&mut self, timeout: Duration) -> Result<Status, HostError>
-    {
+    pub fn status(&mut self, timeout: Duration) -> Result<Status, HostError> {
         self.request_status()?;
         let mut got = None;
         self.wait_until("a STATUS reply", timeout, Duration::from_micros(2), &mut |l| {
@@ -333,8 +329,7 @@ impl<T: Transport> HostLink<T> {
     }
 
     /// Wait for `n` result records (in the order the core produced them).
-    pub fn read_results(&mut self, n: usize, timeout: Duration) -> Result<Vec<ResultRecord>, HostError>
-    {
+    pub fn read_results(&mut self, n: usize, timeout: Duration) -> Result<Vec<ResultRecord>, HostError> {
         let mut out = Vec::with_capacity(n);
         self.wait_until("result records", timeout, Duration::from_micros(2), &mut |l| {
             while out.len() < n {
@@ -353,8 +348,7 @@ impl<T: Transport> HostLink<T> {
     /// a row is over at its `last` pixel or at the first pixel of a later row. When the last row's `last` pixel
     /// was dropped (PIXDROP), the scan ends when STATUS says the core is idle and nothing arrived for
     /// `opts.quiet`. Result records of TRACK|IMAGE rows stay queued ([`HostLink::take_result`]).
-    pub fn scan_lines(&mut self, rows: &[HwTask], opts: &ScanOptions) -> Result<Vec<PixelLine>, HostError>
-    {
+    pub fn scan_lines(&mut self, rows: &[HwTask], opts: &ScanOptions) -> Result<Vec<PixelLine>, HostError> {
         if let Some((k, r)) = rows.iter().enumerate().find(|(_, r)| r.mode & MODE_IMAGE == 0) {
             return Err(setting("rows[].mode", format!("row {k}: {}", r.mode), "IMAGE set (2 or 3)"));
         }

@@ -26,7 +26,13 @@ pub fn direct(
 ) -> (Vec<ResultRecord>, Vec<Pixel>) {
     let mut g = Golden::new();
     let mut o = g.step(&Inputs { rst: 1, ..Inputs::default() });
-    o = g.step(&Inputs { reg_we: 1, reg_addr: REG_DELAY, reg_wdata: delay, adc: src.sample(o.dac_x, o.dac_y), ..Inputs::default() });
+    o = g.step(&Inputs {
+        reg_we: 1,
+        reg_addr: REG_DELAY,
+        reg_wdata: delay,
+        adc: src.sample(o.dac_x, o.dac_y),
+        ..Inputs::default()
+    });
     assert_eq!(o.delay as u32, delay);
     let (mut res, mut pix) = (Vec::new(), Vec::new());
     let mut next = 0;
