@@ -42,6 +42,39 @@ use sem_sim::{render_template_with, Gray16, Sem, SemConfig, TemplateKind};
 
 use crate::imaging::{acquire_image_with, AcquireOptions};
 use crate::rig::{setting, with_core, CoreLoop, ExpError, Flow, Loop, Preset, RunStats};
+use crate::usb_link::{with_usb_core, Board};
+
+/// How the acquisition's tasks reach the core and its images come back.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Link {
+    /// The firmware on the core's ports (RTL in lockstep with the golden model, or the golden model alone).
+    Direct,
+    /// Through the host library (`scan-host`) and the FX2 packet protocol of a co-simulated board
+    /// ([`crate::usb_link`]): images, and the tracker's priming after the lock.
+    Usb(UsbBoard),
+}
+
+/// The board behind [`Link::Usb`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum UsbBoard {
+    /// The golden core behind the Rust model of the board's host path ([`scan_host::GoldenBoard`]).
+    Golden,
+}
+
+impl UsbBoard {
+    pub fn name(self) -> &'static str {
+        match self {
+            UsbBoard::Golden => "golden",
+        }
+    }
+
+    /// A fresh board of this kind.
+    pub fn build(self) -> Result<Board, ExpError> {
+        match self {
+            UsbBoard::Golden => Ok(Box::new(scan_host::GoldenBoard::new())),
+        }
+    }
+}
 
 /// Largest number of view changes, images and waits one acquisition may take before the loop calls it a bug.
 const MAX_ACTIONS: usize = 200;
@@ -63,8 +96,11 @@ pub struct AcquireSettings {
     pub start_range_nm: f64,
     /// Templates (coarse, fine); None: rendered from the SEM's specimen model ([`templates_for`]).
     pub templates: Option<(Gray16, Gray16)>,
-    /// Keep the images and NCC inputs for figures (the coarse image and the last window).
+    /// Keep the images and NCC inputs for figures (the coarse image and the last window) and every image in
+    /// [`Driven::images`].
     pub keep_images: bool,
+    /// Direct (default) or through the host library over a co-simulated board.
+    pub link: Link,
 }
 
 impl AcquireSettings {
@@ -87,6 +123,7 @@ impl AcquireSettings {
             start_range_nm: half,
             templates: None,
             keep_images: false,
+            link: Link::Direct,
         }
     }
 
@@ -167,6 +204,8 @@ pub struct Driven {
     /// The first coarse image and the last window (if `keep`).
     pub coarse_image: Option<KeptImage>,
     pub fine_image: Option<KeptImage>,
+    /// Every image in acquisition order (if `keep`).
+    pub images: Vec<Gray16>,
     /// The view the microscope is in at the end.
     pub view: View,
 }
@@ -182,6 +221,7 @@ pub fn drive(
     let start = c.cycle();
     let (mut wall, mut pixdrop) = (0.0, 0u64);
     let (mut coarse_image, mut fine_image) = (None, None);
+    let mut images = Vec::new();
     let opts = AcquireOptions { wait_for_settle: false, ..AcquireOptions::default() };
     for _ in 0..MAX_ACTIONS {
         let now = c.cycle();
@@ -197,6 +237,7 @@ pub fn drive(
                     pixdrop,
                     coarse_image,
                     fine_image,
+                    images,
                     view: acq.view(),
                 })
             }
@@ -212,6 +253,7 @@ pub fn drive(
                 acq.on_image(c.cycle(), &img.image)?;
                 wall += t.elapsed().as_secs_f64() * 1e3;
                 if keep {
+                    images.push(img.image.clone());
                     let record = acq.matches().last().expect("on_image records its match").clone();
                     let (ct, ft) = acq.templates();
                     let k = |template: &scan_firmware::acquire::VisionImage| KeptImage {
@@ -364,7 +406,7 @@ pub fn run(s: &AcquireSettings) -> Result<AcquireRun, ExpError> {
     };
     let lag = sem.total_lag_samples();
     let golden = s.golden_only;
-    with_core(sem, golden, info, |c| {
+    let body = |c: &mut dyn CoreLoop| {
         let t0 = std::time::Instant::now();
         let mut acq = Acquisition::new(s.acq.clone(), ct, ft, current)?;
         let d = drive(c, &mut acq, s.keep_images, &mut |_, _| {})?;
@@ -456,7 +498,11 @@ pub fn run(s: &AcquireSettings) -> Result<AcquireRun, ExpError> {
         let report = c.finish();
         r.stats.add(&*c, wall, &report);
         Ok(r)
-    })
+    };
+    match s.link {
+        Link::Direct => with_core(sem, golden, info, body),
+        Link::Usb(board) => with_usb_core(board.build()?, sem, info, body),
+    }
 }
 
 /// Median and max.

@@ -42,5 +42,6 @@ pub mod rig;
 pub mod rotate;
 pub mod square;
 pub mod track;
+pub mod usb_link;
 
 pub use rig::{calibration_of, mean_std, ExpError, Preset, RunStats, SemModel};

@@ -17,6 +17,31 @@ use crate::cmd_plot::{init_fonts, lockstep_exit, num, positive_f64, stats_json, 
 /// Exit code of a single run that did not lock on the target (not found, false lock, lost at priming).
 pub const EXIT_NOT_LOCKED: i32 = 3;
 
+/// How tasks and images travel between the firmware and the core.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum LinkArg {
+    /// The firmware on the core's ports (RTL in lockstep with the golden model).
+    Direct,
+    /// Through the host library and the FX2 packet protocol of a co-simulated board top; the single run is
+    /// repeated on the direct path with the same seed and the two are compared.
+    Usb,
+}
+
+/// The co-simulated board behind `--link usb`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum BoardArg {
+    /// The golden core behind the Rust model of the board's host path (scan_host::GoldenBoard).
+    Golden,
+}
+
+impl From<BoardArg> for acquire::UsbBoard {
+    fn from(b: BoardArg) -> Self {
+        match b {
+            BoardArg::Golden => acquire::UsbBoard::Golden,
+        }
+    }
+}
+
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum ModeArg {
     /// Find the microgripper at low magnification, zoom onto its ring through the known offset.
@@ -94,6 +119,12 @@ pub struct AcquireArgs {
     /// Print the summary as JSON.
     #[arg(long)]
     pub json: bool,
+    /// Direct (default) or through the host library over a co-simulated board (`usb`).
+    #[arg(long, value_enum, default_value_t = LinkArg::Direct)]
+    pub link: LinkArg,
+    /// The board behind `--link usb`.
+    #[arg(long, value_enum, default_value_t = BoardArg::Golden)]
+    pub board: BoardArg,
     /// Figures' ring template: scale of the fine image in the figure.
     #[arg(long, default_value_t = 3.0, value_parser = positive_f64, hide = true)]
     pub fine_zoom: f64,
@@ -103,6 +134,9 @@ pub struct AcquireArgs {
 pub fn settings_of(a: &AcquireArgs) -> Result<AcquireSettings, Box<dyn Error>> {
     let mut s = AcquireSettings::new(a.preset.into(), a.seed);
     s.golden_only = a.golden_only;
+    if a.link == LinkArg::Usb {
+        s.link = acquire::Link::Usb(a.board.into());
+    }
     if a.mode == ModeArg::Direct {
         let pp = s.sem.scene.as_ref().map(|sc| (sc.particle_pose.x_nm, sc.particle_pose.y_nm)).unwrap_or_default();
         s.acq = AcquireConfig { track_fov_um: s.acq.track_fov_um, ..AcquireConfig::direct(pp) };
@@ -197,20 +231,37 @@ pub fn run(a: AcquireArgs) -> Result<i32, Box<dyn Error>> {
     }
     s.keep_images = true;
     let r = acquire::run(&s)?;
+    // --link usb: the same run on the direct path, for the comparison.
+    let versus = match s.link {
+        acquire::Link::Direct => None,
+        acquire::Link::Usb(_) => {
+            let d = acquire::run(&AcquireSettings { link: acquire::Link::Direct, ..s.clone() })?;
+            Some(compare_links(&r, &d))
+        }
+    };
     let dir = a.out.clone().unwrap_or_else(|| Path::new("out").join("acquire"));
     std::fs::create_dir_all(&dir)?;
     let figs = figures(&dir, &s, &r, a.fine_zoom)?;
     if a.json {
         let mut j = run_json(&s, &r);
         j["figures"] = serde_json::json!(figs);
+        if let Some(v) = &versus {
+            j["link"] = v.json(&s);
+        }
         println!("{}", serde_json::to_string_pretty(&j)?);
     } else {
         print_run(&s, &r);
+        if let Some(v) = &versus {
+            v.print(&s);
+        }
         for f in &figs {
             println!("  wrote {}", f.display());
         }
     }
-    let code = lockstep_exit(&r.stats);
+    let code = match &versus {
+        Some(v) => lockstep_exit(&r.stats).max(lockstep_exit(&v.direct_stats)),
+        None => lockstep_exit(&r.stats),
+    };
     Ok(if code != 0 {
         code
     } else if r.success {
@@ -218,6 +269,107 @@ pub fn run(a: AcquireArgs) -> Result<i32, Box<dyn Error>> {
     } else {
         EXIT_NOT_LOCKED
     })
+}
+
+/// The `--link usb` run against the direct run of the same seed.
+struct LinkComparison {
+    images: usize,
+    /// Images of equal size compared pixel by pixel, and how many of them are identical.
+    images_compared: usize,
+    images_identical: usize,
+    pixels_compared: u64,
+    pixels_differing: u64,
+    /// Mean |usb - direct| over the compared pixels (ADC codes).
+    mean_abs_diff: f64,
+    same_outcome: bool,
+    /// Distance between the two hand-over positions (nm), both locked.
+    handover_distance_nm: Option<f64>,
+    lock_time_ms: (Option<f64>, Option<f64>),
+    lock_error_nm: (Option<f64>, Option<f64>),
+    wall_s: (f64, f64),
+    direct_stats: scan_experiments::RunStats,
+}
+
+fn compare_links(usb: &AcquireRun, direct: &AcquireRun) -> LinkComparison {
+    let (mut compared, mut identical, mut px, mut diff, mut sum) = (0, 0, 0u64, 0u64, 0f64);
+    for (a, b) in usb.driven.images.iter().zip(&direct.driven.images) {
+        if a.dimensions() != b.dimensions() {
+            continue;
+        }
+        compared += 1;
+        let d = a.as_raw().iter().zip(b.as_raw()).filter(|(x, y)| x != y).count() as u64;
+        identical += (d == 0) as usize;
+        px += a.as_raw().len() as u64;
+        diff += d;
+        sum += a.as_raw().iter().zip(b.as_raw()).map(|(&x, &y)| (x as f64 - y as f64).abs()).sum::<f64>();
+    }
+    let outcome = |r: &AcquireRun| match &r.driven.outcome {
+        Outcome::NotFound { .. } => None,
+        Outcome::Locked(l) => Some(l.stage_nm),
+    };
+    let (ou, od) = (outcome(usb), outcome(direct));
+    LinkComparison {
+        images: usb.driven.images.len().max(direct.driven.images.len()),
+        images_compared: compared,
+        images_identical: identical,
+        pixels_compared: px,
+        pixels_differing: diff,
+        mean_abs_diff: if px > 0 { sum / px as f64 } else { f64::NAN },
+        same_outcome: usb.success == direct.success && ou.is_some() == od.is_some(),
+        handover_distance_nm: ou.zip(od).map(|(a, b)| (a.0 - b.0).hypot(a.1 - b.1)),
+        lock_time_ms: (usb.lock_time_ms, direct.lock_time_ms),
+        lock_error_nm: (usb.lock_error_nm, direct.lock_error_nm),
+        wall_s: (usb.stats.wall_s, direct.stats.wall_s),
+        direct_stats: direct.stats.clone(),
+    }
+}
+
+impl LinkComparison {
+    fn json(&self, s: &AcquireSettings) -> serde_json::Value {
+        let board = match s.link {
+            acquire::Link::Usb(b) => b.name(),
+            acquire::Link::Direct => "none",
+        };
+        let o = |v: Option<f64>| v.map(num);
+        serde_json::json!({
+            "kind": "usb", "board": board, "images": self.images, "images_compared": self.images_compared,
+            "images_identical": self.images_identical, "pixels_compared": self.pixels_compared,
+            "pixels_differing": self.pixels_differing, "mean_abs_diff": num(self.mean_abs_diff),
+            "same_outcome": self.same_outcome, "handover_distance_nm": o(self.handover_distance_nm),
+            "lock_time_ms": {"usb": o(self.lock_time_ms.0), "direct": o(self.lock_time_ms.1)},
+            "lock_error_nm": {"usb": o(self.lock_error_nm.0), "direct": o(self.lock_error_nm.1)},
+            "wall_s": {"usb": self.wall_s.0, "direct": self.wall_s.1,
+                "ratio": num(self.wall_s.0 / self.wall_s.1)},
+            "direct_stats": stats_json(&self.direct_stats),
+        })
+    }
+
+    fn print(&self, s: &AcquireSettings) {
+        let board = match s.link {
+            acquire::Link::Usb(b) => b.name(),
+            acquire::Link::Direct => "none",
+        };
+        let f = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.1}"));
+        println!(
+            "  link usb ({board} board) against direct, same seed: {} of {} images identical ({} compared), {} of {} pixels differ (mean |diff| {:.2} codes)",
+            self.images_identical, self.images, self.images_compared, self.pixels_differing, self.pixels_compared, self.mean_abs_diff
+        );
+        println!(
+            "    outcome {}; hand-over positions {} nm apart; lock time {} / {} ms, error at lock {} / {} nm (usb / direct)",
+            if self.same_outcome { "the same" } else { "DIFFERS" },
+            f(self.handover_distance_nm),
+            f(self.lock_time_ms.0),
+            f(self.lock_time_ms.1),
+            f(self.lock_error_nm.0),
+            f(self.lock_error_nm.1)
+        );
+        println!(
+            "    wall time usb {:.1} s, direct {:.1} s ({:.2}x)",
+            self.wall_s.0,
+            self.wall_s.1,
+            self.wall_s.0 / self.wall_s.1
+        );
+    }
 }
 
 fn mode_name(s: &AcquireSettings) -> &'static str {
