@@ -37,6 +37,8 @@ pub mod cosim;
 pub mod golden_board;
 pub mod link;
 pub mod proto;
+#[cfg(feature = "rtl")]
+pub mod rtl_board;
 pub mod transport;
 #[cfg(feature = "usb")]
 pub mod usb;
@@ -45,4 +47,6 @@ pub use cosim::{BoardSim, BoardTransport};
 pub use golden_board::GoldenBoard;
 pub use link::{HostError, HostLink, PixelLine, ScanOptions};
 pub use proto::{DecodeError, EncodeError, Packet, Status};
+#[cfg(feature = "rtl")]
+pub use rtl_board::RtlBoard;
 pub use transport::{Corrupt, Transport, TransportError, Wait};
