@@ -57,6 +57,8 @@ pub enum Link {
 /// The board behind [`Link::Usb`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum UsbBoard {
+    /// The Verilated board top `xem3010_top` with board-sim's FX2 slave-FIFO model ([`scan_host::RtlBoard`]).
+    Rtl,
     /// The golden core behind the Rust model of the board's host path ([`scan_host::GoldenBoard`]).
     Golden,
 }
@@ -64,6 +66,7 @@ pub enum UsbBoard {
 impl UsbBoard {
     pub fn name(self) -> &'static str {
         match self {
+            UsbBoard::Rtl => "rtl",
             UsbBoard::Golden => "golden",
         }
     }
@@ -71,10 +74,17 @@ impl UsbBoard {
     /// A fresh board of this kind.
     pub fn build(self) -> Result<Board, ExpError> {
         match self {
+            UsbBoard::Rtl => {
+                Ok(Box::new(scan_host::RtlBoard::new().map_err(|e| setting("board", e, "a board model that builds"))?))
+            }
             UsbBoard::Golden => Ok(Box::new(scan_host::GoldenBoard::new())),
         }
     }
 }
+
+/// Smallest averaging A of an image over the USB link without pixel loss: a pixel is 3 words and the board's
+/// PHY moves at most one word every two cycles (rtl/board/README.md, "Throughput": lossless for A >= 8).
+pub const USB_MIN_AVG: u32 = 8;
 
 /// Largest number of view changes, images and waits one acquisition may take before the loop calls it a bug.
 const MAX_ACTIONS: usize = 200;

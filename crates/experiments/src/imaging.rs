@@ -83,6 +83,7 @@ pub struct AcquiredImage {
     /// Pixels of the plan's rows (run-in included) that never arrived.
     pub pixdrop: u64,
     /// The core's PIXDROP counter over the image (`cnt_pixdrop_o` difference; the counter saturates at 65535).
+    /// Over the USB link ([`crate::usb_link`]) the counter is the newest STATUS's and may miss the last drops.
     pub hw_pixdrop: u64,
     /// Image pixels that never arrived (0 in the image).
     pub missing: u64,

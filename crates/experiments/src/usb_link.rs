@@ -222,18 +222,26 @@ pub fn with_usb_core<T>(
     info: RunInfo,
     f: impl FnOnce(&mut dyn CoreLoop) -> Result<T, ExpError>,
 ) -> Result<T, ExpError> {
-    let lag = sem.total_lag_samples();
-    let mut c = UsbCore::new(board, sem, info)?;
-    let to = Duration::from_millis(1);
-    let s = c.link.status(to).map_err(|e| setting("link", e, "a board answering STATUS"))?;
-    let delay = lag + s.pin_latency as u32;
-    c.link.set_delay(delay).map_err(|e| setting("delay", e, "0 ..= 63 cycles (SEM lag + PIN_LATENCY)"))?;
-    let s = c.link.status(to).map_err(|e| setting("link", e, "a board answering STATUS"))?;
-    if s.delay as u32 != delay {
-        return Err(ExpError::Delay { wanted: delay, got: s.delay });
-    }
-    c.last_request = c.cycle();
-    c.fresh = true;
-    c.view.delay = s.delay;
+    let mut c = UsbCore::open(board, sem, info)?;
     f(&mut c)
+}
+
+impl UsbCore {
+    /// [`UsbCore::new`], then DELAY = the SEM's lag + the board's PIN_LATENCY (read from STATUS), checked.
+    pub fn open(board: Board, sem: Sem, info: RunInfo) -> Result<UsbCore, ExpError> {
+        let lag = sem.total_lag_samples();
+        let mut c = UsbCore::new(board, sem, info)?;
+        let to = Duration::from_millis(1);
+        let s = c.link.status(to).map_err(|e| setting("link", e, "a board answering STATUS"))?;
+        let delay = lag + s.pin_latency as u32;
+        c.link.set_delay(delay).map_err(|e| setting("delay", e, "0 ..= 63 cycles (SEM lag + PIN_LATENCY)"))?;
+        let s = c.link.status(to).map_err(|e| setting("link", e, "a board answering STATUS"))?;
+        if s.delay as u32 != delay {
+            return Err(ExpError::Delay { wanted: delay, got: s.delay });
+        }
+        c.last_request = c.cycle();
+        c.fresh = true;
+        c.view.delay = s.delay;
+        Ok(c)
+    }
 }

@@ -30,6 +30,8 @@ pub enum LinkArg {
 /// The co-simulated board behind `--link usb`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum BoardArg {
+    /// The Verilated board top xem3010_top with the FX2 slave-FIFO model (board-sim).
+    Rtl,
     /// The golden core behind the Rust model of the board's host path (scan_host::GoldenBoard).
     Golden,
 }
@@ -37,6 +39,7 @@ pub enum BoardArg {
 impl From<BoardArg> for acquire::UsbBoard {
     fn from(b: BoardArg) -> Self {
         match b {
+            BoardArg::Rtl => acquire::UsbBoard::Rtl,
             BoardArg::Golden => acquire::UsbBoard::Golden,
         }
     }
@@ -119,11 +122,14 @@ pub struct AcquireArgs {
     /// Print the summary as JSON.
     #[arg(long)]
     pub json: bool,
-    /// Direct (default) or through the host library over a co-simulated board (`usb`).
+    /// Direct (default) or through the host library over a co-simulated board (`usb`). `usb` raises the images'
+    /// averaging to at least 8 samples per pixel (the link's lossless pixel rate, rtl/board/README.md) and repeats
+    /// the run on the direct path with the same settings and seed for the comparison (--golden-only applies to
+    /// that direct run).
     #[arg(long, value_enum, default_value_t = LinkArg::Direct)]
     pub link: LinkArg,
     /// The board behind `--link usb`.
-    #[arg(long, value_enum, default_value_t = BoardArg::Golden)]
+    #[arg(long, value_enum, default_value_t = BoardArg::Rtl)]
     pub board: BoardArg,
     /// Figures' ring template: scale of the fine image in the figure.
     #[arg(long, default_value_t = 3.0, value_parser = positive_f64, hide = true)]
@@ -136,6 +142,9 @@ pub fn settings_of(a: &AcquireArgs) -> Result<AcquireSettings, Box<dyn Error>> {
     s.golden_only = a.golden_only;
     if a.link == LinkArg::Usb {
         s.link = acquire::Link::Usb(a.board.into());
+        // The link's lossless pixel rate (3 words per pixel, one word per two cycles): A >= 8.
+        s.acq.coarse_avg = s.acq.coarse_avg.max(acquire::USB_MIN_AVG);
+        s.acq.window_avg = s.acq.window_avg.max(acquire::USB_MIN_AVG);
     }
     if a.mode == ModeArg::Direct {
         let pp = s.sem.scene.as_ref().map(|sc| (sc.particle_pose.x_nm, sc.particle_pose.y_nm)).unwrap_or_default();
