@@ -24,6 +24,9 @@ fi
 step "cargo test --release --workspace"
 cargo test --release --workspace --no-fail-fast
 
+step "scan-host USB transport (rusb, libusb vendored: no system package) builds; its settings checks pass"
+cargo test --release -p scan-host --features usb --lib
+
 step "X and reset: X-unique model, random reset on seeds ${X_SEEDS:-1,2,3,4}; FIFO depths 2 and 64; credit fault"
 make test-variants X_SEEDS="${X_SEEDS:-1,2,3,4}"
 

@@ -11,8 +11,8 @@ fn bytes(words: &[u16]) -> Vec<u8> {
 #[test]
 fn task_words_follow_the_readme_table() {
     let t = HwTask {
-        x: 0x0ABC_DEF,
-        y: 0x0123_456,
+        x: 0x00AB_CDEF,
+        y: 0x0012_3456,
         dx: enc28(-1),
         dy: enc28(-(1 << 27)),
         n: 16384,
