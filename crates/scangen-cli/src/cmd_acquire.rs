@@ -364,6 +364,10 @@ impl LinkComparison {
             self.images_identical, self.images, self.images_compared, self.pixels_differing, self.pixels_compared, self.mean_abs_diff
         );
         println!(
+            "    (the SEM's shot noise is drawn per cycle and the link shifts every row's start, so noisy images differ \
+             pixel by pixel; noise-free images are identical: crates/experiments/tests/usb_link.rs)"
+        );
+        println!(
             "    outcome {}; hand-over positions {} nm apart; lock time {} / {} ms, error at lock {} / {} nm (usb / direct)",
             if self.same_outcome { "the same" } else { "DIFFERS" },
             f(self.handover_distance_nm),
@@ -490,7 +494,18 @@ fn print_run(s: &AcquireSettings, r: &AcquireRun) {
         "  matching wall time on this machine {:.1} ms (charged {:.1} ms simulated); pixels dropped {}",
         r.driven.matching_wall_ms, t.matching_ms, r.driven.pixdrop
     );
-    println!("{}", stats_lines(&r.stats));
+    match s.link {
+        acquire::Link::Direct => println!("{}", stats_lines(&r.stats)),
+        acquire::Link::Usb(b) => println!(
+            "  core: inside the {} board over the USB link, {} cycles ({:.3} s simulated) in {:.2} s wall; not compared \
+             cycle by cycle (the board binding does not show the core's ports; its packets are checked against the \
+             golden core in crates/scan-host/tests)",
+            b.name(),
+            r.stats.cycles,
+            r.stats.cycles as f64 * 40e-9,
+            r.stats.wall_s
+        ),
+    }
 }
 
 fn print_sweep(s: &AcquireSettings, sw: &AcquireSweep) {

@@ -126,3 +126,31 @@ fn a_scenario_with_a_bad_init_or_slip_names_the_key() {
     rejected(&["square", "--scenario", p.to_str().unwrap()], &out, &["slip.dx_um", "-20 <= v ..= 20"]);
     let _ = std::fs::remove_file(&p);
 }
+
+#[test]
+fn link_usb_runs_through_the_board_and_compares_with_the_direct_path() {
+    let out = tmp("usb");
+    let o = scangen(&[
+        "acquire",
+        "--link",
+        "usb",
+        "--golden-only",
+        "--seed",
+        "1",
+        "--json",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).expect("valid JSON");
+    let l = &j["link"];
+    for k in ["kind", "board", "images", "images_identical", "pixels_differing", "same_outcome", "wall_s"] {
+        assert!(l.get(k).is_some(), "link key {k} missing: {l}");
+    }
+    assert_eq!((l["kind"].as_str(), l["board"].as_str()), (Some("usb"), Some("rtl")));
+    assert!(l["pixels_compared"].as_u64().unwrap() > 0);
+    assert!(l["wall_s"]["usb"].as_f64().unwrap() > 0.0);
+    // Images at A >= 8 lose nothing on the link.
+    assert_eq!(j["run"]["pixdrop"], 0);
+    let _ = std::fs::remove_dir_all(&out);
+}
