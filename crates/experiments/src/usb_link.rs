@@ -203,7 +203,7 @@ impl CoreLoop for UsbCore {
         r.cycles = self.cycle();
         r
     }
-    fn mismatching_cycles(&self) -> u64 {
+    fn mismatching_cycles(&mut self) -> u64 {
         0
     }
     fn queued_tasks(&self) -> usize {
