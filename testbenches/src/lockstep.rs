@@ -193,8 +193,22 @@ fn sanitize(s: &str) -> String {
     s.chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' }).collect()
 }
 
-/// `<workspace>/target/lockstep`, or `$CARGO_TARGET_DIR/lockstep`.
+/// The directory set by [`set_default_vcd_dir`] (the CLI's `--mismatch-dir`), if any.
+static DEFAULT_VCD_DIR: std::sync::RwLock<Option<PathBuf>> = std::sync::RwLock::new(None);
+
+/// Where every [`Lockstep`] created from now on in this process writes its mismatch waveform, unless
+/// [`Lockstep::set_vcd_dir`] overrides it for one checker. The lockstep checkers of the experiments are built deep
+/// inside them; this is how a front end moves their waveforms (`scangen --mismatch-dir DIR`).
+pub fn set_default_vcd_dir(dir: PathBuf) {
+    *DEFAULT_VCD_DIR.write().unwrap_or_else(|e| e.into_inner()) = Some(dir);
+}
+
+/// The directory set by [`set_default_vcd_dir`], else `<workspace>/target/lockstep`, or
+/// `$CARGO_TARGET_DIR/lockstep`.
 pub fn default_vcd_dir() -> PathBuf {
+    if let Some(d) = DEFAULT_VCD_DIR.read().unwrap_or_else(|e| e.into_inner()).clone() {
+        return d;
+    }
     let target = std::env::var_os("CARGO_TARGET_DIR")
         .map(PathBuf::from)
         .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join("target"));

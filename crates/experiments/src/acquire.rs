@@ -367,7 +367,14 @@ pub fn run(s: &AcquireSettings) -> Result<AcquireRun, ExpError> {
     with_core(sem, golden, info, |c| {
         let t0 = std::time::Instant::now();
         let mut acq = Acquisition::new(s.acq.clone(), ct, ft, current)?;
-        let d = drive(c, &mut acq, s.keep_images, &mut |_, _| {})?;
+        // Progress in simulated ms; the length of an acquisition is not known in advance (total 0).
+        let c0 = c.cycle();
+        crate::progress::begin("acquisition (simulated ms)", 0);
+        let d = drive(c, &mut acq, s.keep_images, &mut |_, now| {
+            if (now - c0) % 25_000 == 0 {
+                crate::progress::advance((now - c0) / 25_000);
+            }
+        })?;
         let truth_stage = c.sem_ref().pattern_positions_nm()[0];
         let b = d.breakdown;
         let mut times = LockTimes {

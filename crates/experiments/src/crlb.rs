@@ -197,6 +197,7 @@ pub fn run(cfg: &CrlbConfig) -> Result<CrlbResult, ExpError> {
     let mut points = Vec::new();
     let truth = Point2::new(cfg.position_nm.0, cfg.position_nm.1);
     let mut pixel_nm = f64::NAN;
+    crate::progress::begin("probe currents", cfg.currents_pa.len() as u64);
     for (k, &i_pa) in cfg.currents_pa.iter().enumerate() {
         let seed = cfg.seed.wrapping_add(k as u64);
         let sem = Sem::new(cfg.sem_for(i_pa)?, seed)?;
@@ -323,6 +324,7 @@ pub fn run(cfg: &CrlbConfig) -> Result<CrlbResult, ExpError> {
             updates: xs.len().min(closed.xs.len()),
             lost,
         });
+        crate::progress::advance(k as u64 + 1);
     }
     Ok(CrlbResult { points, pixel_nm, samples_per_pixel: cfg.tracker.avg, stats })
 }

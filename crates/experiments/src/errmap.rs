@@ -174,6 +174,7 @@ pub fn run(cfg: &ErrmapConfig) -> Result<ErrmapResult, ExpError> {
         let p = lp.fw.add_pattern(centre)?;
         let mut points = Vec::with_capacity(offsets.len() * offsets.len());
         let guard = 4 * cfg.tracker.update_period_cycles.max(cfg.tracker.min_update_cycles()) + 100_000;
+        crate::progress::begin("offsets", (offsets.len() * offsets.len()) as u64);
         for &oy in &offsets {
             for &ox in &offsets {
                 let at = centre + nalgebra::Vector2::new(ox, oy);
@@ -239,6 +240,7 @@ pub fn run(cfg: &ErrmapConfig) -> Result<ErrmapResult, ExpError> {
                     }
                 };
                 points.push(pt);
+                crate::progress::advance(points.len() as u64);
             }
         }
         let wall = lp.wall_s();

@@ -357,6 +357,7 @@ fn closed_loop(
     let sem = sem_with(cfg, seed)?;
     let cal = calibration_of(&sem);
     let mut fw = RotationTracker::new(cfg.tracker.clone(), cal, sem.total_lag_samples())?;
+    let phase = format!("{name}: {rate_dps:.0} deg/s (simulated ms)");
     let info = RunInfo {
         name,
         seed,
@@ -377,6 +378,7 @@ fn closed_loop(
             setting("centre_nm", format!("{:?}", cfg.centre_nm), format!("a pose the tracker accepts: {e}"))
         })?;
         let until = t0 + (ms * 1e-3 * CLOCK_HZ).round() as u64;
+        crate::progress::begin(&phase, (until - t0) / 25_000);
         let mut trace = Vec::new();
         let mut lost = Vec::new();
         let mut set_err: Option<sem_sim::ConfigError> = None;
@@ -386,6 +388,9 @@ fn closed_loop(
         let half = (every - 1) as f64 / 2.0;
         'run: while c.cycle() < until {
             let now = c.cycle();
+            if (now - t0) % 25_000 == 0 {
+                crate::progress::advance((now - t0) / 25_000);
+            }
             if now % every == 0 {
                 let p = truth.at(now as f64 + half);
                 if let Err(e) = c.sem().set_pattern_pose(pid, Pose::new(p.centre_nm.x, p.centre_nm.y, p.angle_rad)) {

@@ -240,6 +240,9 @@ fn sem_with(cfg: &TrackConfig, at: &[(f64, f64)], seed: u64) -> Result<Sem, ExpE
 }
 
 /// Run the main tracking run and the sweep.
+/// Clock cycles per simulated millisecond (progress is reported in ms).
+const CYCLES_PER_MS: u64 = (CLOCK_HZ / 1000.0) as u64;
+
 pub fn run(cfg: &TrackConfig) -> Result<TrackResult, ExpError> {
     cfg.validate()?;
     let mut stats = RunStats::default();
@@ -266,6 +269,7 @@ pub fn run(cfg: &TrackConfig) -> Result<TrackResult, ExpError> {
         let ps = lp.fw.add_pattern(stationary)?;
         let pm = lp.fw.add_pattern(mover.start)?;
         let until = t0 + (cfg.duration_ms * 1e-3 * CLOCK_HZ) as u64;
+        crate::progress::begin("main run (simulated ms)", (until - t0) / CYCLES_PER_MS);
         let mut trace = Vec::new();
         let mut lost = Vec::new();
         let mut set_err: Option<sem_sim::ConfigError> = None;
@@ -273,6 +277,9 @@ pub fn run(cfg: &TrackConfig) -> Result<TrackResult, ExpError> {
             c,
             until,
             &mut |sem, now| {
+                if (now - t0) % CYCLES_PER_MS == 0 {
+                    crate::progress::advance((now - t0) / CYCLES_PER_MS);
+                }
                 if now % every == 0 {
                     let p = mover.at(now);
                     if let Err(e) = sem.set_pattern_position(mover.id, p.x, p.y) {
@@ -380,12 +387,16 @@ fn sweep_run(cfg: &TrackConfig, v_um_s: f64, seed: u64, stats: &mut RunStats) ->
         let mut lp = Loop::new(fw, c);
         lp.fw.add_pattern(start)?;
         let until = t0 + (ms * 1e-3 * CLOCK_HZ) as u64;
+        crate::progress::begin(&format!("sweep {v_um_s:.0} um/s (simulated ms)"), (until - t0) / CYCLES_PER_MS);
         let mut pts: Vec<TracePoint> = Vec::new();
         let mut lost: Option<String> = None;
         lp.run(
             c,
             until,
             &mut |sem, now| {
+                if (now - t0) % CYCLES_PER_MS == 0 {
+                    crate::progress::advance((now - t0) / CYCLES_PER_MS);
+                }
                 if now % every == 0 {
                     let p = mover.at(now);
                     let _ = sem.set_pattern_position(mover.id, p.x, p.y);

@@ -4,6 +4,7 @@
 use std::time::Instant;
 
 use clap::Args;
+use indicatif::ProgressBar;
 use rtl_sim::RtlCore;
 use scan_golden::Golden;
 use scan_iface::{Inputs, Outputs, ScanCoreModel};
@@ -20,11 +21,13 @@ pub struct BenchArgs {
     /// Length of the recorded input trace that every loop replays (1000 ..= 10^7).
     #[arg(long, default_value_t = 1 << 20, value_parser = clap::value_parser!(u64).range(1000..=10_000_000))]
     pub trace: u64,
-    /// Repetitions; the best of each is reported.
+    /// Repetitions; the best of each is reported (1 ..= 100).
     #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u32).range(1..=100))]
     pub reps: u32,
+    /// Seed of the recorded random task stream and of the closed loop's stimulus.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Print the measurements as JSON (docs/schema/bench.schema.json).
     #[arg(long)]
     pub json: bool,
 }
@@ -50,27 +53,32 @@ fn record_trace(len: u64, seed: u64) -> Vec<Inputs> {
     trace
 }
 
-fn best<F: FnMut() -> u64>(reps: u32, mut f: F) -> (f64, u64) {
+fn best<F: FnMut() -> u64>(bar: &ProgressBar, reps: u32, mut f: F) -> (f64, u64) {
     let mut best = f64::INFINITY;
     let mut chk = 0;
     for _ in 0..reps {
         let t = Instant::now();
         chk = f();
         best = best.min(t.elapsed().as_secs_f64());
+        bar.inc(1);
     }
     (best, chk)
 }
 
 pub fn run(a: BenchArgs) -> Result<i32, Box<dyn std::error::Error>> {
+    // Progress in measured loops (5 loops x reps); no steady tick, so the bar is drawn only between
+    // measurements and no drawing thread runs during the timed loops.
+    let bar = crate::ui::bar("bench", 5 * a.reps as u64, "measurements");
+    bar.disable_steady_tick();
     let trace = record_trace(a.trace, a.seed);
     let n = a.cycles;
     let replay = |k: u64| &trace[(k % trace.len() as u64) as usize];
 
-    let (t_cpp, _) = best(a.reps, || {
+    let (t_cpp, _) = best(&bar, a.reps, || {
         let mut r = RtlCore::new().unwrap();
         r.plain_cpp_loop(&trace, n)
     });
-    let (t_rtl, _) = best(a.reps, || {
+    let (t_rtl, _) = best(&bar, a.reps, || {
         let mut r = RtlCore::new().unwrap();
         let mut s = 0u64;
         for k in 0..n {
@@ -78,7 +86,7 @@ pub fn run(a: BenchArgs) -> Result<i32, Box<dyn std::error::Error>> {
         }
         s
     });
-    let (t_gold, _) = best(a.reps, || {
+    let (t_gold, _) = best(&bar, a.reps, || {
         let mut g = Golden::new();
         let mut s = 0u64;
         for k in 0..n {
@@ -87,7 +95,7 @@ pub fn run(a: BenchArgs) -> Result<i32, Box<dyn std::error::Error>> {
         s
     });
     let mut mism = 0;
-    let (t_ls, _) = best(a.reps, || {
+    let (t_ls, _) = best(&bar, a.reps, || {
         let mut ls = Lockstep::new(RtlCore::new().unwrap(), Golden::new(), RunInfo::default());
         ls.set_vcd_dir(None);
         for k in 0..n {
@@ -96,7 +104,7 @@ pub fn run(a: BenchArgs) -> Result<i32, Box<dyn std::error::Error>> {
         mism = ls.mismatching_cycles();
         mism
     });
-    let (t_full, _) = best(a.reps, || {
+    let (t_full, _) = best(&bar, a.reps, || {
         let info = RunInfo { name: "bench".into(), seed: a.seed, replay: String::new() };
         let mut c = Cosim::rtl_vs_golden(SyntheticSource::new(a.seed, 3), info);
         c.ls.set_vcd_dir(None);
@@ -106,23 +114,24 @@ pub fn run(a: BenchArgs) -> Result<i32, Box<dyn std::error::Error>> {
     });
 
     let rate = |t: f64| n as f64 / t;
+    bar.finish_and_clear();
     let rows = [
-        ("plain C++ Verilator loop (ceiling)", t_cpp),
-        ("RTL alone, one FFI call per cycle", t_rtl),
-        ("golden model alone", t_gold),
-        ("lockstep RTL + golden + compare", t_ls),
-        ("closed loop: stimulus + ADC source + lockstep", t_full),
+        ("plain_cpp", "plain C++ Verilator loop (ceiling)", t_cpp),
+        ("rtl", "RTL alone, one FFI call per cycle", t_rtl),
+        ("golden", "golden model alone", t_gold),
+        ("lockstep", "lockstep RTL + golden + compare", t_ls),
+        ("closed_loop", "closed loop: stimulus + ADC source + lockstep", t_full),
     ];
     if a.json {
         let j = serde_json::json!({
             "cycles": n, "trace": a.trace, "reps": a.reps, "seed": a.seed, "mismatching_cycles": mism,
-            "rows": rows.iter().map(|(k, t)| serde_json::json!({"loop": k, "seconds": t, "cycles_per_second": rate(*t), "ratio_to_plain_cpp": t_cpp / t})).collect::<Vec<_>>(),
+            "rows": rows.iter().map(|(id, k, t)| serde_json::json!({"id": id, "loop": k, "seconds": t, "cycles_per_second": rate(*t), "ratio_to_plain_cpp": t_cpp / t})).collect::<Vec<_>>(),
         });
-        println!("{}", serde_json::to_string_pretty(&j)?);
+        crate::json_out::print("bench", j)?;
     } else {
         println!("scangen bench: {n} cycles per loop, best of {}, trace {} cycles, seed {}", a.reps, a.trace, a.seed);
         println!("{:<48} {:>14} {:>10}", "loop", "cycles/s", "ratio");
-        for (k, t) in rows {
+        for (_, k, t) in rows {
             println!("{:<48} {:>14.0} {:>10.3}", k, rate(t), t_cpp / t);
         }
         println!("lockstep ratio to plain C++: {:.3} (target >= 0.5)", t_cpp / t_ls);

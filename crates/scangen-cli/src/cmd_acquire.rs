@@ -13,6 +13,11 @@ use scan_firmware::acquire::{AcquireConfig, Mode, Outcome};
 use sem_sim::Gray16;
 
 use crate::cmd_plot::{init_fonts, lockstep_exit, num, positive_f64, stats_json, stats_lines, PresetArg};
+use crate::json_out::xy;
+use crate::out::OutDir;
+
+/// The figures of a single run (file stems in the output folder; each written as PNG and SVG).
+const FIGURES: [&str; 3] = ["acquire_coarse", "acquire_ncc", "acquire_fine"];
 
 /// Exit code of a single run that did not lock on the target (not found, false lock, lost at priming).
 pub const EXIT_NOT_LOCKED: i32 = 3;
@@ -50,9 +55,6 @@ fn parse_point(s: &str) -> Result<(f64, f64), String> {
 }
 
 #[derive(Args, Debug)]
-#[command(
-    after_help = "Exit status: 0 locked (single run) or sweep done, 1 RTL and golden model diverged, 2 bad options or files, 3 a single run did not lock on the target (not found is an outcome, printed)."
-)]
 pub struct AcquireArgs {
     /// Seed of the SEM's noise and of the random start pose (single run).
     #[arg(long, default_value_t = 1)]
@@ -88,7 +90,8 @@ pub struct AcquireArgs {
     /// Fine template from a greyscale image file (at the window's pixel size, 62.5 nm by default).
     #[arg(long, value_name = "FILE")]
     pub fine_template: Option<PathBuf>,
-    /// Output folder for the figures (single run; default out/acquire/).
+    /// Output folder for the figures (single run; default out/acquire/; existing files are refused unless
+    /// --force).
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Print the summary as JSON.
@@ -179,31 +182,26 @@ fn load(p: &Path, opt: &str, w: u32, h: u32) -> Result<Gray16, Box<dyn Error>> {
 pub fn run(a: AcquireArgs) -> Result<i32, Box<dyn Error>> {
     let mut s = settings_of(&a)?;
     if let Some(Seeds(lo, hi)) = a.seeds {
-        let show = !a.json && std::io::IsTerminal::is_terminal(&std::io::stderr());
-        let sw = acquire::sweep(&s, lo, hi, &mut |k, n| {
-            if show {
-                eprint!("\r  acquire sweep: {k}/{n} seeds");
-            }
-        })?;
-        if show {
-            eprintln!();
-        }
+        let bar = crate::ui::bar("acquire sweep", hi - lo, "seeds");
+        let sw = acquire::sweep(&s, lo, hi, &mut |k, _| bar.set_position(k as u64));
+        bar.finish_and_clear();
+        let sw = sw?;
         if a.json {
-            println!("{}", serde_json::to_string_pretty(&sweep_json(&s, &sw))?);
+            crate::json_out::print("acquire", sweep_json(&s, &sw))?;
         } else {
             print_sweep(&s, &sw);
         }
         return Ok(lockstep_exit(&sw.stats));
     }
     s.keep_images = true;
-    let r = acquire::run(&s)?;
-    let dir = a.out.clone().unwrap_or_else(|| Path::new("out").join("acquire"));
-    std::fs::create_dir_all(&dir)?;
-    let figs = figures(&dir, &s, &r, a.fine_zoom)?;
+    let names: Vec<String> = FIGURES.iter().flat_map(|f| [format!("{f}.png"), format!("{f}.svg")]).collect();
+    let dir = OutDir::prepare(a.out.as_deref(), "acquire", &names.iter().map(String::as_str).collect::<Vec<_>>())?;
+    let r = crate::ui::ExperimentBar::run("acquire", || acquire::run(&s))?;
+    let figs = figures(dir.dir(), &s, &r, a.fine_zoom)?;
     if a.json {
         let mut j = run_json(&s, &r);
         j["figures"] = serde_json::json!(figs);
-        println!("{}", serde_json::to_string_pretty(&j)?);
+        crate::json_out::print("acquire", j)?;
     } else {
         print_run(&s, &r);
         for f in &figs {
@@ -234,8 +232,8 @@ fn medmax(m: &MedMax) -> serde_json::Value {
 fn run_detail(r: &AcquireRun) -> serde_json::Value {
     let t = &r.times;
     serde_json::json!({
-        "seed": r.seed, "start_um": [r.start_nm.0 / 1000.0, r.start_nm.1 / 1000.0],
-        "truth_um": [r.truth_nm.0 / 1000.0, r.truth_nm.1 / 1000.0],
+        "seed": r.seed, "start_um": xy(r.start_nm.0 / 1000.0, r.start_nm.1 / 1000.0),
+        "truth_um": xy(r.truth_nm.0 / 1000.0, r.truth_nm.1 / 1000.0),
         "success": r.success, "false_lock": r.false_lock, "locked_on": r.locked_on.map(|l| l.name()),
         "lock_time_ms": r.lock_time_ms.map(num), "lock_error_nm": r.lock_error_nm.map(num),
         "handover_error_nm": r.handover_error_nm.map(num),
@@ -244,8 +242,8 @@ fn run_detail(r: &AcquireRun) -> serde_json::Value {
         "images": r.driven.breakdown.images, "matches": r.driven.matches.iter().map(|m| serde_json::json!({
             "stage": format!("{:?}", m.stage).to_lowercase(), "found": m.result.found,
             "score": m.result.best.score, "ratio": m.result.ratio, "reason": m.result.reason,
-            "at_um": [m.best_stage_nm.0 / 1000.0, m.best_stage_nm.1 / 1000.0],
-            "pixels": [m.request.plan.width, m.request.plan.height], "pixel_nm": m.request.pixel_nm()})).collect::<Vec<_>>(),
+            "at_um": xy(m.best_stage_nm.0 / 1000.0, m.best_stage_nm.1 / 1000.0),
+            "pixels": {"width": m.request.plan.width, "height": m.request.plan.height}, "pixel_nm": m.request.pixel_nm()})).collect::<Vec<_>>(),
         "matching_wall_ms": r.driven.matching_wall_ms, "pixdrop": r.driven.pixdrop, "failure": r.failure,
     })
 }
@@ -253,8 +251,8 @@ fn run_detail(r: &AcquireRun) -> serde_json::Value {
 fn run_json(s: &AcquireSettings, r: &AcquireRun) -> serde_json::Value {
     let one = |v: Option<f64>| serde_json::json!({"median": v.map(num), "max": v.map(num)});
     serde_json::json!({
-        "command": "acquire", "mode": mode_name(s), "preset": s.preset.name(),
-        "seeds": [r.seed, r.seed + 1], "success_rate": if r.success { 1.0 } else { 0.0 },
+        "mode": mode_name(s), "preset": s.preset.name(),
+        "seeds": {"start": r.seed, "end": r.seed + 1}, "success_rate": if r.success { 1.0 } else { 0.0 },
         "false_locks": r.false_lock as u32, "lock_time_ms": one(r.lock_time_ms), "lock_error_nm": one(r.lock_error_nm),
         "run": run_detail(r), "stats": stats_json(&r.stats),
     })
@@ -262,8 +260,8 @@ fn run_json(s: &AcquireSettings, r: &AcquireRun) -> serde_json::Value {
 
 fn sweep_json(s: &AcquireSettings, sw: &AcquireSweep) -> serde_json::Value {
     serde_json::json!({
-        "command": "acquire", "mode": mode_name(s), "preset": s.preset.name(),
-        "seeds": [sw.seeds.0, sw.seeds.1], "runs": sw.runs.len(), "success_rate": sw.success_rate,
+        "mode": mode_name(s), "preset": s.preset.name(),
+        "seeds": {"start": sw.seeds.0, "end": sw.seeds.1}, "runs": sw.runs.len(), "success_rate": sw.success_rate,
         "false_locks": sw.false_locks, "not_found": sw.not_found,
         "lock_time_ms": medmax(&sw.lock_time_ms), "lock_error_nm": medmax(&sw.lock_error_nm),
         "breakdown_ms": {"imaging": medmax(&sw.imaging_ms), "matching": medmax(&sw.matching_ms),

@@ -11,6 +11,8 @@ use std::sync::Mutex;
 use std::time::Instant;
 
 use clap::Args;
+use indicatif::ProgressBar;
+use scan_iface::AdcSource;
 use scan_testbench::coverage::Coverage;
 use scan_testbench::regression::streams;
 use scan_testbench::stimulus::StreamConfig;
@@ -41,14 +43,16 @@ pub struct CosimArgs {
     /// Measure functional coverage (117 cover points; slower) and report it.
     #[arg(long)]
     pub coverage: bool,
-    /// Trace every RTL signal (internals included) to this file (one seed only): `.vcd`, or `.fst` in a build with
-    /// `--features trace-fst`.
+    /// Trace every RTL signal (internals included) to this file (one seed only; refused if it exists, unless
+    /// --force): `.vcd`, or `.fst` in a build with `--features trace-fst`. Large: about 1.4 kB per cycle (VCD;
+    /// `cosim --cycles 10000 --seed 1 --vcd run.vcd` writes 13.7 MB), 34 MB per simulated ms.
     #[arg(long, conflicts_with = "seeds")]
     pub vcd: Option<PathBuf>,
-    /// Print the summary as JSON.
+    /// Print the summary as JSON (docs/schema/cosim.schema.json).
     #[arg(long)]
     pub json: bool,
-    /// Also write the JSON report to this file (a shard's report, for `--merge`).
+    /// Also write the JSON report to this file (a shard's report, for `--merge`; refused if it exists, unless
+    /// --force).
     #[arg(long)]
     pub report: Option<PathBuf>,
     /// Merge shard reports written with `--report` (no simulation): check they cover the seed range exactly
@@ -120,6 +124,8 @@ fn stream_for(a: &CosimArgs, seed: u64) -> Result<(String, StreamConfig), String
 /// One seed's run.
 struct SeedRun {
     seed: u64,
+    core_counters: Value,
+    waveform: Value,
     stream: String,
     stats: RandomRunStats,
     mismatching_cycles: u64,
@@ -130,16 +136,35 @@ struct SeedRun {
     coverage: Option<Coverage>,
 }
 
-fn run_seed(a: &CosimArgs, seed: u64) -> Result<SeedRun, Box<dyn std::error::Error + Send + Sync>> {
+/// The run's ADC source, counting the cycles into the progress bar (the driver samples it once per cycle).
+struct Counted<S> {
+    inner: S,
+    n: u64,
+    bar: ProgressBar,
+}
+
+impl<S: AdcSource> AdcSource for Counted<S> {
+    #[inline]
+    fn sample(&mut self, dac_x: u16, dac_y: u16) -> u16 {
+        self.n += 1;
+        if self.n % 4096 == 0 {
+            self.bar.inc(4096);
+        }
+        self.inner.sample(dac_x, dac_y)
+    }
+}
+
+fn run_seed(a: &CosimArgs, seed: u64, bar: &ProgressBar) -> Result<SeedRun, Box<dyn std::error::Error + Send + Sync>> {
     let (stream, cfg) = stream_for(a, seed)?;
     let replay = format!(
         "cargo run --release -p scangen -- cosim --cycles {} --seed {seed} --stream {} --max-n {} --max-avg-log2 {}",
         a.cycles, a.stream, a.max_n, a.max_avg_log2
     );
     let info = RunInfo { name: "cosim".into(), seed, replay };
-    let mut c = Cosim::rtl_vs_golden(random_source(&cfg, seed), info);
+    let src = Counted { inner: random_source(&cfg, seed), n: 0, bar: bar.clone() };
+    let mut c = Cosim::rtl_vs_golden(src, info);
     if let Some(p) = &a.vcd {
-        c.ls.dut.trace_to(p).map_err(|e| e.to_string())?;
+        c.ls.dut.trace_to(p).map_err(|e| format!("--vcd {}: {e}", p.display()))?;
     }
     let t0 = Instant::now();
     let (stats, coverage) = if a.coverage {
@@ -151,9 +176,23 @@ fn run_seed(a: &CosimArgs, seed: u64) -> Result<SeedRun, Box<dyn std::error::Err
     };
     let seconds = t0.elapsed().as_secs_f64();
     c.ls.dut.trace_close();
+    bar.inc(c.drv.source.n % 4096);
     let report = c.finish();
+    let o = &stats.final_outputs;
+    let core_counters = json!({"sat": o.cnt_sat, "pixdrop": o.cnt_pixdrop, "badtask": o.cnt_badtask,
+        "cfgerr": o.cnt_cfgerr, "xfsat": o.cnt_xfsat, "err": o.err});
+    let waveform = match &report.vcd {
+        None => Value::Null,
+        Some(Ok(p)) => {
+            json!({"path": p, "windows": report.windows, "uncaptured_mismatches": report.uncaptured_mismatches})
+        }
+        Some(Err(e)) => json!({"path": null, "error": e, "windows": report.windows,
+            "uncaptured_mismatches": report.uncaptured_mismatches}),
+    };
     Ok(SeedRun {
         seed,
+        core_counters,
+        waveform,
         stream,
         stats,
         mismatching_cycles: report.mismatching_cycles,
@@ -177,7 +216,8 @@ fn run_json(r: &SeedRun) -> Value {
         "seed": r.seed, "stream": r.stream, "cycles": s.cycles, "tasks": s.tasks, "results": s.results,
         "pixels": s.pixels, "invalid_tasks": s.invalid_tasks, "overflow_tasks": s.overflow_tasks, "resets": s.resets,
         "idle_gaps": s.gaps, "mismatching_cycles": r.mismatching_cycles, "mismatching_ports": r.mismatching_ports,
-        "seconds": r.seconds, "first_mismatch": r.first,
+        "seconds": r.seconds, "first_mismatch": r.first, "final_core_counters": r.core_counters,
+        "mismatch_waveform": r.waveform,
     })
 }
 
@@ -187,7 +227,7 @@ fn report_json(a: &CosimArgs, range: Option<(u64, u64)>, runs: &[Value], cov: Op
     let sum = |k: &str| runs.iter().map(|r| r[k].as_u64().unwrap_or(0)).sum::<u64>();
     let cycles = sum("cycles");
     let mut j = json!({
-        "kind": "scangen-cosim-report", "version": 1,
+        "kind": "scangen-cosim-report", "version": 1, "vcd": a.vcd,
         "stream": a.stream, "cycles_per_seed": a.cycles, "max_n": a.max_n, "max_avg_log2": a.max_avg_log2,
         "coverage_measured": cov.is_some(),
         "seeds": range.map(|(s, e)| json!({"start": s, "end": e})),
@@ -210,7 +250,7 @@ fn report_json(a: &CosimArgs, range: Option<(u64, u64)>, runs: &[Value], cov: Op
             j[k] = cj[k].clone();
         }
     }
-    j
+    crate::json_out::document("cosim", j)
 }
 
 fn print_text(j: &Value, cov: Option<&Coverage>) {
@@ -240,6 +280,13 @@ fn print_text(j: &Value, cov: Option<&Coverage>) {
     println!("  pixels popped      {:>12}", j["pixels"]);
     println!("  resets             {:>12}", j["resets"]);
     println!("  mismatching cycles {:>12}", j["mismatching_cycles"]);
+    if runs == 1 {
+        let c = &j["runs"][0]["final_core_counters"];
+        println!(
+            "  core counters      SAT {}, PIXDROP {}, BADTASK {}, CFGERR {}, XFSAT {} at the end (reset by resets)",
+            c["sat"], c["pixdrop"], c["badtask"], c["cfgerr"], c["xfsat"]
+        );
+    }
     println!(
         "  speed              {:>12.0} cycles/s wall ({:.1} s wall, {:.1} s in runs; RTL + golden + compare + stimulus{})",
         j["cycles_per_second"].as_f64().unwrap_or(0.0),
@@ -268,6 +315,13 @@ pub fn run(a: CosimArgs) -> Result<i32, Box<dyn std::error::Error>> {
     if seeds.is_empty() {
         return Err("this shard has no seeds: the range has fewer seeds than shards".into());
     }
+    if let Some(p) = &a.vcd {
+        crate::out::fresh_file(p, "--vcd")?;
+    }
+    if let Some(p) = &a.report {
+        crate::out::fresh_file(p, "--report")?;
+    }
+    let bar = crate::ui::cycles_bar("cosim", a.cycles * seeds.len() as u64);
     let jobs = a
         .jobs
         .map(|j| j as usize)
@@ -277,19 +331,20 @@ pub fn run(a: CosimArgs) -> Result<i32, Box<dyn std::error::Error>> {
     let done = AtomicUsize::new(0);
     let results: Mutex<Vec<SeedRun>> = Mutex::new(Vec::new());
     let errors: Mutex<Vec<String>> = Mutex::new(Vec::new());
-    let progress = seeds.len() > 1;
+    let per_seed_lines = seeds.len() > 1;
     std::thread::scope(|sc| {
         for _ in 0..jobs {
             sc.spawn(|| loop {
                 let k = next.fetch_add(1, Ordering::Relaxed);
                 let Some(&seed) = seeds.get(k) else { break };
-                match run_seed(&a, seed) {
+                match run_seed(&a, seed, &bar) {
                     Ok(r) => {
                         let d = done.fetch_add(1, Ordering::Relaxed) + 1;
-                        if progress {
+                        if per_seed_lines {
                             let el = t0.elapsed().as_secs_f64();
                             let eta = el / d as f64 * (seeds.len() - d) as f64;
-                            eprintln!(
+                            // Above the bar on a terminal; nothing without one (the report has every seed).
+                            bar.println(format!(
                                 "[{d}/{}] seed {seed} ({}): {} cycles, {} mismatching, {:.2} M cycles/s; elapsed {:.0} s, eta {:.0} s",
                                 seeds.len(),
                                 r.stream,
@@ -298,7 +353,7 @@ pub fn run(a: CosimArgs) -> Result<i32, Box<dyn std::error::Error>> {
                                 r.stats.cycles as f64 / r.seconds / 1e6,
                                 el,
                                 eta
-                            );
+                            ));
                         }
                         results.lock().unwrap().push(r);
                     }
@@ -307,6 +362,7 @@ pub fn run(a: CosimArgs) -> Result<i32, Box<dyn std::error::Error>> {
             });
         }
     });
+    bar.finish_and_clear();
     let errors = errors.into_inner().unwrap();
     if !errors.is_empty() {
         return Err(errors.join("; ").into());
@@ -345,6 +401,9 @@ pub fn run(a: CosimArgs) -> Result<i32, Box<dyn std::error::Error>> {
 
 /// `--merge`: the union of shard reports.
 fn merge(a: &CosimArgs) -> Result<i32, Box<dyn std::error::Error>> {
+    if let Some(p) = &a.report {
+        crate::out::fresh_file(p, "--report")?;
+    }
     let mut reports = Vec::new();
     for p in &a.merge {
         let text = std::fs::read_to_string(p).map_err(|e| format!("--merge {}: {e}", p.display()))?;

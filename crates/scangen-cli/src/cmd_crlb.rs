@@ -7,8 +7,7 @@ use plotters::prelude::*;
 use scan_experiments::crlb::{self, CrlbConfig, CrlbResult};
 
 use crate::cmd_plot::{
-    cell, init_fonts, legend, lockstep_exit, num, positive_list, stats_json, stats_lines, write_csv, CommonArgs,
-    NumList,
+    cell, init_fonts, legend, lockstep_exit, positive_list, stats_json, stats_lines, write_csv, CommonArgs, NumList,
 };
 
 #[derive(Args)]
@@ -45,10 +44,10 @@ pub fn run(a: CrlbArgs) -> Result<i32, Box<dyn Error>> {
     cfg.oracle_pairs = a.oracle_pairs as usize;
     cfg.mc_draws = a.mc_draws as usize;
     cfg.keep_levels = !a.fixed_contrast;
-    let r = crlb::run(&cfg)?;
-    let dir = c.out_dir("crlb")?;
-    let csv = dir.join("crlb.csv");
-    let png = dir.join("crlb.png");
+    let dir = c.out_dir("crlb", &["crlb.csv", "crlb.png", "crlb.svg"])?;
+    let r = crate::ui::ExperimentBar::run("crlb", || crlb::run(&cfg))?;
+    let csv = dir.path("crlb.csv");
+    let png = dir.path("crlb.png");
     write_csv(
         &csv,
         &[
@@ -125,7 +124,7 @@ pub fn run(a: CrlbArgs) -> Result<i32, Box<dyn Error>> {
             .points
             .iter()
             .map(|p| {
-                let v = |a: [f64; 2]| [num(a[0]), num(a[1])];
+                let v = |a: [f64; 2]| crate::json_out::xy(a[0], a[1]);
                 serde_json::json!({"current_pa": p.current_pa, "primaries_per_sample": p.primaries_per_sample,
                     "contrast": p.contrast, "crlb_nm": v(p.crlb_nm), "crlb_diag_nm": v(p.crlb_diag_nm), "oracle_nm": v(p.oracle_nm), "oracle_gain": v(p.oracle_gain),
                     "cog_mc_nm": v(p.cog_mc_nm), "cog_linearised_nm": v(p.cog_linearised_nm), "measured_nm": v(p.measured_nm),
@@ -134,9 +133,9 @@ pub fn run(a: CrlbArgs) -> Result<i32, Box<dyn Error>> {
                     "updates": p.updates, "lost": p.lost})
             })
             .collect();
-        let j = serde_json::json!({"command": "crlb", "seed": c.seed, "preset": c.preset().name(), "pixel_nm": r.pixel_nm,
-            "samples_per_pixel": r.samples_per_pixel, "points": pts, "csv": csv, "png": png, "stats": stats_json(&r.stats)});
-        println!("{}", serde_json::to_string_pretty(&j)?);
+        let j = serde_json::json!({"seed": c.seed, "preset": c.preset().name(), "pixel_nm": r.pixel_nm,
+            "samples_per_pixel": r.samples_per_pixel, "points": pts, "csv": csv, "png": png, "svg": png.with_extension("svg"), "stats": stats_json(&r.stats)});
+        crate::json_out::print("crlb", j)?;
     } else {
         println!(
             "scangen crlb: {} preset, seed {}, ring at the field centre, lines {} pixels of {:.2} nm x {} samples, {} updates per current",

@@ -10,6 +10,7 @@ use scan_experiments::errmap::{self, ErrmapConfig, ErrmapResult};
 use crate::cmd_plot::{
     cell, init_fonts, lockstep_exit, num, positive_f64, stats_json, stats_lines, write_csv, CommonArgs,
 };
+use crate::json_out::xy;
 
 fn odd_grid(s: &str) -> Result<usize, String> {
     let v: usize = s.parse().map_err(|e| format!("`{s}`: {e}"))?;
@@ -96,10 +97,10 @@ pub fn run(a: ErrmapArgs) -> Result<i32, Box<dyn Error>> {
     if let Some(w) = a.deviation_width_deg {
         cfg.particle.deviation_half_width_rad = w.to_radians();
     }
-    let r = errmap::run(&cfg)?;
-    let dir = c.out_dir("errmap")?;
-    let csv = dir.join("errmap.csv");
-    let png = dir.join("errmap.png");
+    let dir = c.out_dir("errmap", &["errmap.csv", "errmap.png", "errmap.svg"])?;
+    let r = crate::ui::ExperimentBar::run("errmap", || errmap::run(&cfg))?;
+    let csv = dir.path("errmap.csv");
+    let png = dir.path("errmap.png");
     write_csv(
         &csv,
         &[
@@ -128,7 +129,7 @@ pub fn run(a: ErrmapArgs) -> Result<i32, Box<dyn Error>> {
                 cell(p.err_centroid_nm),
                 cell(p.noise_nm.0),
                 cell(p.noise_nm.1),
-                p.lost.clone().map(|s| format!("\"{}\"", s.replace('"', "'"))).unwrap_or_default(),
+                p.lost.clone().unwrap_or_default(),
             ]
         }),
     )?;
@@ -138,17 +139,17 @@ pub fn run(a: ErrmapArgs) -> Result<i32, Box<dyn Error>> {
     let (ex, ey, e0) = r.err_at_centre_nm;
     if c.json {
         let j = serde_json::json!({
-            "command": "errmap", "seed": c.seed, "preset": c.preset().name(), "grid": cfg.grid, "step_nm": cfg.step_nm,
+            "seed": c.seed, "preset": c.preset().name(), "grid": cfg.grid, "step_nm": cfg.step_nm,
             "repeats": cfg.repeats, "box_nm": cfg.box_nm, "deviation_nm": cfg.particle.deviation_nm,
-            "max_err_inside_nm": num(r.max_err_inside_nm), "worst_inside_offset_nm": [r.worst_inside.0, r.worst_inside.1],
-            "max_err_centroid_inside_nm": num(r.max_err_centroid_inside_nm), "centroid_nm": [r.centroid_nm.0, r.centroid_nm.1],
-            "rms_err_inside_nm": num(r.rms_err_inside_nm), "err_at_centre_nm": [num(ex), num(ey), num(e0)],
-            "noise_inside_nm": [num(r.noise_inside_nm.0), num(r.noise_inside_nm.1)],
+            "max_err_inside_nm": num(r.max_err_inside_nm), "worst_inside_offset_nm": xy(r.worst_inside.0, r.worst_inside.1),
+            "max_err_centroid_inside_nm": num(r.max_err_centroid_inside_nm), "centroid_nm": xy(r.centroid_nm.0, r.centroid_nm.1),
+            "rms_err_inside_nm": num(r.rms_err_inside_nm), "err_at_centre_nm": {"x": num(ex), "y": num(ey), "abs": num(e0)},
+            "noise_inside_nm": xy(r.noise_inside_nm.0, r.noise_inside_nm.1),
             "lost_inside": r.lost_inside, "lost_total": r.lost_total, "max_err_nm": num(r.max_err_nm),
             "line_length_nm": r.line_length_nm, "pixel_nm": r.pixel_nm,
-            "csv": csv, "png": png, "stats": stats_json(&r.stats),
+            "csv": csv, "png": png, "svg": png.with_extension("svg"), "stats": stats_json(&r.stats),
         });
-        println!("{}", serde_json::to_string_pretty(&j)?);
+        crate::json_out::print("errmap", j)?;
     } else {
         println!(
             "scangen errmap: {} preset, seed {}, particle deviation {} nm",

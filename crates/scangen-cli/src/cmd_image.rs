@@ -18,6 +18,8 @@ use scan_testbench::RunInfo;
 use sem_sim::{Sem, SemConfig};
 
 use crate::cmd_plot::{finite_f64, num, PresetArg};
+use crate::json_out::xy;
+use scan_experiments::progress;
 
 #[derive(Args)]
 pub struct ImageArgs {
@@ -64,7 +66,7 @@ pub struct ImageArgs {
     /// Run the golden model alone instead of the RTL in lockstep with it.
     #[arg(long)]
     pub golden_only: bool,
-    /// Output PNG (default out/image/image.png).
+    /// Output folder for image.png (default out/image/; an existing image.png is refused unless --force).
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Print the summary as JSON.
@@ -103,12 +105,9 @@ pub fn run(a: ImageArgs) -> Result<i32, Box<dyn Error>> {
     sem.set_field_of_view_um(a.fov_um)?;
     sem.set_view_centre_nm(c[0] * 1000.0, c[1] * 1000.0)?;
     sem.set_tool_pose(t[0] * 1000.0, t[1] * 1000.0, t[2].to_radians())?;
-    let out = a.out.clone().unwrap_or_else(|| PathBuf::from("out/image/image.png"));
-    if out.extension().and_then(|e| e.to_str()).map(|e| e.eq_ignore_ascii_case("png")) != Some(true) {
-        return Err(format!("--out {}: the file name must end in .png", out.display()).into());
-    }
-    let dir = out.parent().filter(|p| !p.as_os_str().is_empty()).map(PathBuf::from).unwrap_or_else(|| ".".into());
-    std::fs::create_dir_all(&dir)?;
+    let outdir = crate::out::OutDir::prepare(a.out.as_deref(), "image", &["image.png"])?;
+    let out = outdir.path("image.png");
+    let dir = outdir.dir().to_path_buf();
     let pixel_nm = plan.pitch().0 * sem.nm_per_lsb();
     let rings = sem.pattern_positions_nm();
     let particle = sem.particle_pose().expect("work cell");
@@ -116,8 +115,16 @@ pub fn run(a: ImageArgs) -> Result<i32, Box<dyn Error>> {
     let info = RunInfo { name: "image".into(), seed: a.seed, replay: format!("scangen image --seed {}", a.seed) };
     let opts = AcquireOptions { pix_ready_per_mille: a.pix_ready_per_mille, ..AcquireOptions::default() };
     let wall = std::time::Instant::now();
-    let img: AcquiredImage =
-        with_core(sem, a.golden_only, info, |core| acquire_image_with(core, &plan, &opts, &mut |_, _| {}))?;
+    let img: AcquiredImage = crate::ui::ExperimentBar::run("image", || {
+        progress::begin("simulated ms", 0);
+        with_core(sem, a.golden_only, info, |core| {
+            acquire_image_with(core, &plan, &opts, &mut |_, now| {
+                if now % 25_000 == 0 {
+                    progress::advance(now / 25_000);
+                }
+            })
+        })
+    })?;
     let wall_s = wall.elapsed().as_secs_f64();
 
     // Write: 14-bit codes scaled to 16 bits, to a temporary file renamed at the end.
@@ -129,16 +136,15 @@ pub fn run(a: ImageArgs) -> Result<i32, Box<dyn Error>> {
         let _ = std::fs::remove_file(&tmp);
         return Err(format!("writing {}: {e}", tmp.display()).into());
     }
-    std::fs::rename(&tmp, &out)?;
+    std::fs::rename(&tmp, &out).map_err(crate::out::io_at(&out))?;
 
     let roi = plan.roi;
     if a.json {
         let j = serde_json::json!({
-            "command": "image",
             "png": out.display().to_string(),
             "width": plan.width, "height": plan.height, "avg": plan.avg, "line_avg": plan.line_avg,
             "fov_um": num(img.fov_um),
-            "view_centre_um": [num(img.view_centre_nm.0 / 1000.0), num(img.view_centre_nm.1 / 1000.0)],
+            "view_centre_um": xy(img.view_centre_nm.0 / 1000.0, img.view_centre_nm.1 / 1000.0),
             "roi": {"x0": num(roi.x0), "y0": num(roi.y0), "x1": num(roi.x1), "y1": num(roi.y1)},
             "rotation_deg": a.rotation_deg.map(num),
             "pixel_nm": num(pixel_nm),
@@ -153,12 +159,12 @@ pub fn run(a: ImageArgs) -> Result<i32, Box<dyn Error>> {
             "mismatching_cycles": img.mismatching_cycles,
             "wall_s": num(wall_s),
             "truth": {
-                "tool_pose_um_deg": [num(t[0]), num(t[1]), num(t[2])],
-                "rings_um": rings.iter().map(|r| [num(r.0 / 1000.0), num(r.1 / 1000.0)]).collect::<Vec<_>>(),
-                "particle_um": [num(particle.x_nm / 1000.0), num(particle.y_nm / 1000.0)],
+                "tool_pose": {"x_um": num(t[0]), "y_um": num(t[1]), "angle_deg": num(t[2])},
+                "rings_um": rings.iter().map(|r| xy(r.0 / 1000.0, r.1 / 1000.0)).collect::<Vec<_>>(),
+                "particle_um": xy(particle.x_nm / 1000.0, particle.y_nm / 1000.0),
             },
         });
-        println!("{}", serde_json::to_string_pretty(&j)?);
+        crate::json_out::print("image", j)?;
     } else {
         println!(
             "scangen image: {} x {} pixels, A = {}, written to {}",

@@ -99,7 +99,8 @@ pub struct CommonArgs {
     /// Run the golden model alone (about 3x faster) instead of the RTL in lockstep with it.
     #[arg(long)]
     pub golden_only: bool,
-    /// Output folder for the CSV and PNG (default out/<command>/).
+    /// Output folder for the CSV, PNG and SVG files (default out/<command>/; existing files are refused unless
+    /// --force).
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Print the summary as JSON.
@@ -153,11 +154,10 @@ impl CommonArgs {
         Ok(t)
     }
 
-    /// The output folder, created.
-    pub fn out_dir(&self, command: &str) -> std::io::Result<PathBuf> {
-        let d = self.out.clone().unwrap_or_else(|| Path::new("out").join(command));
-        std::fs::create_dir_all(&d)?;
-        Ok(d)
+    /// The output folder (`--out`, default `out/<command>/`), created, with none of `files` in it yet (unless
+    /// `--force`).
+    pub fn out_dir(&self, command: &str, files: &[&str]) -> Result<crate::out::OutDir, String> {
+        crate::out::OutDir::prepare(self.out.as_deref(), command, files)
     }
 
     pub fn preset(&self) -> Preset {
@@ -210,16 +210,15 @@ pub fn cell(v: f64) -> String {
     }
 }
 
-/// Write a CSV file: header and rows.
-pub fn write_csv(path: &Path, header: &[&str], rows: impl IntoIterator<Item = Vec<String>>) -> std::io::Result<()> {
-    let mut s = String::new();
-    s.push_str(&header.join(","));
-    s.push('\n');
+/// Write a CSV file: header and rows (the `csv` crate quotes free-text cells as needed). Errors name the path.
+pub fn write_csv(path: &Path, header: &[&str], rows: impl IntoIterator<Item = Vec<String>>) -> Result<(), String> {
+    let at = |e: csv::Error| format!("{}: {e}", path.display());
+    let mut w = csv::Writer::from_path(path).map_err(at)?;
+    w.write_record(header).map_err(at)?;
     for r in rows {
-        s.push_str(&r.join(","));
-        s.push('\n');
+        w.write_record(&r).map_err(at)?;
     }
-    std::fs::write(path, s)
+    w.flush().map_err(|e| format!("{}: {e}", path.display()))
 }
 
 /// The run statistics as lines for the human summary.

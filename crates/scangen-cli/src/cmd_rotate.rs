@@ -12,6 +12,7 @@ use crate::cmd_plot::{
     cell, finite_f64, init_fonts, legend, lockstep_exit, num, padded_range, positive_f64, positive_list, stats_json,
     stats_lines, write_csv, NumList, PresetArg,
 };
+use crate::json_out::xy;
 
 fn nonzero_f64(s: &str) -> Result<f64, String> {
     let v = finite_f64(s)?;
@@ -141,21 +142,23 @@ impl RotateArgs {
         Ok(cfg)
     }
 
-    fn out_dir(&self) -> std::io::Result<PathBuf> {
-        let d = self.out.clone().unwrap_or_else(|| Path::new("out").join("rotate"));
-        std::fs::create_dir_all(&d)?;
-        Ok(d)
+    fn out_dir(&self) -> Result<crate::out::OutDir, String> {
+        crate::out::OutDir::prepare(
+            self.out.as_deref(),
+            "rotate",
+            &["rotate.csv", "rotate_sweep.csv", "rotate.png", "rotate.svg"],
+        )
     }
 }
 
 pub fn run(a: RotateArgs) -> Result<i32, Box<dyn Error>> {
     let cfg = a.config()?;
     let preset: scan_experiments::Preset = a.preset.into();
-    let r = rotate::run(&cfg)?;
     let dir = a.out_dir()?;
-    let csv = dir.join("rotate.csv");
-    let csv_sweep = dir.join("rotate_sweep.csv");
-    let png = dir.join("rotate.png");
+    let r = crate::ui::ExperimentBar::run("rotate", || rotate::run(&cfg))?;
+    let csv = dir.path("rotate.csv");
+    let csv_sweep = dir.path("rotate_sweep.csv");
+    let png = dir.path("rotate.png");
     write_csv(
         &csv,
         &[
@@ -216,7 +219,7 @@ pub fn run(a: RotateArgs) -> Result<i32, Box<dyn Error>> {
                 cell(s.angle_rms_mrad),
                 cell(s.pos_max_nm),
                 cell(s.max_square_lag_deg),
-                s.lost.clone().map(|l| format!("\"{}\"", l.replace('"', "'"))).unwrap_or_default(),
+                s.lost.clone().unwrap_or_default(),
             ]
         }),
     )?;
@@ -231,7 +234,7 @@ pub fn run(a: RotateArgs) -> Result<i32, Box<dyn Error>> {
     let deg = |mrad: f64| mrad * 1e-3_f64.to_degrees();
     if a.json {
         let j = serde_json::json!({
-            "command": "rotate", "seed": cfg.seed, "preset": preset.name(),
+            "seed": cfg.seed, "preset": preset.name(),
             "rate_dps": cfg.rate_dps, "turns": cfg.turns, "duration_s": cfg.duration_s(),
             "half_side_nm": cfg.tracker.half_side_nm, "pixels": cfg.tracker.pixels, "avg": cfg.tracker.avg,
             "achieved_rate_hz": num(r.achieved_rate_hz), "target_rate_hz": r.target_rate_hz, "overruns": r.overruns,
@@ -241,17 +244,18 @@ pub fn run(a: RotateArgs) -> Result<i32, Box<dyn Error>> {
             "angle_max_abs_mrad": num(s.angle_max_abs_mrad), "angle_max_abs_deg": num(deg(s.angle_max_abs_mrad)),
             "angle_bias_mrad": num(s.angle_bias_mrad), "angle_noise_mrad": num(s.angle_noise_mrad),
             "predicted_angle_noise_mrad": num(s.predicted_angle_noise_mrad),
-            "pos_rms_nm": [num(s.pos_rms_nm.0), num(s.pos_rms_nm.1)], "pos_max_nm": num(s.pos_max_nm),
-            "pos_bias_nm": [num(s.pos_bias_nm.0), num(s.pos_bias_nm.1)], "pos_noise_nm": [num(s.pos_noise_nm.0), num(s.pos_noise_nm.1)],
+            "pos_rms_nm": xy(s.pos_rms_nm.0, s.pos_rms_nm.1), "pos_max_nm": num(s.pos_max_nm),
+            "pos_bias_nm": xy(s.pos_bias_nm.0, s.pos_bias_nm.1), "pos_noise_nm": xy(s.pos_noise_nm.0, s.pos_noise_nm.1),
             "max_square_lag_deg": num(s.max_square_lag_deg),
             "lost": r.lost.iter().map(|(t, why)| serde_json::json!({"t_s": t, "reason": why})).collect::<Vec<_>>(),
             "sweep": r.sweep.iter().map(|p| serde_json::json!({"rate_dps": p.rate_dps, "tracked": p.tracked, "updates": p.updates,
                 "angle_max_abs_mrad": num(p.angle_max_abs_mrad), "pos_max_nm": num(p.pos_max_nm),
                 "max_square_lag_deg": num(p.max_square_lag_deg), "lost": p.lost})).collect::<Vec<_>>(),
             "max_tracked_dps": r.max_tracked_dps, "min_failed_dps": r.min_failed_dps,
-            "csv": csv, "csv_sweep": csv_sweep, "png": png, "stats": stats_json(&r.stats),
+            "csv": csv, "csv_sweep": csv_sweep, "png": png, "svg": png.with_extension("svg"),
+            "stats": stats_json(&r.stats),
         });
-        println!("{}", serde_json::to_string_pretty(&j)?);
+        crate::json_out::print("rotate", j)?;
     } else {
         let t = &cfg.tracker;
         println!(

@@ -4,12 +4,11 @@
 //! waveform.
 
 use std::error::Error;
-use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 
 use clap::Args;
 use clap::ValueEnum;
-use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use indicatif::ProgressBar;
 use plotters::prelude::*;
 use rtl_sim::RtlCore;
 use scan_experiments::square::{self, Init, PathSpec, SquareConfig, SquareError, SquareObserver, SquareResult};
@@ -19,6 +18,11 @@ use crate::cmd_plot::{
     cell, init_fonts, legend, lockstep_exit, num, padded_range, positive_f64, stats_json, stats_lines, write_csv,
     PresetArg,
 };
+use crate::json_out::xy;
+use crate::out::OutDir;
+
+/// Size of the full RTL trace of `square` (MB per simulated ms), as --vcd's note says it.
+const VCD_MB_PER_MS: u32 = 13;
 
 /// Exit code when the pattern was lost for good or not found at the start (the run is incomplete).
 pub const EXIT_LOST: i32 = 3;
@@ -43,9 +47,6 @@ fn parse_point(s: &str) -> Result<(f64, f64), String> {
 }
 
 #[derive(Args, Debug)]
-#[command(
-    after_help = "Exit status: 0 done, 1 RTL and golden model diverged, 2 bad options or files, 3 the pattern was lost for good (or, --init image, not found)."
-)]
 pub struct SquareArgs {
     /// Scenario file (TOML; see scenarios/): path, preset, seed, drift, robot. Options given here override it.
     #[arg(long, value_name = "FILE.toml")]
@@ -71,17 +72,18 @@ pub struct SquareArgs {
     /// No brightness/contrast tracking (the SEM drifts freely).
     #[arg(long)]
     pub no_bc_tracking: bool,
-    /// Output folder for the CSVs and the PNG (default out/square/).
+    /// Output folder for the CSVs, the PNG and the SVG (default out/square/; existing files are refused unless
+    /// --force).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Trace every RTL signal (Verilator) to this VCD file for the first --vcd-ms of the run. Large: some
-    /// 13 MB per simulated millisecond.
+    /// Trace every RTL signal (Verilator) to this VCD file for the first --vcd-ms of the run (refused if the
+    /// file exists, unless --force). Large: about 13 MB per simulated millisecond.
     #[arg(long, value_name = "PATH")]
     pub vcd: Option<PathBuf>,
     /// How much of the run --vcd traces (ms of simulated time, from reset).
     #[arg(long, default_value_t = 2.0, value_parser = positive_f64, allow_negative_numbers = true)]
     pub vcd_ms: f64,
-    /// Print the summary as JSON (and no progress bar).
+    /// Print the summary as JSON (docs/schema/square.schema.json).
     #[arg(long)]
     pub json: bool,
     /// Where the ring is at the start: the truth (default, the paper's run) or found by images from an unknown
@@ -177,7 +179,7 @@ pub fn config_of(a: &SquareArgs) -> Result<SquareConfig, Box<dyn Error>> {
 
 /// Progress bar and RTL tracing.
 struct Watch {
-    bar: Option<ProgressBar>,
+    bar: ProgressBar,
     vcd: Option<(PathBuf, u64)>,
     tracing: bool,
     done: bool,
@@ -186,10 +188,8 @@ struct Watch {
 
 impl SquareObserver for Watch {
     fn progress(&mut self, done_s: f64, total_s: f64) {
-        if let Some(b) = &self.bar {
-            b.set_length((total_s * 1000.0).round() as u64);
-            b.set_position((done_s * 1000.0).round() as u64);
-        }
+        self.bar.set_length((total_s * 1000.0).round() as u64);
+        self.bar.set_position((done_s * 1000.0).round() as u64);
     }
 
     fn rtl(&mut self, core: &mut RtlCore, cycle: u64, last: bool) {
@@ -198,7 +198,7 @@ impl SquareObserver for Watch {
             match core.trace_to(path) {
                 Ok(()) => self.tracing = true,
                 Err(e) => {
-                    self.error = Some(e.to_string());
+                    self.error = Some(format!("--vcd {}: {e}", path.display()));
                     self.done = true;
                 }
             }
@@ -209,31 +209,26 @@ impl SquareObserver for Watch {
             self.done = true;
         }
     }
+
+    fn wake_at(&self) -> Option<u64> {
+        self.vcd.as_ref().filter(|_| self.tracing).map(|(_, until)| *until)
+    }
 }
 
 pub fn run(a: SquareArgs) -> Result<i32, Box<dyn Error>> {
     let cfg = config_of(&a)?;
-    let dir = a.out.clone().unwrap_or_else(|| Path::new("out").join("square"));
-    std::fs::create_dir_all(&dir)?;
-    let show_bar = !a.json && std::io::stderr().is_terminal();
-    let bar = show_bar.then(|| {
-        let b =
-            ProgressBar::with_draw_target(Some((cfg.run_s() * 1000.0).round() as u64), ProgressDrawTarget::stderr());
-        b.set_style(
-            ProgressStyle::with_template(
-                "{spinner} square {bar:40} {pos}/{len} ms simulated  {elapsed_precise}  eta {eta}",
-            )
-            .expect("valid template"),
-        );
-        b
-    });
+    let dir =
+        OutDir::prepare(a.out.as_deref(), "square", &["square.csv", "square_trace.csv", "square.png", "square.svg"])?;
     if let Some(v) = &a.vcd {
+        crate::out::fresh_file(v, "--vcd")?;
         eprintln!(
-            "warning: --vcd traces every RTL signal for the first {} ms to {}: expect some 13 MB per ms",
+            "note: --vcd traces every RTL signal for the first {} ms to {}: about {} MB per ms",
             a.vcd_ms,
-            v.display()
+            v.display(),
+            VCD_MB_PER_MS
         );
     }
+    let bar = crate::ui::bar("square", (cfg.run_s() * 1000.0).round() as u64, "ms simulated");
     let mut watch = Watch {
         bar,
         vcd: a.vcd.clone().map(|p| (p, (a.vcd_ms * 1e-3 * 25e6).round() as u64)),
@@ -244,18 +239,16 @@ pub fn run(a: SquareArgs) -> Result<i32, Box<dyn Error>> {
     let r = match square::run_observed(&cfg, &mut watch) {
         Ok(r) => r,
         Err(SquareError::NotFound(why)) => {
-            if let Some(b) = &watch.bar {
-                b.finish_and_clear();
-            }
+            watch.bar.finish_and_clear();
             if a.json {
-                println!(
-                    "{}",
-                    serde_json::to_string_pretty(&serde_json::json!({
-                        "command": "square", "seed": cfg.seed,
+                crate::json_out::print(
+                    "square",
+                    serde_json::json!({
+                        "seed": cfg.seed,
                         "init": {"method": cfg.init.name(), "found": false, "reason": why},
                         "recoveries": [],
-                    }))?
-                );
+                    }),
+                )?;
             } else {
                 println!("scangen square: initialisation by images did not find the ring (seed {}): {why}", cfg.seed);
             }
@@ -263,15 +256,13 @@ pub fn run(a: SquareArgs) -> Result<i32, Box<dyn Error>> {
         }
         Err(e) => return Err(e.into()),
     };
-    if let Some(b) = &watch.bar {
-        b.finish_and_clear();
-    }
+    watch.bar.finish_and_clear();
     if let Some(e) = watch.error {
         return Err(e.into());
     }
-    let csv = dir.join("square.csv");
-    let csv_trace = dir.join("square_trace.csv");
-    let png = dir.join("square.png");
+    let csv = dir.path("square.csv");
+    let csv_trace = dir.path("square_trace.csv");
+    let png = dir.path("square.png");
     write_series(&csv, &r)?;
     write_trace(&csv_trace, &r)?;
     let title = format!(
@@ -283,7 +274,7 @@ pub fn run(a: SquareArgs) -> Result<i32, Box<dyn Error>> {
     );
     plot(&png, &r, &cfg, &title)?;
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&json(&cfg, &r, &csv, &csv_trace, &png, a.vcd.as_deref()))?);
+        crate::json_out::print("square", json(&cfg, &r, &csv, &csv_trace, &png, a.vcd.as_deref()))?;
     } else {
         print_summary(&cfg, &r);
         println!(
@@ -487,8 +478,8 @@ fn json(
         Some(i) => serde_json::json!({
                 "method": i.method, "found": true, "lock_time_ms": i.lock_time_ms().map(num),
                 "lock_error_nm": i.lock_error_nm.map(num), "handover_error_nm": num(i.handover_error_nm),
-                "tool_start_um": [i.tool_start_nm.0 / 1000.0, i.tool_start_nm.1 / 1000.0],
-                "view_centre_um": [i.view_centre_nm.0 / 1000.0, i.view_centre_nm.1 / 1000.0],
+                "tool_start_um": xy(i.tool_start_nm.0 / 1000.0, i.tool_start_nm.1 / 1000.0),
+                "view_centre_um": xy(i.view_centre_nm.0 / 1000.0, i.view_centre_nm.1 / 1000.0),
                 "coarse_score": i.coarse_score, "fine_score": i.fine_score,
                 "breakdown_ms": {"imaging": num(i.imaging_ms), "matching": num(i.matching_ms), "zoom": num(i.zoom_ms),
                     "priming": num(i.priming_ms)},
@@ -502,14 +493,14 @@ fn json(
             serde_json::json!({
             "lost_at_ms": v.lost_at_s * 1000.0, "recovered_after_ms": v.recovered_after_s * 1000.0,
             "reason": v.reason, "images": v.images, "window_um": v.window_nm / 1000.0,
-            "relocked_at_nm": [v.relocked_at_nm.0, v.relocked_at_nm.1]})
+            "relocked_at_nm": xy(v.relocked_at_nm.0, v.relocked_at_nm.1)})
         })
         .collect::<Vec<_>>();
     let bc = &r.bc;
     serde_json::json!({
-        "command": "square", "seed": cfg.seed, "preset": cfg.preset.name(), "path": cfg.path.describe(),
+        "seed": cfg.seed, "preset": cfg.preset.name(), "path": cfg.path.describe(),
         "edges": r.edges.iter().map(|e| serde_json::json!({
-            "index": e.index, "start_nm": [e.start_nm.0, e.start_nm.1], "end_nm": [e.end_nm.0, e.end_nm.1],
+            "index": e.index, "start_nm": xy(e.start_nm.0, e.start_nm.1), "end_nm": xy(e.end_nm.0, e.end_nm.1),
             "planned_s": e.planned_s, "duration_s": e.duration_s, "closest_nm": num(e.closest_nm),
             "deviation": dev(&e.deviation)})).collect::<Vec<_>>(),
         "corner_tolerance_nm": cfg.corner_tolerance_nm,
@@ -518,29 +509,31 @@ fn json(
         "total_time_s": r.total_time_s, "settled_time_s": r.settled_time_s, "final_tolerance_nm": cfg.final_tolerance_nm,
         "updates": r.updates, "achieved_rate_hz": num(r.achieved_rate_hz), "target_rate_hz": r.target_rate_hz,
         "overruns": r.overruns, "saturated_updates": r.saturated_updates,
-        "tracking_noise_nm": [num(r.tracking_noise_nm.0), num(r.tracking_noise_nm.1)],
-        "tracking_bias_nm": [num(r.tracking_bias_nm.0), num(r.tracking_bias_nm.1)],
-        "rest_noise_nm": [num(r.rest_noise_nm.0), num(r.rest_noise_nm.1)],
+        "tracking_noise_nm": xy(r.tracking_noise_nm.0, r.tracking_noise_nm.1),
+        "tracking_bias_nm": xy(r.tracking_bias_nm.0, r.tracking_bias_nm.1),
+        "rest_noise_nm": xy(r.rest_noise_nm.0, r.rest_noise_nm.1),
         "robot": {"steps": r.robot_steps, "slips": r.robot_slips},
         "placements_clamped": r.placements_clamped, "placements_refused": r.placements_refused,
         "lost": r.lost.iter().map(|l| serde_json::json!({"t_s": l.t_s, "reason": l.reason,
-            "last_known_nm": [l.last_known_nm.0, l.last_known_nm.1]})).collect::<Vec<_>>(),
+            "last_known_nm": xy(l.last_known_nm.0, l.last_known_nm.1)})).collect::<Vec<_>>(),
         "brightness_contrast": {
             "enabled": bc.enabled, "set_points": bc.set_points.map(|(b, d)| serde_json::json!({"pmax": b, "pmin": d})),
             "final_pmax": num(bc.final_pmax), "final_pmin": num(bc.final_pmin),
-            "final_rel_err": [num(bc.final_rel_err.0), num(bc.final_rel_err.1)],
-            "max_rel_err": [num(bc.max_rel_err.0), num(bc.max_rel_err.1)],
-            "untracked_final": bc.untracked_final.map(|(b, d)| [b, d]),
+            "final_rel_err": {"pmax": num(bc.final_rel_err.0), "pmin": num(bc.final_rel_err.1)},
+            "max_rel_err": {"pmax": num(bc.max_rel_err.0), "pmin": num(bc.max_rel_err.1)},
+            "untracked_final": bc.untracked_final.map(|(b, d)| serde_json::json!({"pmax": num(b), "pmin": num(d)})),
             "lines_fed": bc.lines_fed, "lines_skipped": bc.lines_skipped,
-            "drift_at_end": [bc.drift_at_end.0, bc.drift_at_end.1, bc.drift_at_end.2],
-            "firmware_final": [bc.fw_final.0, bc.fw_final.1],
+            "drift_at_end": {"brightness": num(bc.drift_at_end.0), "contrast": num(bc.drift_at_end.1),
+                "detector_gain_factor": num(bc.drift_at_end.2)},
+            "firmware_final": {"brightness": num(bc.fw_final.0), "contrast": num(bc.fw_final.1)},
         },
         "init": init_j, "slip": slip_j, "recoveries": rec_j,
-        "csv": csv, "csv_trace": csv_trace, "png": png, "vcd": vcd, "stats": stats_json(&r.stats),
+        "csv": csv, "csv_trace": csv_trace, "png": png, "svg": png.with_extension("svg"), "vcd": vcd,
+        "stats": stats_json(&r.stats),
     })
 }
 
-fn write_series(path: &Path, r: &SquareResult) -> std::io::Result<()> {
+fn write_series(path: &Path, r: &SquareResult) -> Result<(), String> {
     write_csv(
         path,
         &[
@@ -603,7 +596,7 @@ fn write_series(path: &Path, r: &SquareResult) -> std::io::Result<()> {
 }
 
 /// The true motion every 20 us (every tenth trace sample at the default 2 us).
-fn write_trace(path: &Path, r: &SquareResult) -> std::io::Result<()> {
+fn write_trace(path: &Path, r: &SquareResult) -> Result<(), String> {
     let step = (20e-6 / trace_dt(r)).round().max(1.0) as usize;
     write_csv(
         path,

@@ -10,6 +10,7 @@ use crate::cmd_plot::{
     cell, finite_f64, init_fonts, legend, lockstep_exit, num, padded_range, positive_f64, positive_list, stats_json,
     stats_lines, write_csv, CommonArgs, NumList,
 };
+use crate::json_out::xy;
 
 #[derive(Args)]
 pub struct TrackArgs {
@@ -42,11 +43,11 @@ pub fn run(a: TrackArgs) -> Result<i32, Box<dyn Error>> {
     cfg.direction_deg = a.direction_deg;
     cfg.sweep_um_s = a.sweep.0.clone();
     cfg.sweep_refine_steps = a.refine;
-    let r = track::run(&cfg)?;
-    let dir = c.out_dir("track")?;
-    let csv = dir.join("track.csv");
-    let csv_sweep = dir.join("track_sweep.csv");
-    let png = dir.join("track.png");
+    let dir = c.out_dir("track", &["track.csv", "track_sweep.csv", "track.png", "track.svg"])?;
+    let r = crate::ui::ExperimentBar::run("track", || track::run(&cfg))?;
+    let csv = dir.path("track.csv");
+    let csv_sweep = dir.path("track_sweep.csv");
+    let png = dir.path("track.png");
     write_csv(
         &csv,
         &[
@@ -87,7 +88,7 @@ pub fn run(a: TrackArgs) -> Result<i32, Box<dyn Error>> {
                 cell(s.max_err_nm),
                 cell(s.rms_err_nm.0),
                 cell(s.rms_err_nm.1),
-                s.lost.clone().map(|l| format!("\"{}\"", l.replace('"', "'"))).unwrap_or_default(),
+                s.lost.clone().unwrap_or_default(),
             ]
         }),
     )?;
@@ -95,20 +96,21 @@ pub fn run(a: TrackArgs) -> Result<i32, Box<dyn Error>> {
     let (s, m) = (&r.stationary, &r.moving);
     if c.json {
         let j = serde_json::json!({
-            "command": "track", "seed": c.seed, "preset": c.preset().name(),
+            "seed": c.seed, "preset": c.preset().name(),
             "achieved_rate_hz": num(r.achieved_rate_hz), "target_rate_hz": r.target_rate_hz, "overruns": r.overruns,
-            "stationary": {"updates": s.updates, "rate_hz": num(s.rate_hz), "noise_nm": [num(s.noise_nm.0), num(s.noise_nm.1)],
-                "bias_nm": [num(s.bias_nm.0), num(s.bias_nm.1)], "max_abs_err_nm": num(s.max_abs_nm)},
+            "stationary": {"updates": s.updates, "rate_hz": num(s.rate_hz), "noise_nm": xy(s.noise_nm.0, s.noise_nm.1),
+                "bias_nm": xy(s.bias_nm.0, s.bias_nm.1), "max_abs_err_nm": num(s.max_abs_nm)},
             "moving": {"velocity_um_s": cfg.velocity_um_s, "direction_deg": cfg.direction_deg, "updates": m.updates,
-                "rate_hz": num(m.rate_hz), "rms_err_nm": [num(m.rms_nm.0), num(m.rms_nm.1)],
-                "bias_nm": [num(m.bias_nm.0), num(m.bias_nm.1)], "max_abs_err_nm": num(m.max_abs_nm)},
+                "rate_hz": num(m.rate_hz), "rms_err_nm": xy(m.rms_nm.0, m.rms_nm.1),
+                "bias_nm": xy(m.bias_nm.0, m.bias_nm.1), "max_abs_err_nm": num(m.max_abs_nm)},
             "lost": r.lost.iter().map(|(p, t, why)| serde_json::json!({"pattern": p, "t_s": t, "reason": why})).collect::<Vec<_>>(),
             "sweep": r.sweep.iter().map(|s| serde_json::json!({"velocity_um_s": s.velocity_um_s, "tracked": s.tracked,
                 "updates": s.updates, "max_err_nm": num(s.max_err_nm), "lost": s.lost})).collect::<Vec<_>>(),
             "max_tracked_um_s": r.max_tracked_um_s, "min_failed_um_s": r.min_failed_um_s,
-            "csv": csv, "csv_sweep": csv_sweep, "png": png, "stats": stats_json(&r.stats),
+            "csv": csv, "csv_sweep": csv_sweep, "png": png, "svg": png.with_extension("svg"),
+            "stats": stats_json(&r.stats),
         });
-        println!("{}", serde_json::to_string_pretty(&j)?);
+        crate::json_out::print("track", j)?;
     } else {
         let t = &cfg.tracker;
         println!("scangen track: {} preset, seed {}, {} ms", c.preset().name(), c.seed, cfg.duration_ms);

@@ -12,18 +12,54 @@ mod cmd_rotate;
 mod cmd_scan;
 mod cmd_square;
 mod cmd_track;
+mod json_out;
+mod out;
+mod ui;
+
+use std::path::PathBuf;
 
 use clap::{Parser, Subcommand};
+
+/// `scangen --version`: the crate version, the git revision it was built from and the Verilator of the RTL model.
+const VERSION: &str = concat!(
+    env!("CARGO_PKG_VERSION"),
+    " (git ",
+    env!("SCANGEN_GIT_REV"),
+    "; RTL model built with ",
+    env!("SCANGEN_VERILATOR"),
+    ")"
+);
+
+/// Exit status of every command (also in the README).
+const EXIT_CODES: &str = "Exit status (every command):
+  0  done (and RTL and golden model agreed on every cycle)
+  1  RTL and golden model diverged (the mismatch waveform is written to --mismatch-dir)
+  2  bad options, bad input files, or a file that cannot be written
+  3  the experiment did not reach its goal: the pattern was lost for good or not found (square, acquire)
+
+Every command that runs longer than about a second draws a progress bar on stderr when stderr is a terminal
+(none with --quiet or in a pipe). --json prints one document to stdout; its layout is docs/schema/<command>.schema.json.";
 
 #[derive(Parser)]
 #[command(
     name = "scangen",
-    version,
-    about = "Cycle-accurate co-simulation of the SEM scan generator: RTL (Verilator) in lockstep with the Rust golden model"
+    version = VERSION,
+    about = "Cycle-accurate co-simulation of the SEM scan generator: RTL (Verilator) in lockstep with the Rust golden model",
+    after_help = EXIT_CODES
 )]
 struct Cli {
     #[command(subcommand)]
     cmd: Cmd,
+    /// No progress bars (they are drawn on stderr only when it is a terminal anyway).
+    #[arg(long, global = true)]
+    quiet: bool,
+    /// Overwrite existing output files (otherwise a command refuses to start when one of its outputs exists).
+    #[arg(long, global = true)]
+    force: bool,
+    /// Folder for the lockstep checker's mismatch waveforms (VCD + GTKWave save file) [default:
+    /// <checkout>/target/lockstep].
+    #[arg(long, global = true, value_name = "DIR")]
+    mismatch_dir: Option<PathBuf>,
 }
 
 #[derive(Subcommand)]
@@ -54,6 +90,7 @@ enum Cmd {
 
 fn main() {
     let cli = Cli::parse();
+    ui::init(ui::Globals { quiet: cli.quiet, force: cli.force, mismatch_dir: cli.mismatch_dir.clone() });
     let r = match cli.cmd {
         Cmd::Cosim(a) => cmd_cosim::run(a),
         Cmd::Scan(a) => cmd_scan::run(a),

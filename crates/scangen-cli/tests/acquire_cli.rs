@@ -41,7 +41,7 @@ fn golden_run_prints_the_keys_and_writes_the_figures() {
     for k in ["seeds", "success_rate", "false_locks", "lock_time_ms", "lock_error_nm", "stats"] {
         assert!(j.get(k).is_some(), "key {k} missing: {j}");
     }
-    assert_eq!(j["seeds"], serde_json::json!([2, 3]));
+    assert_eq!(j["seeds"], serde_json::json!({"start": 2, "end": 3}));
     assert_eq!(j["success_rate"], 1.0);
     assert_eq!(j["false_locks"], 0);
     let lt = j["lock_time_ms"]["median"].as_f64().unwrap();

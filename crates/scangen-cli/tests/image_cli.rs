@@ -16,7 +16,9 @@ fn tmp(name: &str) -> PathBuf {
 
 #[test]
 fn small_image_in_lockstep_writes_a_16_bit_png_and_json() {
-    let out = tmp("small.png");
+    let dir = tmp("small");
+    let _ = std::fs::remove_dir_all(&dir);
+    let out = dir.join("image.png");
     let o = scangen(&[
         "image",
         "--fov-um",
@@ -33,7 +35,7 @@ fn small_image_in_lockstep_writes_a_16_bit_png_and_json() {
         "300,300,0",
         "--json",
         "--out",
-        out.to_str().unwrap(),
+        dir.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let j: serde_json::Value = serde_json::from_slice(&o.stdout).expect("JSON");
@@ -72,9 +74,10 @@ fn bad_input_is_named_with_its_range_and_nothing_is_written() {
         (vec!["--rotation-deg", "30", "--roi", "0,0,16383,16383"], vec!["beam transform"]),
         (vec!["--pix-ready-per-mille", "0"], vec!["--pix-ready-per-mille 0", "1 ..= 1000"]),
     ] {
-        let out = tmp("bad.png");
-        let _ = std::fs::remove_file(&out);
-        let mut a = vec!["image", "--out", out.to_str().unwrap()];
+        let dir = tmp("bad");
+        let _ = std::fs::remove_dir_all(&dir);
+        let out = dir.join("image.png");
+        let mut a = vec!["image", "--out", dir.to_str().unwrap()];
         a.extend(args.iter());
         for (flag, v) in [("--width", "8"), ("--height", "8")] {
             if !args.contains(&flag) {

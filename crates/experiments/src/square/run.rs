@@ -107,6 +107,11 @@ pub trait SquareObserver {
     fn progress(&mut self, _done_s: f64, _total_s: f64) {}
     /// The RTL model at `cycle` (e.g. to start or stop tracing it with [`RtlCore::trace_to`]).
     fn rtl(&mut self, _core: &mut RtlCore, _cycle: u64, _last: bool) {}
+    /// A cycle the observer wants to be called at besides the millisecond ticks (e.g. the end of a trace
+    /// window, so that a 0.5 ms trace is 0.5 ms long); `None`: only the ticks.
+    fn wake_at(&self) -> Option<u64> {
+        None
+    }
 }
 
 /// An observer that does nothing.
@@ -725,6 +730,9 @@ fn drive<C: SquareCore>(
         }
         let mut until = (now + tick).min(end).min(stop_at).min(rec_at.unwrap_or(u64::MAX));
         if let Some(w) = wake.take().filter(|&w| w > now) {
+            until = until.min(w);
+        }
+        if let Some(w) = obs.wake_at().filter(|&w| w > now) {
             until = until.min(w);
         }
         lp.run(c, until, &mut motion, &mut on_event)?;
