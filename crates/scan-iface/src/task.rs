@@ -178,10 +178,23 @@ impl ScanTask {
             })?;
         }
         let m = n as f64 * avg as f64;
+        let (x0, y0) = (Pos::from_num(from.0), Pos::from_num(from.1));
+        // The nearest 14.14 increment, unless that carries the final step past the DAC range (an end point
+        // within M/2 raw LSB of the edge, e.g. `to` = 16383.99993896): then the increment rounded toward zero,
+        // whose final step lies between `from` and `to`, both in range.
+        let incr = |s: Pos, d: f64| {
+            let near = Incr::saturating_from_num(d);
+            let end = s.to_bits() as i64 + (m as i64).saturating_mul(near.to_bits() as i64);
+            if (0..=POS_MAX_RAW as i64).contains(&end) {
+                near
+            } else {
+                Incr::saturating_from_num((d * 16384.0).trunc() / 16384.0)
+            }
+        };
         let spec = TaskSpec {
-            start: Start::Jump { x: Pos::from_num(from.0), y: Pos::from_num(from.1), settle },
-            dx: Incr::saturating_from_num((to.0 - from.0) / m),
-            dy: Incr::saturating_from_num((to.1 - from.1) / m),
+            start: Start::Jump { x: x0, y: y0, settle },
+            dx: incr(x0, (to.0 - from.0) / m),
+            dy: incr(y0, (to.1 - from.1) / m),
             n,
             avg,
             thresh,
@@ -291,6 +304,23 @@ impl BeamPlanner {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_line_to_the_top_of_the_dac_range_is_accepted() {
+        // The nearest increment of (16383.99993896 - 16000) / 16 is exactly 24: the final step would land on
+        // 16384.0, outside the range; the increment is rounded toward zero instead.
+        let t = ScanTask::line((16000.0, 8192.0), (16383.99993896, 16383.99993896), 16, 1, 25, 100, 1, MODE_TRACK)
+            .expect("end points inside the documented range");
+        let (ex, ey) = t.end_from((0, 0)).expect("final step in range");
+        assert!(ex <= POS_MAX_RAW && ey <= POS_MAX_RAW);
+        assert_eq!(t.spec().dx.to_bits(), 393_215, "one raw LSB below 24.0");
+        // Downwards to 0 from near the bottom: no rounding below 0 either.
+        let t = ScanTask::line((383.99993896, 10.0), (0.0, 0.0), 16, 1, 25, 100, 1, MODE_TRACK).unwrap();
+        t.end_from((0, 0)).expect("final step in range");
+        // Lines away from the edges keep the nearest increment.
+        let t = ScanTask::line((100.0, 100.0), (100.0 + 1.0 / 3.0, 100.0), 1, 1, 0, 0, 1, MODE_TRACK).unwrap();
+        assert_eq!(t.spec().dx.to_bits(), 5461, "nearest to 16384 / 3 = 5461.33");
+    }
 
     fn spec() -> TaskSpec {
         TaskSpec {

@@ -6,13 +6,15 @@ use std::error::Error;
 use std::path::{Path, PathBuf};
 
 use clap::{Args, ValueEnum};
+use plotters::coord::Shift;
 use plotters::prelude::*;
 use scan_experiments::acquire::{self, AcquireRun, AcquireSettings, AcquireSweep, KeptImage, MedMax};
 use scan_firmware::acquire::to_vision;
 use scan_firmware::acquire::{AcquireConfig, Mode, Outcome};
 use sem_sim::Gray16;
 
-use crate::cmd_plot::{init_fonts, lockstep_exit, num, positive_f64, stats_json, stats_lines, PresetArg};
+use crate::cmd_plot::{lockstep_exit, num, positive_f64, stats_json, stats_lines, PresetArg};
+use crate::fig;
 use crate::json_out::xy;
 use crate::out::OutDir;
 
@@ -377,154 +379,181 @@ fn stretch(img: &Gray16) -> impl Fn(u16) -> u8 {
     move |p| (((p as f64 - lo) / (hi - lo)).clamp(0.0, 1.0) * 255.0) as u8
 }
 
-type Area<'a> = DrawingArea<BitMapBackend<'a>, plotters::coord::Shift>;
-
-/// Draws `img` at `scale` screen pixels per image pixel with its top-left at `at`.
-fn blit(area: &Area<'_>, img: &Gray16, at: (i32, i32), scale: f64) -> Result<(), Box<dyn Error>> {
+/// Draws `img` (contrast-stretched grey) at `scale` screen pixels per image pixel with its top-left at `at`, as
+/// one bitmap (embedded as a PNG in the SVG).
+fn blit<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    img: &Gray16,
+    at: (i32, i32),
+    scale: f64,
+) -> Result<(), Box<dyn Error>>
+where
+    DB::ErrorType: 'static,
+{
     let g = stretch(img);
-    let (w, h) = ((img.width() as f64 * scale) as i32, (img.height() as f64 * scale) as i32);
-    for y in 0..h {
-        for x in 0..w {
-            let p = img
-                .get_pixel(
-                    ((x as f64 / scale) as u32).min(img.width() - 1),
-                    ((y as f64 / scale) as u32).min(img.height() - 1),
-                )
-                .0[0];
-            let v = g(p);
-            area.draw_pixel((at.0 + x, at.1 + y), &RGBColor(v, v, v))?;
+    rgb_blit(area, (img.width(), img.height()), at, scale, |x, y| {
+        let v = g(img.get_pixel(x, y).0[0]);
+        (v, v, v)
+    })
+}
+
+/// A `w` x `h` picture given by `colour(x, y)` scaled by `scale` (nearest neighbour) at `at`.
+fn rgb_blit<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    (w, h): (u32, u32),
+    at: (i32, i32),
+    scale: f64,
+    colour: impl Fn(u32, u32) -> (u8, u8, u8),
+) -> Result<(), Box<dyn Error>>
+where
+    DB::ErrorType: 'static,
+{
+    let (sw, sh) = (((w as f64 * scale) as u32).max(1), ((h as f64 * scale) as u32).max(1));
+    let mut buf = Vec::with_capacity((sw * sh * 3) as usize);
+    for y in 0..sh {
+        for x in 0..sw {
+            let (r, g, b) = colour(((x as f64 / scale) as u32).min(w - 1), ((y as f64 / scale) as u32).min(h - 1));
+            buf.extend([r, g, b]);
         }
     }
+    let el = BitMapElement::<_>::with_owned_buffer(at, (sw, sh), buf).expect("buffer of the element's size");
+    area.draw(&el)?;
     Ok(())
 }
 
+/// Pixels per image pixel so that an image `w` x `h` fits `room` pixels, at most `max`.
+fn fit(w: u32, h: u32, room: f64, max: f64) -> f64 {
+    (room / w.max(h) as f64).min(max)
+}
+
 fn figures(dir: &Path, s: &AcquireSettings, r: &AcquireRun, zoom: f64) -> Result<Vec<PathBuf>, Box<dyn Error>> {
-    init_fonts();
     let mut out = Vec::new();
+    let room = (fig::WIDTH - 40) as f64;
     if let Some(k) = &r.driven.coarse_image {
         let p = dir.join("acquire_coarse.png");
-        coarse_figure(&p, k, r)?;
-        out.push(p);
+        let (w, h) = (k.image.width(), k.image.height());
+        let sc = fit(w, h, room, 2.0);
+        let size = (fig::WIDTH, (h as f64 * sc) as u32 + 190);
+        let svg = crate::figure!(&p, size, |root| coarse_figure(&root, k, r, sc));
+        out.extend([p, svg]);
         let p = dir.join("acquire_ncc.png");
-        ncc_figure(&p, k)?;
-        out.push(p);
+        let map = scan_vision::ncc_map(&to_vision(&k.image), &k.template)?;
+        let sc = fit(map.width(), map.height(), room, 2.0);
+        let size = (fig::WIDTH, (map.height() as f64 * sc) as u32 + 150);
+        let svg = crate::figure!(&p, size, |root| ncc_figure(&root, &map, k, sc));
+        out.extend([p, svg]);
     }
     if let Some(k) = &r.driven.fine_image {
         let p = dir.join("acquire_fine.png");
-        fine_figure(&p, k, s, r, zoom)?;
-        out.push(p);
+        let (w, h) = (k.image.width(), k.image.height());
+        let sc = fit(w, h, room, zoom);
+        let size = (fig::WIDTH, (h as f64 * sc) as u32 + 190);
+        let svg = crate::figure!(&p, size, |root| fine_figure(&root, k, s, r, sc));
+        out.extend([p, svg]);
     }
     Ok(out)
 }
 
-fn coarse_figure(path: &Path, k: &KeptImage, r: &AcquireRun) -> Result<(), Box<dyn Error>> {
+fn coarse_figure<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    k: &KeptImage,
+    r: &AcquireRun,
+    scale: f64,
+) -> Result<(), Box<dyn Error>>
+where
+    DB::ErrorType: 'static,
+{
     let (w, h) = (k.image.width(), k.image.height());
-    let scale = (900.0 / w.max(h) as f64).min(2.0);
-    let (sw, sh) = ((w as f64 * scale) as u32, (h as f64 * scale) as u32);
-    let root = BitMapBackend::new(path, (sw + 40, sh + 110)).into_drawing_area();
-    root.fill(&WHITE)?;
-    let at = (20, 90);
-    blit(&root, &k.image, at, scale)?;
+    let at = (20, 170);
+    blit(root, &k.image, at, scale)?;
     let m = &k.record;
     let (tw, th) = (k.template.width() as f64, k.template.height() as f64);
     let sx = |x: f64| at.0 + (x * scale) as i32;
     let sy = |y: f64| at.1 + (y * scale) as i32;
-    let colour = if m.result.found { RGBColor(40, 200, 40) } else { RGBColor(230, 40, 40) };
+    let colour = if m.result.found { fig::ORANGE } else { fig::VERMILLION };
     root.draw(&Rectangle::new(
         [(sx(m.result.best.x), sy(m.result.best.y)), (sx(m.result.best.x + tw), sy(m.result.best.y + th))],
-        colour.stroke_width(2),
+        colour.stroke_width(4),
     ))?;
     if let Some(s2) = m.result.second {
         root.draw(&Rectangle::new(
             [(sx(s2.x), sy(s2.y)), (sx(s2.x + tw), sy(s2.y + th))],
-            RGBColor(240, 160, 20).stroke_width(1),
+            fig::SKY_BLUE.stroke_width(3),
         ))?;
     }
     let (tx, ty) = m.request.stage_to_pixel(r.truth_nm);
-    root.draw(&Circle::new((sx(tx), sy(ty)), 5, RGBColor(40, 120, 255).stroke_width(2)))?;
-    let f = ("sans-serif", 18).into_font();
+    root.draw(&Circle::new((sx(tx), sy(ty)), 9, fig::YELLOW.stroke_width(4)))?;
+    let f = fig::font(fig::TEXT).into_font();
     root.draw(&Text::new(
-        format!(
-            "Low-magnification image: {} x {} px, {:.0} µm field, {:.2} µm/px, avg {} (seed {})",
-            w,
-            h,
-            m.request.view.fov_um,
-            m.request.pixel_nm() / 1000.0,
-            m.request.plan.avg,
-            r.seed
-        ),
-        (20, 10),
-        f.clone(),
+        format!("Low-mag image, {w} x {h} px, {:.0} µm field (seed {})", m.request.view.fov_um, r.seed),
+        (20, 8),
+        fig::font(fig::CAPTION).into_font(),
     ))?;
     root.draw(&Text::new(
         format!(
-            "tool {}: peak NCC {:.3}, peak/second {:.2} (box: best, orange: second peak; blue circle: true ring)",
+            "tool {}: NCC {:.3}, peak/second {:.2}",
             if m.result.found { "found" } else { "NOT found" },
             m.result.best.score,
             m.result.ratio
         ),
-        (20, 38),
+        (20, 60),
         f.clone(),
     ))?;
-    root.draw(&Text::new(
-        format!(
-            "tool reference point at ({:.1}, {:.1}) µm (stage)",
-            m.best_stage_nm.0 / 1000.0,
-            m.best_stage_nm.1 / 1000.0
-        ),
-        (20, 64),
-        f,
-    ))?;
-    root.present()?;
+    root.draw(&Text::new("box: best, blue: 2nd peak, yellow: true ring", (20, 110), f))?;
     Ok(())
 }
 
-fn ncc_figure(path: &Path, k: &KeptImage) -> Result<(), Box<dyn Error>> {
-    let map = scan_vision::ncc_map(&to_vision(&k.image), &k.template)?;
+fn ncc_figure<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    map: &scan_vision::NccImage,
+    k: &KeptImage,
+    scale: f64,
+) -> Result<(), Box<dyn Error>>
+where
+    DB::ErrorType: 'static,
+{
     let (w, h) = (map.width(), map.height());
-    let scale = (900.0 / w.max(h) as f64).min(2.0);
-    let (sw, sh) = ((w as f64 * scale) as u32, (h as f64 * scale) as u32);
-    let root = BitMapBackend::new(path, (sw + 40, sh + 80)).into_drawing_area();
-    root.fill(&WHITE)?;
-    let at = (20, 60);
-    for y in 0..sh as i32 {
-        for x in 0..sw as i32 {
-            let v = map.get_pixel(((x as f64 / scale) as u32).min(w - 1), ((y as f64 / scale) as u32).min(h - 1)).0[0];
-            let c = ViridisRGB::get_color_normalized(v.clamp(-0.2, 1.0) as f64, -0.2, 1.0);
-            root.draw_pixel((at.0 + x, at.1 + y), &c)?;
-        }
-    }
+    let at = (20, 130);
+    rgb_blit(root, (w, h), at, scale, |x, y| {
+        let c = ViridisRGB::get_color_normalized(map.get_pixel(x, y).0[0].clamp(-0.2, 1.0) as f64, -0.2, 1.0);
+        (c.0, c.1, c.2)
+    })?;
     let b = k.record.result.best;
-    root.draw(&Circle::new((at.0 + (b.x * scale) as i32, at.1 + (b.y * scale) as i32), 8, RED.stroke_width(2)))?;
+    root.draw(&Circle::new(
+        (at.0 + (b.x * scale) as i32, at.1 + (b.y * scale) as i32),
+        14,
+        fig::VERMILLION.stroke_width(4),
+    ))?;
+    root.draw(&Text::new(
+        format!("NCC of the tool template ({w} x {h})"),
+        (20, 8),
+        fig::font(fig::CAPTION).into_font(),
+    ))?;
     root.draw(&Text::new(
         format!(
-            "NCC map of the tool template over the low-mag image ({w} x {h}), colour -0.2 (dark) .. 1 (yellow); peak {:.3} at ({:.2}, {:.2}) px, second {}",
+            "-0.2 (dark) .. 1 (yellow); peak {:.3}, 2nd {}",
             b.score,
-            b.x,
-            b.y,
             k.record.result.second.map_or("none".into(), |s| format!("{:.3}", s.score))
         ),
-        (20, 15),
-        ("sans-serif", 16).into_font(),
+        (20, 62),
+        fig::font(fig::TEXT).into_font(),
     ))?;
-    root.present()?;
     Ok(())
 }
 
-fn fine_figure(
-    path: &Path,
+fn fine_figure<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
     k: &KeptImage,
     s: &AcquireSettings,
     r: &AcquireRun,
-    zoom: f64,
-) -> Result<(), Box<dyn Error>> {
+    scale: f64,
+) -> Result<(), Box<dyn Error>>
+where
+    DB::ErrorType: 'static,
+{
     let (w, h) = (k.image.width(), k.image.height());
-    let scale = zoom.min(1200.0 / w.max(h) as f64);
-    let (sw, sh) = ((w as f64 * scale) as u32, (h as f64 * scale) as u32);
-    let root = BitMapBackend::new(path, ((sw + 40).max(1100), sh + 110)).into_drawing_area();
-    root.fill(&WHITE)?;
-    let at = (20, 90);
-    blit(&root, &k.image, at, scale)?;
+    let at = (20, 170);
+    blit(root, &k.image, at, scale)?;
     let m = &k.record;
     let req = &m.request;
     let sp = |p: (f64, f64)| {
@@ -534,50 +563,35 @@ fn fine_figure(
     // The first line pair, centred on the hand-over position.
     let c = m.best_stage_nm;
     let half = s.tracker.line_length_nm / 2.0;
-    let orange = RGBColor(240, 140, 20);
-    root.draw(&PathElement::new(vec![sp((c.0 - half, c.1)), sp((c.0 + half, c.1))], orange.stroke_width(2)))?;
-    root.draw(&PathElement::new(vec![sp((c.0, c.1 - half)), sp((c.0, c.1 + half))], orange.stroke_width(2)))?;
+    let line = fig::ORANGE.stroke_width(4);
+    root.draw(&PathElement::new(vec![sp((c.0 - half, c.1)), sp((c.0 + half, c.1))], line))?;
+    root.draw(&PathElement::new(vec![sp((c.0, c.1 - half)), sp((c.0, c.1 + half))], line))?;
     let (tw, th) = (k.template.width() as f64, k.template.height() as f64);
     let b = m.result.best;
-    let green = RGBColor(40, 200, 40);
     root.draw(&Rectangle::new(
         [
             (at.0 + (b.x * scale) as i32, at.1 + (b.y * scale) as i32),
             (at.0 + ((b.x + tw) * scale) as i32, at.1 + ((b.y + th) * scale) as i32),
         ],
-        green.stroke_width(1),
+        fig::SKY_BLUE.stroke_width(3),
     ))?;
-    root.draw(&Circle::new(sp(r.truth_nm), 4, RGBColor(40, 120, 255).stroke_width(2)))?;
-    let f = ("sans-serif", 17).into_font();
+    root.draw(&Circle::new(sp(r.truth_nm), 9, fig::YELLOW.stroke_width(4)))?;
+    let f = fig::font(fig::TEXT).into_font();
     root.draw(&Text::new(
-        format!(
-            "High-magnification window: {} x {} px at {:.1} nm/px in the {} µm tracking field, avg {}",
-            w,
-            h,
-            req.pixel_nm(),
-            req.view.fov_um,
-            req.plan.avg
-        ),
-        (20, 10),
-        f.clone(),
+        format!("High-mag window, {w} x {h} px at {:.1} nm/px", req.pixel_nm()),
+        (20, 8),
+        fig::font(fig::CAPTION).into_font(),
     ))?;
     root.draw(&Text::new(
         format!(
-            "ring: peak NCC {:.3}, ratio {:.2}; orange: the first line scans ({} nm) at the hand-over, blue: true ring",
-            b.score, m.result.ratio, s.tracker.line_length_nm
-        ),
-        (20, 36),
-        f.clone(),
-    ))?;
-    root.draw(&Text::new(
-        format!(
-            "hand-over {:.1} nm from the ring; error at lock (first tracked position) {}",
-            r.handover_error_nm.unwrap_or(f64::NAN),
+            "ring NCC {:.3}, ratio {:.2}; lock error {}",
+            b.score,
+            m.result.ratio,
             r.lock_error_nm.map_or("-".into(), |e| format!("{e:.1} nm"))
         ),
-        (20, 62),
-        f,
+        (20, 60),
+        f.clone(),
     ))?;
-    root.present()?;
+    root.draw(&Text::new("orange: first lines, blue: match, yellow: ring", (20, 110), f))?;
     Ok(())
 }

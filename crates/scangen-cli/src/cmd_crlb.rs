@@ -3,12 +3,14 @@
 use std::error::Error;
 
 use clap::Args;
+use plotters::coord::Shift;
 use plotters::prelude::*;
 use scan_experiments::crlb::{self, CrlbConfig, CrlbResult};
 
 use crate::cmd_plot::{
-    cell, init_fonts, legend, lockstep_exit, positive_list, stats_json, stats_lines, write_csv, CommonArgs, NumList,
+    cell, legend, lockstep_exit, positive_list, stats_json, stats_lines, write_csv, CommonArgs, NumList,
 };
+use crate::fig::{font, BLACK, BLUE, BLUISH_GREEN, CAPTION, GREY, LABEL, ORANGE, REDDISH_PURPLE, TEXT, WIDTH};
 
 #[derive(Args)]
 pub struct CrlbArgs {
@@ -113,12 +115,8 @@ pub fn run(a: CrlbArgs) -> Result<i32, Box<dyn Error>> {
             ]
         }),
     )?;
-    plot(
-        &png,
-        &r,
-        &cfg,
-        &format!("Cramer-Rao bound vs measured noise of one line scan: {} preset, seed {}", c.preset().name(), c.seed),
-    )?;
+    let title = format!("CRLB vs measured noise, seed {}", c.seed);
+    crate::figure!(&png, (WIDTH, 1600), |root| plot(&root, &r, &cfg, &title));
     if c.json {
         let pts: Vec<_> = r
             .points
@@ -190,33 +188,32 @@ pub fn run(a: CrlbArgs) -> Result<i32, Box<dyn Error>> {
             "  measured: repeated scans centred on the truth; closed: tracking (lines follow the last measurement)."
         );
         println!("{}", stats_lines(&r.stats));
-        println!("  wrote {} and {}", csv.display(), png.display());
+        println!("  wrote {}, {} and {}", csv.display(), png.display(), png.with_extension("svg").display());
     }
     Ok(lockstep_exit(&r.stats))
 }
 
-fn plot(path: &std::path::Path, r: &CrlbResult, cfg: &CrlbConfig, title: &str) -> Result<(), Box<dyn Error>> {
-    init_fonts();
-    let root = BitMapBackend::new(path, (1100, 1100)).into_drawing_area();
-    root.fill(&WHITE)?;
-    let (top, rest) = root.split_vertically(70);
-    top.draw(&Text::new(title.to_string(), (20, 10), ("sans-serif", 24).into_font()))?;
+/// (a) position noise of one x line against the probe current, (b) the efficiency.
+fn plot<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    r: &CrlbResult,
+    cfg: &CrlbConfig,
+    title: &str,
+) -> Result<(), Box<dyn Error>>
+where
+    DB::ErrorType: 'static,
+{
+    let (top, rest) = root.split_vertically(105);
+    top.draw(&Text::new(title.to_string(), (20, 8), font(CAPTION).into_font()))?;
     top.draw(&Text::new(
         format!(
-            "ring at the field centre, x line of {} pixels ({:.1} nm) x {} samples, threshold alpha {}, {} updates per current{}",
-            cfg.tracker.pixels,
-            r.pixel_nm,
-            r.samples_per_pixel,
-            cfg.tracker.alpha,
-            cfg.updates,
-            if cfg.keep_levels { ", contrast readjusted per current" } else { "" }
+            "{} px of {:.1} nm × {} samples, α {}",
+            cfg.tracker.pixels, r.pixel_nm, r.samples_per_pixel, cfg.tracker.alpha
         ),
-        (20, 42),
-        ("sans-serif", 16).into_font(),
+        (20, 56),
+        font(TEXT).into_font(),
     ))?;
-    let (upper, lower) = rest.split_vertically(680);
-    let font = ("sans-serif", 16);
-    let desc = ("sans-serif", 18);
+    let (upper, lower) = rest.split_vertically(860);
     let (imin, imax) =
         r.points.iter().fold((f64::INFINITY, 0.0f64), |(a, b), p| (a.min(p.current_pa), b.max(p.current_pa)));
     let xr = (imin / 1.4)..(imax * 1.4);
@@ -227,50 +224,48 @@ fn plot(path: &std::path::Path, r: &CrlbResult, cfg: &CrlbConfig, title: &str) -
         .filter(|v| v.is_finite() && *v > 0.0)
         .collect();
     let ylo = ys.iter().cloned().fold(f64::INFINITY, f64::min) / 1.6;
-    let yhi = ys.iter().cloned().fold(0.0, f64::max) * 1.6;
+    // Room above the data for the legend.
+    let yhi = ys.iter().cloned().fold(0.0, f64::max) * 30.0;
     let mut ch = ChartBuilder::on(&upper)
-        .caption("position noise of one line (x), 1 sigma", ("sans-serif", 19))
+        .caption("(a) position noise of one x line, 1σ", font(CAPTION))
         .margin(15)
-        .x_label_area_size(50)
-        .y_label_area_size(75)
+        .x_label_area_size(80)
+        .y_label_area_size(110)
         .build_cartesian_2d(xr.clone().log_scale(), (ylo..yhi).log_scale())?;
     ch.configure_mesh()
         .x_desc("probe current (pA)")
-        .y_desc("sigma (nm)")
+        .y_desc("σ (nm)")
         .x_label_formatter(&|v| format!("{v}"))
-        .label_style(font)
-        .axis_desc_style(desc)
+        .label_style(font(TEXT))
+        .axis_desc_style(font(LABEL))
         .draw()?;
     let x = |p: &crlb::CrlbPoint| p.current_pa;
-    let black = BLACK;
-    let blue = RGBColor(31, 119, 180);
-    let green = RGBColor(44, 160, 44);
-    let orange = RGBColor(230, 110, 20);
-    let purple = RGBColor(140, 60, 170);
-    ch.draw_series(LineSeries::new(r.points.iter().map(|p| (x(p), p.crlb_nm[0])), black.stroke_width(3)))?
-        .label("Cramer-Rao bound (model)")
-        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], black.stroke_width(3)));
+    ch.draw_series(LineSeries::new(r.points.iter().map(|p| (x(p), p.crlb_nm[0])), BLACK.stroke_width(4)))?
+        .label("Cramér-Rao bound")
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 30, y)], BLACK.stroke_width(4)));
     ch.draw_series(
         r.points
             .iter()
             .filter(|p| p.oracle_nm[0].is_finite())
-            .map(|p| TriangleMarker::new((x(p), p.oracle_nm[0]), 7, blue.filled())),
+            .map(|p| TriangleMarker::new((x(p), p.oracle_nm[0]), 11, BLUE.filled())),
     )?
-    .label("oracle linearised ML on co-simulated pixels")
-    .legend(move |(x, y)| TriangleMarker::new((x + 11, y), 6, blue.filled()));
+    .label("oracle ML, co-simulated")
+    .legend(move |(x, y)| TriangleMarker::new((x + 15, y), 9, BLUE.filled()));
     ch.draw_series(LineSeries::new(
         r.points.iter().filter(|p| p.cog_mc_nm[0].is_finite()).map(|p| (x(p), p.cog_mc_nm[0])),
-        green.stroke_width(2),
+        BLUISH_GREEN.stroke_width(3),
     ))?
-    .label("thresholded CoG, Monte Carlo on the model")
-    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], green.stroke_width(2)));
-    ch.draw_series(r.points.iter().map(|p| Circle::new((x(p), p.measured_nm[0]), 6, orange.filled())))?
-        .label("CoG measured: repeated scans at the truth")
-        .legend(move |(x, y)| Circle::new((x + 11, y), 5, orange.filled()));
-    ch.draw_series(r.points.iter().map(|p| Cross::new((x(p), p.closed_loop_nm[0]), 6, purple.stroke_width(2))))?
-        .label("CoG measured: closed-loop tracking")
-        .legend(move |(x, y)| Cross::new((x + 11, y), 5, purple.stroke_width(2)));
-    legend(&mut ch, SeriesLabelPosition::UpperRight, font)?;
+    .label("CoG, Monte Carlo")
+    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 30, y)], BLUISH_GREEN.stroke_width(3)));
+    ch.draw_series(r.points.iter().map(|p| Circle::new((x(p), p.measured_nm[0]), 9, ORANGE.filled())))?
+        .label("CoG, repeated scans")
+        .legend(move |(x, y)| Circle::new((x + 15, y), 8, ORANGE.filled()));
+    ch.draw_series(
+        r.points.iter().map(|p| Cross::new((x(p), p.closed_loop_nm[0]), 9, REDDISH_PURPLE.stroke_width(4))),
+    )?
+    .label("CoG, closed loop")
+    .legend(move |(x, y)| Cross::new((x + 15, y), 8, REDDISH_PURPLE.stroke_width(4)));
+    legend(&mut ch, SeriesLabelPosition::UpperRight, font(TEXT))?;
 
     let es: Vec<f64> = r
         .points
@@ -281,36 +276,35 @@ fn plot(path: &std::path::Path, r: &CrlbResult, cfg: &CrlbConfig, title: &str) -
     let elo = es.iter().cloned().fold(f64::INFINITY, f64::min).min(1.0) / 2.0;
     let ehi = es.iter().cloned().fold(0.0, f64::max).max(1.0) * 2.0;
     let mut ch = ChartBuilder::on(&lower)
-        .caption("efficiency = CRLB / variance", ("sans-serif", 19))
+        .caption("(b) efficiency = CRLB / variance", font(CAPTION))
         .margin(15)
-        .x_label_area_size(50)
-        .y_label_area_size(75)
+        .x_label_area_size(80)
+        .y_label_area_size(110)
         .build_cartesian_2d(xr.log_scale(), (elo..ehi).log_scale())?;
     ch.configure_mesh()
         .x_desc("probe current (pA)")
         .y_desc("efficiency")
         .x_label_formatter(&|v| format!("{v}"))
-        .label_style(font)
-        .axis_desc_style(desc)
+        .label_style(font(TEXT))
+        .axis_desc_style(font(LABEL))
         .draw()?;
-    ch.draw_series(LineSeries::new([(imin / 1.4, 1.0), (imax * 1.4, 1.0)], black.stroke_width(1)))?;
+    ch.draw_series(LineSeries::new([(imin / 1.4, 1.0), (imax * 1.4, 1.0)], GREY.stroke_width(2)))?;
     ch.draw_series(
         r.points
             .iter()
             .filter(|p| p.oracle_nm[0].is_finite())
-            .map(|p| TriangleMarker::new((x(p), (p.crlb_nm[0] / p.oracle_nm[0]).powi(2)), 7, blue.filled())),
+            .map(|p| TriangleMarker::new((x(p), (p.crlb_nm[0] / p.oracle_nm[0]).powi(2)), 11, BLUE.filled())),
     )?
     .label("oracle ML")
-    .legend(move |(x, y)| TriangleMarker::new((x + 11, y), 6, blue.filled()));
-    ch.draw_series(r.points.iter().map(|p| Circle::new((x(p), p.efficiency[0]), 6, orange.filled())))?
-        .label("CoG, repeated scans")
-        .legend(move |(x, y)| Circle::new((x + 11, y), 5, orange.filled()));
+    .legend(move |(x, y)| TriangleMarker::new((x + 15, y), 9, BLUE.filled()));
+    ch.draw_series(r.points.iter().map(|p| Circle::new((x(p), p.efficiency[0]), 9, ORANGE.filled())))?
+        .label("CoG, repeated")
+        .legend(move |(x, y)| Circle::new((x + 15, y), 8, ORANGE.filled()));
     ch.draw_series(
-        r.points.iter().map(|p| Cross::new((x(p), p.efficiency_closed_loop[0]), 6, purple.stroke_width(2))),
+        r.points.iter().map(|p| Cross::new((x(p), p.efficiency_closed_loop[0]), 9, REDDISH_PURPLE.stroke_width(4))),
     )?
     .label("CoG, closed loop")
-    .legend(move |(x, y)| Cross::new((x + 11, y), 5, purple.stroke_width(2)));
-    legend(&mut ch, SeriesLabelPosition::MiddleRight, font)?;
-    root.present()?;
+    .legend(move |(x, y)| Cross::new((x + 15, y), 8, REDDISH_PURPLE.stroke_width(4)));
+    legend(&mut ch, SeriesLabelPosition::MiddleRight, font(TEXT))?;
     Ok(())
 }

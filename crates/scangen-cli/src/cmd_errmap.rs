@@ -3,13 +3,13 @@
 use std::error::Error;
 
 use clap::Args;
+use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::colors::colormaps::ViridisRGB;
 use scan_experiments::errmap::{self, ErrmapConfig, ErrmapResult};
 
-use crate::cmd_plot::{
-    cell, init_fonts, lockstep_exit, num, positive_f64, stats_json, stats_lines, write_csv, CommonArgs,
-};
+use crate::cmd_plot::{cell, lockstep_exit, num, positive_f64, stats_json, stats_lines, write_csv, CommonArgs};
+use crate::fig::{font, CAPTION, LABEL, ORANGE, TEXT, VERMILLION, WIDTH};
 use crate::json_out::xy;
 
 fn odd_grid(s: &str) -> Result<usize, String> {
@@ -133,9 +133,8 @@ pub fn run(a: ErrmapArgs) -> Result<i32, Box<dyn Error>> {
             ]
         }),
     )?;
-    let title =
-        format!("CoG error over scan offsets (paper Fig. 4): particle, {} preset, seed {}", c.preset().name(), c.seed);
-    plot(&png, &r, &cfg, &title, a.vmax_nm)?;
+    let title = format!("CoG error over offsets (Fig. 4), seed {}", c.seed);
+    crate::figure!(&png, (WIDTH, 1000), |root| plot(&root, &r, &cfg, &title, a.vmax_nm));
     let (ex, ey, e0) = r.err_at_centre_nm;
     if c.json {
         let j = serde_json::json!({
@@ -185,93 +184,94 @@ pub fn run(a: ErrmapArgs) -> Result<i32, Box<dyn Error>> {
             r.noise_inside_nm.0, r.noise_inside_nm.1, r.lost_inside, r.lost_total
         );
         println!("{}", stats_lines(&r.stats));
-        println!("  wrote {} and {}", csv.display(), png.display());
+        println!("  wrote {}, {} and {}", csv.display(), png.display(), png.with_extension("svg").display());
     }
     Ok(lockstep_exit(&r.stats))
 }
 
-fn plot(
-    path: &std::path::Path,
+/// The error map: one cell per offset coloured by |error| (viridis), lost offsets grey with a cross, the inner
+/// box, the pose centre (x) and the area centroid (o); a colour bar on the right.
+fn plot<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
     r: &ErrmapResult,
     cfg: &ErrmapConfig,
     title: &str,
     vmax: f64,
-) -> Result<(), Box<dyn Error>> {
-    init_fonts();
-    let root = BitMapBackend::new(path, (1060, 900)).into_drawing_area();
-    root.fill(&WHITE)?;
-    let (top, body) = root.split_vertically(60);
-    top.draw(&Text::new(title.to_string(), (20, 12), ("sans-serif", 24).into_font()))?;
+) -> Result<(), Box<dyn Error>>
+where
+    DB::ErrorType: 'static,
+{
+    let (top, body) = root.split_vertically(100);
+    top.draw(&Text::new(title.to_string(), (20, 8), font(CAPTION).into_font()))?;
     top.draw(&Text::new(
         format!(
-            "max |error| inside the ±{:.1} µm box: {:.0} nm (vs. pose ×), {:.0} nm (vs. area centroid o); colour saturates at {:.0} nm",
+            "max |error| in ±{:.1} µm: {:.0} nm (× pose), {:.0} nm (o centroid)",
             cfg.box_nm / 1000.0,
             r.max_err_inside_nm,
             r.max_err_centroid_inside_nm,
-            vmax
         ),
-        (20, 40),
-        ("sans-serif", 17).into_font(),
+        (20, 54),
+        font(TEXT).into_font(),
     ))?;
-    let (main, bar) = body.split_horizontally(900);
+    let (main, bar) = body.split_horizontally(WIDTH - 190);
     let h = cfg.step_nm / 2000.0; // half a cell, um
     let lim = r.offsets_nm.last().copied().unwrap_or(0.0) / 1000.0 + h;
     let mut chart = ChartBuilder::on(&main)
         .margin(20)
-        .x_label_area_size(55)
-        .y_label_area_size(70)
+        .x_label_area_size(80)
+        .y_label_area_size(100)
         .build_cartesian_2d(-lim..lim, -lim..lim)?;
     chart
         .configure_mesh()
         .disable_mesh()
-        .x_desc("x offset of the line pair from the particle centre (µm)")
+        .x_desc("x offset of the line pair (µm)")
         .y_desc("y offset (µm)")
+        .x_labels(5)
+        .y_labels(5)
         .x_label_formatter(&|v| format!("{:.1}", (v * 10.0).round() / 10.0 + 0.0))
         .y_label_formatter(&|v| format!("{:.1}", (v * 10.0).round() / 10.0 + 0.0))
-        .label_style(("sans-serif", 17))
-        .axis_desc_style(("sans-serif", 19))
+        .label_style(font(TEXT))
+        .axis_desc_style(font(LABEL))
         .draw()?;
     for p in &r.points {
         let (x, y) = (p.off_x_nm / 1000.0, p.off_y_nm / 1000.0);
         let rect = [(x - h, y - h), (x + h, y + h)];
         if p.lost.is_some() {
             chart.draw_series(std::iter::once(Rectangle::new(rect, RGBColor(160, 160, 160).filled())))?;
-            chart.draw_series(std::iter::once(Cross::new((x, y), 6, BLACK.stroke_width(2))))?;
+            chart.draw_series(std::iter::once(Cross::new((x, y), 8, BLACK.stroke_width(3))))?;
         } else {
             let col = ViridisRGB.get_color_normalized(p.err_nm.min(vmax) as f32, 0.0, vmax as f32);
             chart.draw_series(std::iter::once(Rectangle::new(rect, col.filled())))?;
         }
     }
     let b = cfg.box_nm / 1000.0;
-    chart.draw_series(std::iter::once(Rectangle::new([(-b, -b), (b, b)], WHITE.stroke_width(3))))?;
-    chart.draw_series(std::iter::once(Rectangle::new([(-b, -b), (b, b)], BLACK.stroke_width(1))))?;
-    chart.draw_series(std::iter::once(Text::new(
-        format!("±{b} µm"),
-        (-b + 0.02, b - 0.02),
-        ("sans-serif", 17).into_font().color(&WHITE),
-    )))?;
-    chart.draw_series(std::iter::once(Cross::new((0.0, 0.0), 9, RED.stroke_width(3))))?;
+    chart.draw_series(std::iter::once(Rectangle::new([(-b, -b), (b, b)], WHITE.stroke_width(5))))?;
+    chart.draw_series(std::iter::once(Rectangle::new([(-b, -b), (b, b)], BLACK.stroke_width(2))))?;
+    chart.draw_series(std::iter::once(Cross::new((0.0, 0.0), 14, VERMILLION.stroke_width(5))))?;
     let (cx, cy) = ((r.centroid_nm.0 - cfg.centre_nm.0) / 1000.0, (r.centroid_nm.1 - cfg.centre_nm.1) / 1000.0);
-    chart.draw_series(std::iter::once(Circle::new((cx, cy), 7, RED.stroke_width(2))))?;
-    chart.draw_series(std::iter::once(Text::new(
-        "×: pose centre, o: area centroid".to_string(),
-        (-lim + 0.03, -lim + 0.07),
-        ("sans-serif", 16).into_font().color(&WHITE),
-    )))?;
+    chart.draw_series(std::iter::once(Circle::new((cx, cy), 12, ORANGE.stroke_width(4))))?;
+    if r.lost_total > 0 {
+        chart.draw_series(std::iter::once(Text::new(
+            "grey ×: lost",
+            (-lim + 0.03, -lim + 0.1),
+            font(TEXT).into_font().color(&WHITE),
+        )))?;
+    }
     // Colour bar.
     let mut cb = ChartBuilder::on(&bar)
         .margin_top(20)
-        .margin_bottom(75)
+        .margin_bottom(100)
         .margin_right(10)
-        .y_label_area_size(60)
+        .y_label_area_size(110)
         .build_cartesian_2d(0.0..1.0, 0.0..vmax)?;
     cb.configure_mesh()
         .disable_mesh()
         .disable_x_axis()
         .y_desc("|error| (nm)")
+        .y_labels(5)
         .y_label_formatter(&|v| format!("{v:.0}"))
-        .label_style(("sans-serif", 16))
-        .axis_desc_style(("sans-serif", 18))
+        .label_style(font(TEXT))
+        .axis_desc_style(font(LABEL))
         .draw()?;
     let steps = 200;
     cb.draw_series((0..steps).map(|k| {
@@ -279,6 +279,5 @@ fn plot(
         let v1 = vmax * (k + 1) as f64 / steps as f64;
         Rectangle::new([(0.0, v0), (1.0, v1)], ViridisRGB.get_color_normalized(v0 as f32, 0.0, vmax as f32).filled())
     }))?;
-    root.present()?;
     Ok(())
 }

@@ -2,16 +2,18 @@
 //! connected line scans on a square that the core's beam transform rotates to follow; and a rate sweep.
 
 use std::error::Error;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use clap::Args;
+use plotters::coord::Shift;
 use plotters::prelude::*;
 use scan_experiments::rotate::{self, RotateConfig, RotateResult};
 
 use crate::cmd_plot::{
-    cell, finite_f64, init_fonts, legend, lockstep_exit, num, padded_range, positive_f64, positive_list, stats_json,
-    stats_lines, write_csv, NumList, PresetArg,
+    cell, finite_f64, legend, lockstep_exit, num, padded_range, positive_f64, positive_list, stats_json, stats_lines,
+    write_csv, NumList, PresetArg,
 };
+use crate::fig::{self, CAPTION, LABEL, TEXT};
 use crate::json_out::xy;
 
 fn nonzero_f64(s: &str) -> Result<f64, String> {
@@ -223,13 +225,8 @@ pub fn run(a: RotateArgs) -> Result<i32, Box<dyn Error>> {
             ]
         }),
     )?;
-    let title = format!(
-        "Rotation tracking: cross turning at {} °/s, square rotated by the beam transform; {} preset, seed {}",
-        cfg.rate_dps,
-        preset.name(),
-        cfg.seed
-    );
-    plot(&png, &r, &cfg, &title)?;
+    let title = format!("Rotation tracking at {} °/s, seed {}", cfg.rate_dps, cfg.seed);
+    crate::figure!(&png, (fig::WIDTH, 2600), |root| plot(&root, &r, &cfg, &title));
     let s = &r.summary;
     let deg = |mrad: f64| mrad * 1e-3_f64.to_degrees();
     if a.json {
@@ -332,7 +329,13 @@ pub fn run(a: RotateArgs) -> Result<i32, Box<dyn Error>> {
             }
         }
         println!("{}", stats_lines(&r.stats));
-        println!("  wrote {}, {} and {}", csv.display(), csv_sweep.display(), png.display());
+        println!(
+            "  wrote {}, {}, {} and {}",
+            csv.display(),
+            csv_sweep.display(),
+            png.display(),
+            png.with_extension("svg").display()
+        );
     }
     Ok(lockstep_exit(&r.stats))
 }
@@ -346,35 +349,34 @@ fn sym(v: impl Iterator<Item = f64>) -> f64 {
     lo.abs().max(hi.abs())
 }
 
-fn plot(path: &Path, r: &RotateResult, cfg: &RotateConfig, title: &str) -> Result<(), Box<dyn Error>> {
-    init_fonts();
-    let root = BitMapBackend::new(path, (1200, 1500)).into_drawing_area();
-    root.fill(&WHITE)?;
-    let (top, rest) = root.split_vertically(45);
-    top.draw(&Text::new(title.to_string(), (20, 10), ("sans-serif", 22).into_font()))?;
+/// (a) angle over time, (b) angle error, (c) centre error, (d) the rate sweep.
+fn plot<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    r: &RotateResult,
+    cfg: &RotateConfig,
+    title: &str,
+) -> Result<(), Box<dyn Error>>
+where
+    DB::ErrorType: 'static,
+{
+    let (top, rest) = root.split_vertically(60);
+    top.draw(&Text::new(title.to_string(), (20, 10), fig::font(CAPTION).into_font()))?;
     let panels = rest.split_evenly((4, 1));
-    let font = ("sans-serif", 16);
-    let desc = ("sans-serif", 18);
-    let cap = ("sans-serif", 19);
-    let blue = RGBColor(31, 119, 180);
-    let orange = RGBColor(230, 110, 20);
-    let green = RGBColor(44, 160, 44);
+    let font = fig::font(TEXT);
+    let desc = fig::font(LABEL);
+    let cap = fig::font(CAPTION);
+    let blue = fig::BLUE;
+    let orange = fig::ORANGE;
     let t_end = r.trace.last().map(|p| p.t_s * 1000.0).unwrap_or(1.0).max(1.0) * 1.01;
     let s = &r.summary;
 
     // (a) Angle vs time: truth (line) and tracked (dots), continuous.
     let (lo, hi) = range_of(r.trace.iter().flat_map(|p| [p.true_angle_deg, p.angle_deg]));
     let mut ch = ChartBuilder::on(&panels[0])
-        .caption(
-            format!(
-                "(a) angle, continuous: true (line) and tracked (dots); turned {:.0}° in {} poses at {:.0} Hz",
-                s.true_turn_deg, s.updates, r.achieved_rate_hz
-            ),
-            cap,
-        )
-        .margin(12)
-        .x_label_area_size(45)
-        .y_label_area_size(70)
+        .caption(format!("(a) angle: turned {:.0}° in {} poses", s.true_turn_deg, s.updates), cap)
+        .margin(15)
+        .x_label_area_size(80)
+        .y_label_area_size(110)
         .build_cartesian_2d(0.0..t_end, lo..hi)?;
     ch.configure_mesh()
         .x_desc("time (ms)")
@@ -386,31 +388,22 @@ fn plot(path: &Path, r: &RotateResult, cfg: &RotateConfig, title: &str) -> Resul
         .draw()?;
     ch.draw_series(LineSeries::new(r.trace.iter().map(|p| (p.t_s * 1000.0, p.true_angle_deg)), blue.stroke_width(2)))?
         .label("true")
-        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], blue.stroke_width(2)));
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 30, y)], blue.stroke_width(2)));
     let every = (r.trace.len() / 150).max(1);
     ch.draw_series(
-        r.trace.iter().step_by(every).map(|p| Circle::new((p.t_s * 1000.0, p.angle_deg), 3, orange.filled())),
+        r.trace.iter().step_by(every).map(|p| Circle::new((p.t_s * 1000.0, p.angle_deg), 5, orange.filled())),
     )?
     .label(if every > 1 { format!("tracked (every {every}th pose)") } else { "tracked".into() })
-    .legend(move |(x, y)| Circle::new((x + 10, y), 3, orange.filled()));
+    .legend(move |(x, y)| Circle::new((x + 10, y), 5, orange.filled()));
     legend(&mut ch, SeriesLabelPosition::UpperLeft, font)?;
 
     // (b) Angle error.
     let e = sym(r.trace.iter().map(|p| p.angle_err_mrad)).max(1.0);
     let mut ch = ChartBuilder::on(&panels[1])
-        .caption(
-            format!(
-                "(b) angle error (tracked - true): RMS {:.2} mrad ({:.3}°), max {:.2} mrad; predicted 1σ from position noise {:.2} mrad",
-                s.angle_rms_mrad,
-                s.angle_rms_mrad * 1e-3_f64.to_degrees(),
-                s.angle_max_abs_mrad,
-                s.predicted_angle_noise_mrad
-            ),
-            cap,
-        )
-        .margin(12)
-        .x_label_area_size(45)
-        .y_label_area_size(70)
+        .caption(format!("(b) angle error: RMS {:.2}, max {:.2} mrad", s.angle_rms_mrad, s.angle_max_abs_mrad), cap)
+        .margin(15)
+        .x_label_area_size(80)
+        .y_label_area_size(110)
         .build_cartesian_2d(0.0..t_end, -e..e)?;
     ch.configure_mesh()
         .x_desc("time (ms)")
@@ -420,24 +413,18 @@ fn plot(path: &Path, r: &RotateResult, cfg: &RotateConfig, title: &str) -> Resul
         .label_style(font)
         .axis_desc_style(desc)
         .draw()?;
-    ch.draw_series(r.trace.iter().map(|p| Circle::new((p.t_s * 1000.0, p.angle_err_mrad), 2, blue.filled())))?
+    ch.draw_series(r.trace.iter().map(|p| Circle::new((p.t_s * 1000.0, p.angle_err_mrad), 4, blue.filled())))?
         .label("angle error")
-        .legend(move |(x, y)| Circle::new((x + 10, y), 3, blue.filled()));
+        .legend(move |(x, y)| Circle::new((x + 15, y), 6, blue.filled()));
     legend(&mut ch, SeriesLabelPosition::UpperRight, font)?;
 
     // (c) Position error.
     let e = sym(r.trace.iter().flat_map(|p| [p.err_nm.0, p.err_nm.1])).max(1.0);
     let mut ch = ChartBuilder::on(&panels[2])
-        .caption(
-            format!(
-                "(c) centre error (measured - true): RMS x {:.2} nm, y {:.2} nm, max {:.1} nm; 1σ {:.2}/{:.2} nm",
-                s.pos_rms_nm.0, s.pos_rms_nm.1, s.pos_max_nm, s.pos_noise_nm.0, s.pos_noise_nm.1
-            ),
-            cap,
-        )
-        .margin(12)
-        .x_label_area_size(45)
-        .y_label_area_size(70)
+        .caption(format!("(c) centre error: RMS x {:.1}, y {:.1} nm", s.pos_rms_nm.0, s.pos_rms_nm.1), cap)
+        .margin(15)
+        .x_label_area_size(80)
+        .y_label_area_size(110)
         .build_cartesian_2d(0.0..t_end, -e..e)?;
     ch.configure_mesh()
         .x_desc("time (ms)")
@@ -447,12 +434,12 @@ fn plot(path: &Path, r: &RotateResult, cfg: &RotateConfig, title: &str) -> Resul
         .label_style(font)
         .axis_desc_style(desc)
         .draw()?;
-    ch.draw_series(r.trace.iter().map(|p| Circle::new((p.t_s * 1000.0, p.err_nm.0), 2, blue.filled())))?
+    ch.draw_series(r.trace.iter().map(|p| Circle::new((p.t_s * 1000.0, p.err_nm.0), 4, blue.filled())))?
         .label("x")
-        .legend(move |(x, y)| Circle::new((x + 10, y), 3, blue.filled()));
-    ch.draw_series(r.trace.iter().map(|p| Circle::new((p.t_s * 1000.0, p.err_nm.1), 2, green.filled())))?
+        .legend(move |(x, y)| Circle::new((x + 15, y), 6, blue.filled()));
+    ch.draw_series(r.trace.iter().map(|p| TriangleMarker::new((p.t_s * 1000.0, p.err_nm.1), 5, orange.filled())))?
         .label("y")
-        .legend(move |(x, y)| Circle::new((x + 10, y), 3, green.filled()));
+        .legend(move |(x, y)| TriangleMarker::new((x + 15, y), 7, orange.filled()));
     legend(&mut ch, SeriesLabelPosition::UpperRight, font)?;
 
     // (d) Rate sweep: how far the square lagged the pattern, and the largest angle error, per rate, against the
@@ -461,17 +448,17 @@ fn plot(path: &Path, r: &RotateResult, cfg: &RotateConfig, title: &str) -> Resul
     let rmax = r.sweep.iter().map(|p| p.rate_dps).fold(1000.0, f64::max) * 1.08;
     let caption = match (r.max_tracked_dps, r.min_failed_dps) {
         (Some(v), Some(f)) => {
-            format!("(d) rate sweep, {} ms per rate: highest tracked {v:.0} °/s (lost at {f:.0} °/s)", cfg.sweep_ms)
+            format!("(d) sweep: tracked to {v:.0} °/s, lost at {f:.0}")
         }
-        (Some(v), None) => format!("(d) rate sweep, {} ms per rate: all tracked up to {v:.0} °/s", cfg.sweep_ms),
-        (None, _) if r.sweep.is_empty() => "(d) rate sweep: not run (--sweep none)".to_string(),
+        (Some(v), None) => format!("(d) sweep: all tracked up to {v:.0} °/s"),
+        (None, _) if r.sweep.is_empty() => "(d) rate sweep: not run".to_string(),
         (None, _) => "(d) rate sweep: none tracked".to_string(),
     };
     let mut ch = ChartBuilder::on(&panels[3])
         .caption(caption, cap)
-        .margin(12)
-        .x_label_area_size(45)
-        .y_label_area_size(70)
+        .margin(15)
+        .x_label_area_size(80)
+        .y_label_area_size(110)
         .build_cartesian_2d(0.0..rmax, 0.0..range * 1.3)?;
     ch.configure_mesh()
         .x_desc("rotation rate (°/s)")
@@ -481,26 +468,29 @@ fn plot(path: &Path, r: &RotateResult, cfg: &RotateConfig, title: &str) -> Resul
         .label_style(font)
         .axis_desc_style(desc)
         .draw()?;
-    ch.draw_series(LineSeries::new([(0.0, range), (rmax, range)], RED.stroke_width(2)))?
-        .label(format!("rotation range {range}° (lost beyond)"))
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED.stroke_width(2)));
+    ch.draw_series(LineSeries::new([(0.0, range), (rmax, range)], fig::GREY.stroke_width(3)))?
+        .label(format!("rotation range {range}°"))
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 30, y)], fig::GREY.stroke_width(3)));
     let tracked: Vec<_> = r.sweep.iter().filter(|p| p.tracked).collect();
     ch.draw_series(tracked.iter().map(|p| Circle::new((p.rate_dps, p.max_square_lag_deg), 5, orange.filled())))?
-        .label("tracked: max |square angle - true angle|")
-        .legend(move |(x, y)| Circle::new((x + 10, y), 4, orange.filled()));
+        .label("max square lag")
+        .legend(move |(x, y)| Circle::new((x + 15, y), 7, orange.filled()));
     ch.draw_series(
         tracked
             .iter()
-            .map(|p| Circle::new((p.rate_dps, p.angle_max_abs_mrad * 1e-3_f64.to_degrees()), 5, blue.filled())),
+            .map(|p| Circle::new((p.rate_dps, p.angle_max_abs_mrad * 1e-3_f64.to_degrees()), 8, blue.filled())),
     )?
-    .label("tracked: max |angle error|")
-    .legend(move |(x, y)| Circle::new((x + 10, y), 4, blue.filled()));
-    ch.draw_series(
-        r.sweep.iter().filter(|p| !p.tracked).map(|p| Cross::new((p.rate_dps, range * 1.1), 7, RED.stroke_width(3))),
-    )?
-    .label("lost")
-    .legend(|(x, y)| Cross::new((x + 10, y), 5, RED.stroke_width(2)));
+    .label("max |angle error|")
+    .legend(move |(x, y)| Circle::new((x + 15, y), 7, blue.filled()));
+    // A lost rate has no error to show: a vertical line at that rate, not a point at a made-up height.
+    let lost: Vec<f64> = r.sweep.iter().filter(|p| !p.tracked).map(|p| p.rate_dps).collect();
+    if !lost.is_empty() {
+        ch.draw_series(
+            lost.iter().map(|&v| PathElement::new(vec![(v, 0.0), (v, range * 1.3)], fig::VERMILLION.stroke_width(3))),
+        )?
+        .label("lost (no error value)")
+        .legend(|(x, y)| PathElement::new(vec![(x + 15, y - 12), (x + 15, y + 12)], fig::VERMILLION.stroke_width(3)));
+    }
     legend(&mut ch, SeriesLabelPosition::UpperLeft, font)?;
-    root.present()?;
     Ok(())
 }

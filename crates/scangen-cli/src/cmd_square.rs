@@ -9,15 +9,16 @@ use std::path::{Path, PathBuf};
 use clap::Args;
 use clap::ValueEnum;
 use indicatif::ProgressBar;
+use plotters::coord::Shift;
 use plotters::prelude::*;
 use rtl_sim::RtlCore;
 use scan_experiments::square::{self, Init, PathSpec, SquareConfig, SquareError, SquareObserver, SquareResult};
 use scan_experiments::Preset;
 
 use crate::cmd_plot::{
-    cell, init_fonts, legend, lockstep_exit, num, padded_range, positive_f64, stats_json, stats_lines, write_csv,
-    PresetArg,
+    cell, legend, lockstep_exit, num, padded_range, positive_f64, stats_json, stats_lines, write_csv, PresetArg,
 };
+use crate::fig::{self, CAPTION, LABEL, TEXT};
 use crate::json_out::xy;
 use crate::out::OutDir;
 
@@ -266,22 +267,21 @@ pub fn run(a: SquareArgs) -> Result<i32, Box<dyn Error>> {
     write_series(&csv, &r)?;
     write_trace(&csv_trace, &r)?;
     let title = format!(
-        "Trajectory control along {}: {} preset, seed {}{}",
-        describe_short(&cfg),
-        cfg.preset.name(),
+        "Trajectory control, seed {}{}",
         cfg.seed,
         if r.stats.lockstep { ", RTL in lockstep" } else { ", golden model" }
     );
-    plot(&png, &r, &cfg, &title)?;
+    crate::figure!(&png, (fig::WIDTH, 2700), |root| plot(&root, &r, &cfg, &title));
     if a.json {
         crate::json_out::print("square", json(&cfg, &r, &csv, &csv_trace, &png, a.vcd.as_deref()))?;
     } else {
         print_summary(&cfg, &r);
         println!(
-            "  wrote {}, {} and {}{}",
+            "  wrote {}, {}, {} and {}{}",
             csv.display(),
             csv_trace.display(),
             png.display(),
+            png.with_extension("svg").display(),
             a.vcd.as_ref().map(|v| format!(" and {}", v.display())).unwrap_or_default()
         );
     }
@@ -298,12 +298,7 @@ pub fn run(a: SquareArgs) -> Result<i32, Box<dyn Error>> {
 fn describe_short(cfg: &SquareConfig) -> String {
     match &cfg.path {
         PathSpec::Square { side_nm, edge_s, .. } => {
-            format!(
-                "{} µm square, {} ms per edge ({:.0} µm/s)",
-                side_nm / 1000.0,
-                edge_s * 1000.0,
-                side_nm / edge_s / 1000.0
-            )
+            format!("{} µm square at {:.0} µm/s", side_nm / 1000.0, side_nm / edge_s / 1000.0)
         }
         PathSpec::Waypoints { waypoints, .. } => format!("{} waypoints", waypoints.len()),
     }
@@ -629,22 +624,25 @@ fn range_of(v: impl Iterator<Item = f64>, pad_frac: f64) -> (f64, f64) {
 
 /// Fig. 9 and more: (a) x and y over time with the set points, (b) the path in the plane, (c) the deviation
 /// from the path over time, (d) brightness/contrast tracking.
-fn plot(path: &Path, r: &SquareResult, cfg: &SquareConfig, title: &str) -> Result<(), Box<dyn Error>> {
-    init_fonts();
-    let root = BitMapBackend::new(path, (1500, 1150)).into_drawing_area();
-    root.fill(&WHITE)?;
-    let (top, rest) = root.split_vertically(45);
-    top.draw(&Text::new(title.to_string(), (20, 10), ("sans-serif", 24).into_font()))?;
-    let (upper, lower) = rest.split_vertically(560);
-    let (pa, pb) = upper.split_horizontally(930);
-    let (pc, pd) = lower.split_horizontally(930);
-    let font = ("sans-serif", 15);
-    let desc = ("sans-serif", 17);
-    let cap = ("sans-serif", 18);
-    let blue = RGBColor(31, 119, 180);
-    let orange = RGBColor(230, 110, 20);
-    let green = RGBColor(44, 160, 44);
-    let grey = RGBColor(120, 120, 120);
+fn plot<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    r: &SquareResult,
+    cfg: &SquareConfig,
+    title: &str,
+) -> Result<(), Box<dyn Error>>
+where
+    DB::ErrorType: 'static,
+{
+    let (top, rest) = root.split_vertically(60);
+    top.draw(&Text::new(title.to_string(), (20, 10), fig::font(CAPTION).into_font()))?;
+    let panels = rest.split_evenly((4, 1));
+    let (pa, pb, pc, pd) = (&panels[0], &panels[1], &panels[2], &panels[3]);
+    let font = fig::font(TEXT);
+    let desc = fig::font(LABEL);
+    let cap = fig::font(CAPTION);
+    let blue = fig::BLUE;
+    let orange = fig::ORANGE;
+    let grey = fig::GREY;
     let ms = |t: f64| t * 1000.0;
     let t_lo = ms(r.trace.first().map_or(0.0, |p| p.t_s));
     let t_hi = ms(r.trace.last().map_or(1.0, |p| p.t_s)).max(t_lo + 1e-3);
@@ -655,39 +653,43 @@ fn plot(path: &Path, r: &SquareResult, cfg: &SquareConfig, title: &str) -> Resul
     let (lo, hi) = range_of(tr.iter().flat_map(|p| [p.x_nm, p.y_nm]).map(|v| v / 1000.0), 0.06);
     let total = r.total_time_s.map(|t| format!("{:.1} ms", t * 1000.0)).unwrap_or_else(|| "not reached".into());
     let mut ch = ChartBuilder::on(&pa)
-        .caption(
-            format!(
-                "(a) position over path time: set point (thin) and robot (thick); total time {total}, {:.0} Hz updates",
-                r.achieved_rate_hz
-            ),
-            cap,
-        )
-        .margin(12)
-        .x_label_area_size(45)
-        .y_label_area_size(65)
+        .caption(format!("(a) position; total time {total}"), cap)
+        .margin(15)
+        .x_label_area_size(80)
+        .y_label_area_size(110)
         .build_cartesian_2d(t_lo..t_hi, lo..hi)?;
     ch.configure_mesh()
         .x_desc("path time (ms)")
         .y_desc("position (µm)")
+        .y_labels(6)
         .x_label_formatter(&|v| format!("{v:.0}"))
-        .y_label_formatter(&|v| format!("{:.0}", v.round() + 0.0))
+        .y_label_formatter(&|v| {
+            if hi - lo < 8.0 {
+                format!("{:.1}", (v * 10.0).round() / 10.0 + 0.0)
+            } else {
+                format!("{:.0}", v.round() + 0.0)
+            }
+        })
         .label_style(font)
         .axis_desc_style(desc)
         .draw()?;
-    for (is_y, col, name) in [(false, blue, "x"), (true, orange, "y")] {
+    // Robot: thick light lines; set points: dashed dark lines of the same hue on top, so both stay visible.
+    for (is_y, robot, set, name) in [(false, fig::SKY_BLUE, blue, "x"), (true, orange, fig::VERMILLION, "y")] {
         let pick = move |p: (f64, f64)| if is_y { p.1 } else { p.0 };
         ch.draw_series(LineSeries::new(
             tr.iter().map(|p| (ms(p.t_s), pick((p.x_nm, p.y_nm)) / 1000.0)),
-            col.stroke_width(3),
+            robot.stroke_width(7),
         ))?
-        .label(format!("{name} robot (true)"))
-        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(3)));
-        ch.draw_series(LineSeries::new(
+        .label(format!("{name} robot"))
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 30, y)], robot.stroke_width(7)));
+        ch.draw_series(DashedLineSeries::new(
             tr.iter().map(|p| (ms(p.t_s), pick(r.set_point(p.t_s)) / 1000.0)),
-            BLACK.stroke_width(1),
+            14,
+            8,
+            set.stroke_width(3),
         ))?
         .label(format!("{name} set point"))
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(1)));
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 12, y)], set.stroke_width(3)));
     }
     legend(&mut ch, SeriesLabelPosition::UpperRight, font)?;
 
@@ -697,38 +699,42 @@ fn plot(path: &Path, r: &SquareResult, cfg: &SquareConfig, title: &str) -> Resul
     let (ylo, yhi) = range_of(verts.iter().map(|v| v.1 / 1000.0).chain(tr.iter().map(|p| p.y_nm / 1000.0)), 0.08);
     let (cx, cy, half) = ((xlo + xhi) / 2.0, (ylo + yhi) / 2.0, ((xhi - xlo).max(yhi - ylo)) / 2.0);
     let mut ch = ChartBuilder::on(&pb)
-        .caption("(b) in the plane: path (black), robot (blue), tracked (dots)", cap)
-        .margin(12)
-        .x_label_area_size(45)
-        .y_label_area_size(55)
+        .caption(format!("(b) in the plane: {}", describe_short(cfg)), cap)
+        .margin(15)
+        .x_label_area_size(80)
+        .y_label_area_size(110)
         .build_cartesian_2d(cx - half..cx + half, cy - half..cy + half)?;
     ch.configure_mesh().x_desc("x (µm)").y_desc("y (µm)").label_style(font).axis_desc_style(desc).draw()?;
-    ch.draw_series(LineSeries::new(verts.iter().map(|v| (v.0 / 1000.0, v.1 / 1000.0)), BLACK.stroke_width(1)))?;
-    ch.draw_series(LineSeries::new(tr.iter().map(|p| (p.x_nm / 1000.0, p.y_nm / 1000.0)), blue.stroke_width(2)))?;
+    ch.draw_series(LineSeries::new(verts.iter().map(|v| (v.0 / 1000.0, v.1 / 1000.0)), BLACK.stroke_width(2)))?
+        .label("path")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 30, y)], BLACK.stroke_width(2)));
+    ch.draw_series(LineSeries::new(tr.iter().map(|p| (p.x_nm / 1000.0, p.y_nm / 1000.0)), blue.stroke_width(3)))?
+        .label("robot")
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 30, y)], blue.stroke_width(3)));
     ch.draw_series(
-        r.series.iter().map(|p| Circle::new((p.tracked_nm.0 / 1000.0, p.tracked_nm.1 / 1000.0), 2, orange.filled())),
-    )?;
-    for l in &r.lost {
-        ch.draw_series(std::iter::once(Cross::new(
-            (l.last_known_nm.0 / 1000.0, l.last_known_nm.1 / 1000.0),
-            8,
-            RED.stroke_width(3),
-        )))?;
+        r.series.iter().map(|p| Circle::new((p.tracked_nm.0 / 1000.0, p.tracked_nm.1 / 1000.0), 4, orange.filled())),
+    )?
+    .label("tracked")
+    .legend(move |(x, y)| Circle::new((x + 15, y), 6, orange.filled()));
+    if !r.lost.is_empty() {
+        ch.draw_series(r.lost.iter().map(|l| {
+            Cross::new((l.last_known_nm.0 / 1000.0, l.last_known_nm.1 / 1000.0), 12, fig::VERMILLION.stroke_width(4))
+        }))?
+        .label("lost (last known)")
+        .legend(|(x, y)| Cross::new((x + 15, y), 9, fig::VERMILLION.stroke_width(4)));
     }
+    legend(&mut ch, SeriesLabelPosition::UpperRight, font)?;
 
     // (c) deviation over time.
     let dmax = r.deviation_true.max_nm.max(r.deviation_tracked.max_nm).max(130.0) * 1.1;
     let mut ch = ChartBuilder::on(&pc)
         .caption(
-            format!(
-                "(c) deviation from the path: true max {:.0} nm, RMS {:.0} nm; mid-edge max {:.0} nm; tracked max {:.0} nm",
-                r.deviation_true.max_nm, r.deviation_true.rms_nm, r.deviation_mid_edge.max_nm, r.deviation_tracked.max_nm
-            ),
+            format!("(c) deviation: max {:.0} nm, RMS {:.0} nm", r.deviation_true.max_nm, r.deviation_true.rms_nm),
             cap,
         )
-        .margin(12)
-        .x_label_area_size(45)
-        .y_label_area_size(65)
+        .margin(15)
+        .x_label_area_size(80)
+        .y_label_area_size(110)
         .build_cartesian_2d(t_lo..t_hi, 0.0..dmax)?;
     ch.configure_mesh()
         .x_desc("path time (ms)")
@@ -743,30 +749,30 @@ fn plot(path: &Path, r: &SquareResult, cfg: &SquareConfig, title: &str) -> Resul
         ch.draw_series(LineSeries::new([(t, 0.0), (t, dmax)], grey.mix(0.5).stroke_width(1)))?;
     }
     if is_papers(cfg) {
-        ch.draw_series(LineSeries::new([(t_lo, 120.0), (t_hi, 120.0)], RED.stroke_width(2)))?
+        ch.draw_series(DashedLineSeries::new([(t_lo, 120.0), (t_hi, 120.0)], 14, 8, BLACK.stroke_width(3)))?
             .label("paper: < 120 nm")
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED.stroke_width(2)));
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 12, y)], BLACK.stroke_width(3)));
     }
     ch.draw_series(LineSeries::new(
         tr.iter().map(|p| (ms(p.t_s), r.path.distance_to_polyline_nm((p.x_nm, p.y_nm)))),
-        blue.stroke_width(1),
+        blue.stroke_width(2),
     ))?
     .label("robot (true)")
-    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], blue.stroke_width(2)));
-    ch.draw_series(r.series.iter().map(|p| Circle::new((ms(p.t_s), p.tracked_deviation_nm), 2, orange.filled())))?
+    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 30, y)], blue.stroke_width(3)));
+    ch.draw_series(r.series.iter().map(|p| Circle::new((ms(p.t_s), p.tracked_deviation_nm), 4, orange.filled())))?
         .label("tracked")
-        .legend(move |(x, y)| Circle::new((x + 10, y), 3, orange.filled()));
+        .legend(move |(x, y)| Circle::new((x + 15, y), 6, orange.filled()));
     legend(&mut ch, SeriesLabelPosition::UpperRight, font)?;
 
     // (d) brightness/contrast: p_max and p_min relative to the set points.
     let bc = &r.bc;
     let caption = match (bc.enabled, bc.set_points) {
         (true, Some(_)) => format!(
-            "(d) line extremes vs set points: final p_max {:+.1} %, p_min {:+.1} %",
+            "(d) extremes: final p_max {:+.1} %, p_min {:+.1} %",
             bc.final_rel_err.0 * 100.0,
             bc.final_rel_err.1 * 100.0
         ),
-        _ => "(d) line extremes (brightness/contrast tracking off)".to_string(),
+        _ => "(d) line extremes (B/C tracking off)".to_string(),
     };
     let refs = bc.set_points.unwrap_or_else(|| {
         let n = r.series.len().clamp(1, 10);
@@ -789,9 +795,9 @@ fn plot(path: &Path, r: &SquareResult, cfg: &SquareConfig, title: &str) -> Resul
     );
     let mut ch = ChartBuilder::on(&pd)
         .caption(caption, cap)
-        .margin(12)
-        .x_label_area_size(45)
-        .y_label_area_size(55)
+        .margin(15)
+        .x_label_area_size(80)
+        .y_label_area_size(110)
         .build_cartesian_2d(t_lo..t_hi, elo.min(-5.0)..ehi.max(5.0))?;
     ch.configure_mesh()
         .x_desc("path time (ms)")
@@ -801,26 +807,27 @@ fn plot(path: &Path, r: &SquareResult, cfg: &SquareConfig, title: &str) -> Resul
         .label_style(font)
         .axis_desc_style(desc)
         .draw()?;
-    ch.draw_series(r.series.iter().map(|p| Circle::new((ms(p.t_s), rel(p.pmax, refs.0)), 2, blue.filled())))?
+    ch.draw_series(r.series.iter().map(|p| Circle::new((ms(p.t_s), rel(p.pmax, refs.0)), 4, blue.filled())))?
         .label("p_max")
-        .legend(move |(x, y)| Circle::new((x + 10, y), 3, blue.filled()));
-    ch.draw_series(r.series.iter().map(|p| Circle::new((ms(p.t_s), rel(p.pmin, refs.1)), 2, green.filled())))?
+        .legend(move |(x, y)| Circle::new((x + 15, y), 6, blue.filled()));
+    ch.draw_series(r.series.iter().map(|p| TriangleMarker::new((ms(p.t_s), rel(p.pmin, refs.1)), 5, orange.filled())))?
         .label("p_min")
-        .legend(move |(x, y)| Circle::new((x + 10, y), 3, green.filled()));
+        .legend(move |(x, y)| TriangleMarker::new((x + 15, y), 7, orange.filled()));
     ch.draw_series(LineSeries::new(
         tr.iter().map(|p| (ms(p.t_s), rel(untracked(p.t_s, refs.0), refs.0))),
-        blue.mix(0.6).stroke_width(1),
+        blue.stroke_width(2),
     ))?
-    .label("p_max, untracked drift")
-    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], blue.mix(0.6)));
-    ch.draw_series(LineSeries::new(
+    .label("p_max, untracked")
+    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 30, y)], blue.stroke_width(2)));
+    ch.draw_series(DashedLineSeries::new(
         tr.iter().map(|p| (ms(p.t_s), rel(untracked(p.t_s, refs.1), refs.1))),
-        green.mix(0.6).stroke_width(1),
+        14,
+        8,
+        orange.stroke_width(2),
     ))?
-    .label("p_min, untracked drift")
-    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], green.mix(0.6)));
+    .label("p_min, untracked")
+    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 12, y)], orange.stroke_width(2)));
     legend(&mut ch, SeriesLabelPosition::LowerLeft, font)?;
-    root.present()?;
     Ok(())
 }
 

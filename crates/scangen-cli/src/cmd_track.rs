@@ -3,13 +3,15 @@
 use std::error::Error;
 
 use clap::Args;
+use plotters::coord::Shift;
 use plotters::prelude::*;
 use scan_experiments::track::{self, TrackConfig, TrackResult};
 
 use crate::cmd_plot::{
-    cell, finite_f64, init_fonts, legend, lockstep_exit, num, padded_range, positive_f64, positive_list, stats_json,
-    stats_lines, write_csv, CommonArgs, NumList,
+    cell, finite_f64, legend, lockstep_exit, num, padded_range, positive_f64, positive_list, stats_json, stats_lines,
+    write_csv, CommonArgs, NumList,
 };
+use crate::fig::{font, BLUE, CAPTION, GREY, LABEL, ORANGE, TEXT, VERMILLION, WIDTH};
 use crate::json_out::xy;
 
 #[derive(Args)]
@@ -92,7 +94,8 @@ pub fn run(a: TrackArgs) -> Result<i32, Box<dyn Error>> {
             ]
         }),
     )?;
-    plot(&png, &r, &cfg, &format!("Line-scan tracking: {} preset, seed {}", c.preset().name(), c.seed))?;
+    let title = format!("Line-scan tracking at 1 kHz, seed {}", c.seed);
+    crate::figure!(&png, (WIDTH, 2100), |root| plot(&root, &r, &cfg, &title));
     let (s, m) = (&r.stationary, &r.moving);
     if c.json {
         let j = serde_json::json!({
@@ -160,7 +163,13 @@ pub fn run(a: TrackArgs) -> Result<i32, Box<dyn Error>> {
             }
         }
         println!("{}", stats_lines(&r.stats));
-        println!("  wrote {}, {} and {}", csv.display(), csv_sweep.display(), png.display());
+        println!(
+            "  wrote {}, {}, {} and {}",
+            csv.display(),
+            csv_sweep.display(),
+            png.display(),
+            png.with_extension("svg").display()
+        );
     }
     Ok(lockstep_exit(&r.stats))
 }
@@ -169,15 +178,19 @@ fn range_of(v: impl Iterator<Item = f64>) -> (f64, f64) {
     padded_range(v, 0.05, (0.0, 1.0))
 }
 
-fn plot(path: &std::path::Path, r: &TrackResult, cfg: &TrackConfig, title: &str) -> Result<(), Box<dyn Error>> {
-    init_fonts();
-    let root = BitMapBackend::new(path, (1200, 1250)).into_drawing_area();
-    root.fill(&WHITE)?;
-    let (top, rest) = root.split_vertically(45);
-    top.draw(&Text::new(title.to_string(), (20, 10), ("sans-serif", 24).into_font()))?;
+/// (a) the moving ring's position over time, (b) the error of both rings, (c) the velocity sweep.
+fn plot<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    r: &TrackResult,
+    cfg: &TrackConfig,
+    title: &str,
+) -> Result<(), Box<dyn Error>>
+where
+    DB::ErrorType: 'static,
+{
+    let (top, rest) = root.split_vertically(60);
+    top.draw(&Text::new(title.to_string(), (20, 10), font(CAPTION).into_font()))?;
     let panels = rest.split_evenly((3, 1));
-    let font = ("sans-serif", 16);
-    let desc = ("sans-serif", 18);
     let t_end = r.trace.last().map(|p| p.t_s).unwrap_or(1.0).max(1e-3);
 
     // (a) Position of the moving ring vs time.
@@ -186,126 +199,126 @@ fn plot(path: &std::path::Path, r: &TrackResult, cfg: &TrackConfig, title: &str)
         mv.iter().flat_map(|p| [p.measured_nm.0, p.measured_nm.1, p.truth_nm.0, p.truth_nm.1]).map(|v| v / 1000.0),
     );
     let mut ch = ChartBuilder::on(&panels[0])
-        .caption(
-            format!(
-                "(a) moving ring, {} µm/s at {}°: measured (dots) and true (line) position",
-                cfg.velocity_um_s, cfg.direction_deg
-            ),
-            ("sans-serif", 19),
-        )
-        .margin(12)
-        .x_label_area_size(45)
-        .y_label_area_size(70)
+        .caption(format!("(a) moving ring, {} µm/s at {}°", cfg.velocity_um_s, cfg.direction_deg), font(CAPTION))
+        .margin(15)
+        .x_label_area_size(80)
+        .y_label_area_size(110)
         .build_cartesian_2d(0.0..t_end * 1000.0, lo..hi)?;
     ch.configure_mesh()
         .x_desc("time (ms)")
         .y_desc("position (µm)")
+        .x_labels(6)
+        .y_labels(5)
         .x_label_formatter(&|v| format!("{v:.0}"))
-        .label_style(font)
-        .axis_desc_style(desc)
+        .label_style(font(TEXT))
+        .axis_desc_style(font(LABEL))
         .draw()?;
-    let blue = RGBColor(31, 119, 180);
-    let orange = RGBColor(230, 110, 20);
-    ch.draw_series(LineSeries::new(mv.iter().map(|p| (p.t_s * 1000.0, p.truth_nm.0 / 1000.0)), blue.stroke_width(1)))?
-        .label("x true")
-        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], blue));
-    ch.draw_series(mv.iter().map(|p| Circle::new((p.t_s * 1000.0, p.measured_nm.0 / 1000.0), 2, blue.filled())))?
-        .label("x measured")
-        .legend(move |(x, y)| Circle::new((x + 10, y), 3, blue.filled()));
-    ch.draw_series(LineSeries::new(
-        mv.iter().map(|p| (p.t_s * 1000.0, p.truth_nm.1 / 1000.0)),
-        orange.stroke_width(1),
-    ))?
-    .label("y true")
-    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], orange));
-    ch.draw_series(mv.iter().map(|p| Circle::new((p.t_s * 1000.0, p.measured_nm.1 / 1000.0), 2, orange.filled())))?
-        .label("y measured")
-        .legend(move |(x, y)| Circle::new((x + 10, y), 3, orange.filled()));
-    legend(&mut ch, SeriesLabelPosition::UpperLeft, font)?;
+    for (is_y, col, name) in [(false, BLUE, "x"), (true, VERMILLION, "y")] {
+        let pick = move |v: (f64, f64)| if is_y { v.1 } else { v.0 };
+        ch.draw_series(LineSeries::new(
+            mv.iter().map(|p| (p.t_s * 1000.0, pick(p.truth_nm) / 1000.0)),
+            col.stroke_width(2),
+        ))?
+        .label(format!("{name} true"))
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 30, y)], col.stroke_width(2)));
+        if is_y {
+            ch.draw_series(
+                mv.iter().map(|p| TriangleMarker::new((p.t_s * 1000.0, pick(p.measured_nm) / 1000.0), 5, col.filled())),
+            )?
+            .label(format!("{name} measured"))
+            .legend(move |(x, y)| TriangleMarker::new((x + 15, y), 7, col.filled()));
+        } else {
+            ch.draw_series(
+                mv.iter().map(|p| Circle::new((p.t_s * 1000.0, pick(p.measured_nm) / 1000.0), 4, col.filled())),
+            )?
+            .label(format!("{name} measured"))
+            .legend(move |(x, y)| Circle::new((x + 15, y), 6, col.filled()));
+        }
+    }
+    legend(&mut ch, SeriesLabelPosition::UpperLeft, font(TEXT))?;
 
-    // (b) Error vs time, both rings.
+    // (b) Error vs time, both rings: x blue, y orange; stationary circles, moving triangles.
     let (elo, ehi) = range_of(r.trace.iter().flat_map(|p| [p.err_nm.0, p.err_nm.1]));
     let e = elo.abs().max(ehi.abs());
     let s = &r.stationary;
     let mut ch = ChartBuilder::on(&panels[1])
-        .caption(
-            format!(
-                "(b) error (measured - true); stationary ring: 1 sigma x {:.1} nm, y {:.1} nm, bias {:+.1}/{:+.1} nm; {:.0} Hz updates",
-                s.noise_nm.0, s.noise_nm.1, s.bias_nm.0, s.bias_nm.1, r.achieved_rate_hz
-            ),
-            ("sans-serif", 19),
-        )
-        .margin(12)
-        .x_label_area_size(45)
-        .y_label_area_size(70)
+        .caption(format!("(b) error; stationary σ x {:.1}, y {:.1} nm", s.noise_nm.0, s.noise_nm.1), font(CAPTION))
+        .margin(15)
+        .x_label_area_size(80)
+        .y_label_area_size(110)
         .build_cartesian_2d(0.0..t_end * 1000.0, -e..e)?;
     ch.configure_mesh()
         .x_desc("time (ms)")
         .y_desc("error (nm)")
+        .x_labels(6)
+        .y_labels(5)
         .x_label_formatter(&|v| format!("{v:.0}"))
         .y_label_formatter(&|v| format!("{:.0}", v.round() + 0.0))
-        .label_style(font)
-        .axis_desc_style(desc)
+        .label_style(font(TEXT))
+        .axis_desc_style(font(LABEL))
         .draw()?;
-    let series: [(usize, bool, RGBColor, &str); 4] = [
-        (0, false, RGBColor(31, 119, 180), "stationary x"),
-        (0, true, RGBColor(44, 160, 44), "stationary y"),
-        (1, false, RGBColor(230, 110, 20), "moving x"),
-        (1, true, RGBColor(200, 30, 30), "moving y"),
-    ];
-    for (pat, is_y, col, name) in series {
-        ch.draw_series(
-            r.trace
-                .iter()
-                .filter(|p| p.pattern == pat)
-                .map(|p| Circle::new((p.t_s * 1000.0, if is_y { p.err_nm.1 } else { p.err_nm.0 }), 2, col.filled())),
-        )?
-        .label(name)
-        .legend(move |(x, y)| Circle::new((x + 10, y), 3, col.filled()));
+    for (pat, is_y, col, name) in [
+        (0, false, BLUE, "stationary x"),
+        (0, true, ORANGE, "stationary y"),
+        (1, false, BLUE, "moving x"),
+        (1, true, ORANGE, "moving y"),
+    ] {
+        let pts = r.trace.iter().filter(|p| p.pattern == pat);
+        let at =
+            move |p: &scan_experiments::track::TracePoint| (p.t_s * 1000.0, if is_y { p.err_nm.1 } else { p.err_nm.0 });
+        if pat == 0 {
+            ch.draw_series(pts.map(|p| Circle::new(at(p), 4, col.filled())))?
+                .label(name)
+                .legend(move |(x, y)| Circle::new((x + 15, y), 6, col.filled()));
+        } else {
+            ch.draw_series(pts.map(|p| TriangleMarker::new(at(p), 5, col.stroke_width(2))))?
+                .label(name)
+                .legend(move |(x, y)| TriangleMarker::new((x + 15, y), 7, col.stroke_width(2)));
+        }
     }
-    legend(&mut ch, SeriesLabelPosition::UpperRight, font)?;
+    legend(&mut ch, SeriesLabelPosition::UpperRight, font(TEXT))?;
 
-    // (c) Velocity sweep.
+    // (c) Velocity sweep: the largest error of each tracked run; a lost run has no error to show, so it is a
+    // vertical line at its velocity, not a point.
     let range = cfg.tracker.tracking_range_nm;
     let vmax = r.sweep.iter().map(|s| s.velocity_um_s).fold(100.0, f64::max) * 1.08;
     let caption = match (r.max_tracked_um_s, r.min_failed_um_s) {
-        (Some(v), Some(f)) => {
-            format!("(c) velocity sweep, one ring at 1 kHz: highest tracked {v:.0} µm/s (lost at {f:.0} µm/s)")
-        }
-        (Some(v), None) => format!("(c) velocity sweep, one ring at 1 kHz: all tracked up to {v:.0} µm/s"),
-        (None, _) => "(c) velocity sweep: none tracked".to_string(),
+        (Some(v), Some(f)) => format!("(c) sweep: tracked to {v:.0} µm/s, lost at {f:.0}"),
+        (Some(v), None) => format!("(c) sweep: all tracked up to {v:.0} µm/s"),
+        (None, _) => "(c) sweep: none tracked".to_string(),
     };
     let mut ch = ChartBuilder::on(&panels[2])
-        .caption(caption, ("sans-serif", 19))
-        .margin(12)
-        .x_label_area_size(45)
-        .y_label_area_size(70)
+        .caption(caption, font(CAPTION))
+        .margin(15)
+        .x_label_area_size(80)
+        .y_label_area_size(110)
         .build_cartesian_2d(0.0..vmax, 0.0..range * 1.15)?;
     ch.configure_mesh()
         .x_desc("velocity (µm/s)")
         .y_desc("max |error| (nm)")
+        .x_labels(6)
+        .y_labels(5)
         .x_label_formatter(&|v| format!("{v:.0}"))
         .y_label_formatter(&|v| format!("{v:.0}"))
-        .label_style(font)
-        .axis_desc_style(desc)
+        .label_style(font(TEXT))
+        .axis_desc_style(font(LABEL))
         .draw()?;
-    ch.draw_series(LineSeries::new([(0.0, range), (vmax, range)], RED.stroke_width(2)))?
+    ch.draw_series(LineSeries::new([(0.0, range), (vmax, range)], GREY.stroke_width(3)))?
         .label(format!("tracking range {range} nm"))
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED.stroke_width(2)));
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 30, y)], GREY.stroke_width(3)));
     ch.draw_series(
-        r.sweep.iter().filter(|s| s.tracked).map(|s| Circle::new((s.velocity_um_s, s.max_err_nm), 5, blue.filled())),
+        r.sweep.iter().filter(|s| s.tracked).map(|s| Circle::new((s.velocity_um_s, s.max_err_nm), 8, BLUE.filled())),
     )?
     .label("tracked: max |error|")
-    .legend(move |(x, y)| Circle::new((x + 10, y), 4, blue.filled()));
-    ch.draw_series(
-        r.sweep
-            .iter()
-            .filter(|s| !s.tracked)
-            .map(|s| Cross::new((s.velocity_um_s, range * 1.07), 7, RED.stroke_width(3))),
-    )?
-    .label("lost")
-    .legend(|(x, y)| Cross::new((x + 10, y), 5, RED.stroke_width(2)));
-    legend(&mut ch, SeriesLabelPosition::UpperLeft, font)?;
-    root.present()?;
+    .legend(move |(x, y)| Circle::new((x + 15, y), 7, BLUE.filled()));
+    let lost: Vec<f64> = r.sweep.iter().filter(|s| !s.tracked).map(|s| s.velocity_um_s).collect();
+    if !lost.is_empty() {
+        ch.draw_series(
+            lost.iter().map(|&v| PathElement::new(vec![(v, 0.0), (v, range * 1.15)], VERMILLION.stroke_width(3))),
+        )?
+        .label("lost (no error value)")
+        .legend(|(x, y)| PathElement::new(vec![(x + 15, y - 12), (x + 15, y + 12)], VERMILLION.stroke_width(3)));
+    }
+    legend(&mut ch, SeriesLabelPosition::UpperLeft, font(TEXT))?;
     Ok(())
 }

@@ -12,6 +12,7 @@ mod cmd_rotate;
 mod cmd_scan;
 mod cmd_square;
 mod cmd_track;
+mod fig;
 mod json_out;
 mod out;
 mod ui;

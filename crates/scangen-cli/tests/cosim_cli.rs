@@ -61,7 +61,8 @@ fn shards_partition_the_seeds_and_merge_back() {
             "--json",
         ]);
         assert!(o.status.success(), "{}", text(&o));
-        assert!(String::from_utf8_lossy(&o.stderr).contains("seed"), "progress on stderr");
+        // Progress (the bar and the per-seed lines) is for a terminal: none when stderr is a pipe, as in CI.
+        assert!(!String::from_utf8_lossy(&o.stderr).contains("seed"), "progress in a pipe: {}", text(&o));
         let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
         let seeds: Vec<u64> = j["runs"].as_array().unwrap().iter().map(|r| r["seed"].as_u64().unwrap()).collect();
         // Round robin over the range: the i-th seed (from 0) goes to shard i % 3 + 1.

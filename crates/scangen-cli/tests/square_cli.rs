@@ -54,8 +54,24 @@ fn short_square_writes_its_files_and_json() {
     assert!(csv.lines().count() > 60);
     assert!(std::fs::metadata(out.join("square.png")).unwrap().len() > 10_000);
     assert!(std::fs::read_to_string(out.join("square_trace.csv")).unwrap().lines().count() > 1000);
+    assert!(std::fs::read_to_string(out.join("square.svg")).unwrap().contains("<svg"));
     let body = std::fs::read_to_string(&vcd).unwrap();
     assert!(body.contains("$enddefinitions") && body.contains("dac_x_o"));
+    // --vcd-ms 0.2 traces 0.2 ms from reset: 5000 cycles of 40 ns, the last time stamp near 200 us (it used
+    // to run on to the next whole millisecond).
+    let last: u64 = body.lines().rev().find_map(|l| l.strip_prefix('#')?.trim().parse().ok()).expect("a time stamp");
+    assert!((199_000..=201_000).contains(&last), "last VCD time stamp {last} ns, expected about 200000");
+    // A second run into the same places is refused before it starts, naming the file; nothing is touched.
+    let before = std::fs::metadata(out.join("square.png")).unwrap().modified().unwrap();
+    let o = scangen(&["square", "--side-um", "2", "--edge-ms", "10", "--out", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(text(&o).contains("square.csv exists") && text(&o).contains("--force"), "{}", text(&o));
+    assert_eq!(std::fs::metadata(out.join("square.png")).unwrap().modified().unwrap(), before);
+    let out2 = tmp("out2");
+    let o = scangen(&["square", "--side-um", "2", "--out", out2.to_str().unwrap(), "--vcd", vcd.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(text(&o).contains("--vcd") && text(&o).contains("exists"), "{}", text(&o));
+    let _ = std::fs::remove_dir_all(&out2);
     let _ = std::fs::remove_dir_all(&out);
     let _ = std::fs::remove_file(&vcd);
 }
