@@ -147,7 +147,7 @@ impl<S: AdcSource> AdcSource for Counted<S> {
     #[inline]
     fn sample(&mut self, dac_x: u16, dac_y: u16) -> u16 {
         self.n += 1;
-        if self.n % 4096 == 0 {
+        if self.n.is_multiple_of(4096) {
             self.bar.inc(4096);
         }
         self.inner.sample(dac_x, dac_y)

@@ -652,7 +652,7 @@ where
     // (a) x and y over time.
     let (lo, hi) = range_of(tr.iter().flat_map(|p| [p.x_nm, p.y_nm]).map(|v| v / 1000.0), 0.06);
     let total = r.total_time_s.map(|t| format!("{:.1} ms", t * 1000.0)).unwrap_or_else(|| "not reached".into());
-    let mut ch = ChartBuilder::on(&pa)
+    let mut ch = ChartBuilder::on(pa)
         .caption(format!("(a) position; total time {total}"), cap)
         .margin(15)
         .x_label_area_size(80)
@@ -698,7 +698,7 @@ where
     let (xlo, xhi) = range_of(verts.iter().map(|v| v.0 / 1000.0).chain(tr.iter().map(|p| p.x_nm / 1000.0)), 0.08);
     let (ylo, yhi) = range_of(verts.iter().map(|v| v.1 / 1000.0).chain(tr.iter().map(|p| p.y_nm / 1000.0)), 0.08);
     let (cx, cy, half) = ((xlo + xhi) / 2.0, (ylo + yhi) / 2.0, ((xhi - xlo).max(yhi - ylo)) / 2.0);
-    let mut ch = ChartBuilder::on(&pb)
+    let mut ch = ChartBuilder::on(pb)
         .caption(format!("(b) in the plane: {}", describe_short(cfg)), cap)
         .margin(15)
         .x_label_area_size(80)
@@ -727,7 +727,7 @@ where
 
     // (c) deviation over time.
     let dmax = r.deviation_true.max_nm.max(r.deviation_tracked.max_nm).max(130.0) * 1.1;
-    let mut ch = ChartBuilder::on(&pc)
+    let mut ch = ChartBuilder::on(pc)
         .caption(
             format!("(c) deviation: max {:.0} nm, RMS {:.0} nm", r.deviation_true.max_nm, r.deviation_true.rms_nm),
             cap,
@@ -793,7 +793,7 @@ where
         ),
         0.08,
     );
-    let mut ch = ChartBuilder::on(&pd)
+    let mut ch = ChartBuilder::on(pd)
         .caption(caption, cap)
         .margin(15)
         .x_label_area_size(80)

@@ -49,11 +49,10 @@ fn styled(len: Option<u64>, template: &str) -> ProgressBar {
 
 /// A bar over `len` units named `unit`, labelled `what`.
 pub fn bar(what: &str, len: u64, unit: &str) -> ProgressBar {
-    let b = styled(
+    styled(
         Some(len),
         &format!("{{spinner}} {what} {{bar:30}} {{pos}}/{{len}} {unit}  {{elapsed_precise}}  eta {{eta}}  {{msg}}"),
-    );
-    b
+    )
 }
 
 /// A bar over clock cycles with the live rate (`cosim`).

@@ -138,7 +138,8 @@ fn the_schemas_reject_undocumented_and_positional_layouts() {
     let o = out_dir("square-mut");
     let good = validated("square", &["square", "--golden-only", "--side-um", "2", "--edge-ms", "10", "--out", &o]);
     let v = validator("square");
-    let mutations: [(&str, fn(&mut Value)); 4] = [
+    type Mutation = (&'static str, fn(&mut Value));
+    let mutations: [Mutation; 4] = [
         ("no schema_version", |d| {
             d.as_object_mut().unwrap().remove("schema_version");
         }),
