@@ -22,8 +22,9 @@ use crate::fig::{self, CAPTION, LABEL, TEXT};
 use crate::json_out::xy;
 use crate::out::OutDir;
 
-/// Size of the full RTL trace of `square` (MB per simulated ms), as --vcd's note says it.
-const VCD_MB_PER_MS: u32 = 13;
+/// Size of the full RTL trace of `square` (MB per simulated ms), as --vcd's note says it. Measured:
+/// `scangen square --side-um 2 --edge-ms 10 --vcd s.vcd --vcd-ms 0.5` wrote 9.92 MB (794 B per cycle).
+const VCD_MB_PER_MS: u32 = 20;
 
 /// Exit code when the pattern was lost for good or not found at the start (the run is incomplete).
 pub const EXIT_LOST: i32 = 3;
@@ -78,7 +79,7 @@ pub struct SquareArgs {
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Trace every RTL signal (Verilator) to this VCD file for the first --vcd-ms of the run (refused if the
-    /// file exists, unless --force). Large: about 13 MB per simulated millisecond.
+    /// file exists, unless --force). Large: about 20 MB per simulated millisecond.
     #[arg(long, value_name = "PATH")]
     pub vcd: Option<PathBuf>,
     /// How much of the run --vcd traces (ms of simulated time, from reset).
