@@ -5,6 +5,7 @@
 use std::time::Instant;
 
 use clap::Args;
+use indicatif::ProgressBar;
 use rtl_sim::RtlCore;
 use scan_experiments::rig::set_lockstep_mode;
 use scan_experiments::track::{self, TrackConfig};
@@ -24,11 +25,13 @@ pub struct BenchArgs {
     /// Length of the recorded input trace that every loop replays (1000 ..= 10^7).
     #[arg(long, default_value_t = 1 << 20, value_parser = clap::value_parser!(u64).range(1000..=10_000_000))]
     pub trace: u64,
-    /// Repetitions; the best of each is reported.
+    /// Repetitions; the best of each is reported (1 ..= 100).
     #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u32).range(1..=100))]
     pub reps: u32,
+    /// Seed of the recorded random task stream and of the closed loop's stimulus.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Print the measurements as JSON (docs/schema/bench.schema.json).
     #[arg(long)]
     pub json: bool,
     /// Write the recorded input trace (raw `scan_iface::Inputs` structs, native byte order, 40 bytes each) to this
@@ -68,7 +71,7 @@ fn thread_cpu_s() -> f64 {
 }
 
 /// Best of `reps` (wall seconds, calling-thread CPU seconds of that rep, the last value of `f`).
-fn best<F: FnMut() -> u64>(reps: u32, mut f: F) -> (f64, f64, u64) {
+fn best<F: FnMut() -> u64>(bar: &ProgressBar, reps: u32, mut f: F) -> (f64, f64, u64) {
     let mut best = (f64::INFINITY, 0.0);
     let mut chk = 0;
     for _ in 0..reps {
@@ -78,6 +81,7 @@ fn best<F: FnMut() -> u64>(reps: u32, mut f: F) -> (f64, f64, u64) {
         if w < best.0 {
             best = (w, thread_cpu_s() - c);
         }
+        bar.inc(1);
     }
     (best.0, best.1, chk)
 }
@@ -105,6 +109,10 @@ fn track_loop(cycles: u64, seed: u64, mode: Mode) -> Result<(f64, u64, u64), Box
 }
 
 pub fn run(a: BenchArgs) -> Result<i32, Box<dyn std::error::Error>> {
+    // Progress in measured loops (8 loops x reps); no steady tick, so the bar is drawn only between
+    // measurements and no drawing thread runs during the timed loops.
+    let bar = crate::ui::bar("bench", 8 * a.reps as u64, "measurements");
+    bar.disable_steady_tick();
     let trace = record_trace(a.trace, a.seed);
     if let Some(p) = &a.dump_trace {
         let mut bytes = Vec::with_capacity(trace.len() * std::mem::size_of::<Inputs>());
@@ -126,12 +134,12 @@ pub fn run(a: BenchArgs) -> Result<i32, Box<dyn std::error::Error>> {
         rows.push(Row { id, what, cycles, seconds, cpu_seconds })
     };
 
-    let (t_cpp, c_cpp, _) = best(a.reps, || {
+    let (t_cpp, c_cpp, _) = best(&bar, a.reps, || {
         let mut r = RtlCore::new().unwrap();
         r.plain_cpp_loop(&trace, n)
     });
     row("plain_cpp", "plain C++ Verilator loop (ceiling)", n, (t_cpp, c_cpp));
-    let (t, c, _) = best(a.reps, || {
+    let (t, c, _) = best(&bar, a.reps, || {
         let mut r = RtlCore::new().unwrap();
         let mut s = 0u64;
         for k in 0..n {
@@ -140,7 +148,7 @@ pub fn run(a: BenchArgs) -> Result<i32, Box<dyn std::error::Error>> {
         s
     });
     row("rtl", "RTL alone, one FFI call per cycle", n, (t, c));
-    let (t, c, _) = best(a.reps, || {
+    let (t, c, _) = best(&bar, a.reps, || {
         let mut g = Golden::new();
         let mut s = 0u64;
         for k in 0..n {
@@ -150,7 +158,7 @@ pub fn run(a: BenchArgs) -> Result<i32, Box<dyn std::error::Error>> {
     });
     row("golden", "golden model alone", n, (t, c));
     let mut mism = 0;
-    let (t, c, m) = best(a.reps, || {
+    let (t, c, m) = best(&bar, a.reps, || {
         let mut ls = Lockstep::new(RtlCore::new().unwrap(), Golden::new(), RunInfo::default());
         ls.set_vcd_dir(None);
         for k in 0..n {
@@ -160,7 +168,7 @@ pub fn run(a: BenchArgs) -> Result<i32, Box<dyn std::error::Error>> {
     });
     mism += m;
     row("lockstep", "lockstep RTL + golden + compare, one thread", n, (t, c));
-    let (t, c, m) = best(a.reps, || {
+    let (t, c, m) = best(&bar, a.reps, || {
         let mut ls = OverlapLockstep::new(RtlCore::new().unwrap(), Golden::new(), RunInfo::default());
         ls.set_vcd_dir(None);
         for k in 0..n {
@@ -170,7 +178,7 @@ pub fn run(a: BenchArgs) -> Result<i32, Box<dyn std::error::Error>> {
     });
     mism += m;
     row("lockstep_overlap", "lockstep, golden + compare on a second thread", n, (t, c));
-    let (t, c, m) = best(a.reps, || {
+    let (t, c, m) = best(&bar, a.reps, || {
         let info = RunInfo { name: "bench".into(), seed: a.seed, replay: String::new() };
         let mut c = Cosim::rtl_vs_golden(SyntheticSource::new(a.seed, 3), info);
         c.ls.set_vcd_dir(None);
@@ -190,6 +198,7 @@ pub fn run(a: BenchArgs) -> Result<i32, Box<dyn std::error::Error>> {
             let (t, c, m) = track_loop(n, a.seed, mode)?;
             let cpu = thread_cpu_s() - c0;
             mism += m;
+            bar.inc(1);
             if t < bt.0 {
                 (bt, cyc) = ((t, cpu), c);
             }
@@ -197,6 +206,7 @@ pub fn run(a: BenchArgs) -> Result<i32, Box<dyn std::error::Error>> {
         row(id, what, cyc, bt);
     }
 
+    bar.finish_and_clear();
     let rate = |r: &Row| r.cycles as f64 / r.seconds;
     let cpu_rate = |r: &Row| r.cycles as f64 / r.cpu_seconds;
     let cpp_rate = n as f64 / t_cpp;
@@ -211,7 +221,7 @@ pub fn run(a: BenchArgs) -> Result<i32, Box<dyn std::error::Error>> {
                 "cpu_ratio_to_plain_cpp": cpu_rate(r) / cpp_cpu_rate,
             })).collect::<Vec<_>>(),
         });
-        println!("{}", serde_json::to_string_pretty(&j)?);
+        crate::json_out::print("bench", j)?;
     } else {
         println!("scangen bench: {n} cycles per loop, best of {}, trace {} cycles, seed {}", a.reps, a.trace, a.seed);
         println!("{:<19} {:<59} {:>11} {:>6} {:>11} {:>6}", "id", "loop", "cycles/s", "ratio", "/cpu-s", "ratio");

@@ -4,21 +4,27 @@
 //! waveform.
 
 use std::error::Error;
-use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 
 use clap::Args;
 use clap::ValueEnum;
-use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use indicatif::ProgressBar;
+use plotters::coord::Shift;
 use plotters::prelude::*;
 use rtl_sim::RtlCore;
 use scan_experiments::square::{self, Init, PathSpec, SquareConfig, SquareError, SquareObserver, SquareResult};
 use scan_experiments::Preset;
 
 use crate::cmd_plot::{
-    cell, init_fonts, legend, lockstep_exit, num, padded_range, positive_f64, stats_json, stats_lines, write_csv,
-    PresetArg,
+    cell, legend, lockstep_exit, num, padded_range, positive_f64, stats_json, stats_lines, write_csv, PresetArg,
 };
+use crate::fig::{self, CAPTION, LABEL, TEXT};
+use crate::json_out::xy;
+use crate::out::OutDir;
+
+/// Size of the full RTL trace of `square` (MB per simulated ms), as --vcd's note says it. Measured:
+/// `scangen square --side-um 2 --edge-ms 10 --vcd s.vcd --vcd-ms 0.5` wrote 9.92 MB (794 B per cycle).
+const VCD_MB_PER_MS: u32 = 20;
 
 /// Exit code when the pattern was lost for good or not found at the start (the run is incomplete).
 pub const EXIT_LOST: i32 = 3;
@@ -43,9 +49,6 @@ fn parse_point(s: &str) -> Result<(f64, f64), String> {
 }
 
 #[derive(Args, Debug)]
-#[command(
-    after_help = "Exit status: 0 done, 1 RTL and golden model diverged, 2 bad options or files, 3 the pattern was lost for good (or, --init image, not found)."
-)]
 pub struct SquareArgs {
     /// Scenario file (TOML; see scenarios/): path, preset, seed, drift, robot. Options given here override it.
     #[arg(long, value_name = "FILE.toml")]
@@ -71,17 +74,18 @@ pub struct SquareArgs {
     /// No brightness/contrast tracking (the SEM drifts freely).
     #[arg(long)]
     pub no_bc_tracking: bool,
-    /// Output folder for the CSVs and the PNG (default out/square/).
+    /// Output folder for the CSVs, the PNG and the SVG (default out/square/; existing files are refused unless
+    /// --force).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Trace every RTL signal (Verilator) to this VCD file for the first --vcd-ms of the run. Large: some
-    /// 13 MB per simulated millisecond.
+    /// Trace every RTL signal (Verilator) to this VCD file for the first --vcd-ms of the run (refused if the
+    /// file exists, unless --force). Large: about 20 MB per simulated millisecond.
     #[arg(long, value_name = "PATH")]
     pub vcd: Option<PathBuf>,
     /// How much of the run --vcd traces (ms of simulated time, from reset).
     #[arg(long, default_value_t = 2.0, value_parser = positive_f64, allow_negative_numbers = true)]
     pub vcd_ms: f64,
-    /// Print the summary as JSON (and no progress bar).
+    /// Print the summary as JSON (docs/schema/square.schema.json).
     #[arg(long)]
     pub json: bool,
     /// Where the ring is at the start: the truth (default, the paper's run) or found by images from an unknown
@@ -199,7 +203,7 @@ pub fn config_of(a: &SquareArgs) -> Result<SquareConfig, Box<dyn Error>> {
 
 /// Progress bar and RTL tracing.
 struct Watch {
-    bar: Option<ProgressBar>,
+    bar: ProgressBar,
     vcd: Option<(PathBuf, u64)>,
     tracing: bool,
     done: bool,
@@ -208,10 +212,8 @@ struct Watch {
 
 impl SquareObserver for Watch {
     fn progress(&mut self, done_s: f64, total_s: f64) {
-        if let Some(b) = &self.bar {
-            b.set_length((total_s * 1000.0).round() as u64);
-            b.set_position((done_s * 1000.0).round() as u64);
-        }
+        self.bar.set_length((total_s * 1000.0).round() as u64);
+        self.bar.set_position((done_s * 1000.0).round() as u64);
     }
 
     fn rtl(&mut self, core: &mut RtlCore, cycle: u64, last: bool) {
@@ -220,7 +222,7 @@ impl SquareObserver for Watch {
             match core.trace_to(path) {
                 Ok(()) => self.tracing = true,
                 Err(e) => {
-                    self.error = Some(e.to_string());
+                    self.error = Some(format!("--vcd {}: {e}", path.display()));
                     self.done = true;
                 }
             }
@@ -231,31 +233,26 @@ impl SquareObserver for Watch {
             self.done = true;
         }
     }
+
+    fn wake_at(&self) -> Option<u64> {
+        self.vcd.as_ref().filter(|_| self.tracing).map(|(_, until)| *until)
+    }
 }
 
 pub fn run(a: SquareArgs) -> Result<i32, Box<dyn Error>> {
     let cfg = config_of(&a)?;
-    let dir = a.out.clone().unwrap_or_else(|| Path::new("out").join("square"));
-    std::fs::create_dir_all(&dir)?;
-    let show_bar = !a.json && std::io::stderr().is_terminal();
-    let bar = show_bar.then(|| {
-        let b =
-            ProgressBar::with_draw_target(Some((cfg.run_s() * 1000.0).round() as u64), ProgressDrawTarget::stderr());
-        b.set_style(
-            ProgressStyle::with_template(
-                "{spinner} square {bar:40} {pos}/{len} ms simulated  {elapsed_precise}  eta {eta}",
-            )
-            .expect("valid template"),
-        );
-        b
-    });
+    let dir =
+        OutDir::prepare(a.out.as_deref(), "square", &["square.csv", "square_trace.csv", "square.png", "square.svg"])?;
     if let Some(v) = &a.vcd {
+        crate::out::fresh_file(v, "--vcd")?;
         eprintln!(
-            "warning: --vcd traces every RTL signal for the first {} ms to {}: expect some 13 MB per ms",
+            "note: --vcd traces every RTL signal for the first {} ms to {}: about {} MB per ms",
             a.vcd_ms,
-            v.display()
+            v.display(),
+            VCD_MB_PER_MS
         );
     }
+    let bar = crate::ui::bar("square", (cfg.run_s() * 1000.0).round() as u64, "ms simulated");
     let mut watch = Watch {
         bar,
         vcd: a.vcd.clone().map(|p| (p, (a.vcd_ms * 1e-3 * 25e6).round() as u64)),
@@ -266,18 +263,16 @@ pub fn run(a: SquareArgs) -> Result<i32, Box<dyn Error>> {
     let r = match square::run_observed(&cfg, &mut watch) {
         Ok(r) => r,
         Err(SquareError::NotFound(why)) => {
-            if let Some(b) = &watch.bar {
-                b.finish_and_clear();
-            }
+            watch.bar.finish_and_clear();
             if a.json {
-                println!(
-                    "{}",
-                    serde_json::to_string_pretty(&serde_json::json!({
-                        "command": "square", "seed": cfg.seed,
+                crate::json_out::print(
+                    "square",
+                    serde_json::json!({
+                        "seed": cfg.seed,
                         "init": {"method": cfg.init.name(), "found": false, "reason": why},
                         "recoveries": [],
-                    }))?
-                );
+                    }),
+                )?;
             } else {
                 println!("scangen square: initialisation by images did not find the ring (seed {}): {why}", cfg.seed);
             }
@@ -285,34 +280,31 @@ pub fn run(a: SquareArgs) -> Result<i32, Box<dyn Error>> {
         }
         Err(e) => return Err(e.into()),
     };
-    if let Some(b) = &watch.bar {
-        b.finish_and_clear();
-    }
+    watch.bar.finish_and_clear();
     if let Some(e) = watch.error {
         return Err(e.into());
     }
-    let csv = dir.join("square.csv");
-    let csv_trace = dir.join("square_trace.csv");
-    let png = dir.join("square.png");
+    let csv = dir.path("square.csv");
+    let csv_trace = dir.path("square_trace.csv");
+    let png = dir.path("square.png");
     write_series(&csv, &r)?;
     write_trace(&csv_trace, &r)?;
     let title = format!(
-        "Trajectory control along {}: {} preset, seed {}{}",
-        describe_short(&cfg),
-        cfg.preset.name(),
+        "Trajectory control, seed {}{}",
         cfg.seed,
         if r.stats.lockstep { ", RTL in lockstep" } else { ", golden model" }
     );
-    plot(&png, &r, &cfg, &title)?;
+    crate::figure!(&png, (fig::WIDTH, 2700), |root| plot(&root, &r, &cfg, &title));
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&json(&cfg, &r, &csv, &csv_trace, &png, a.vcd.as_deref()))?);
+        crate::json_out::print("square", json(&cfg, &r, &csv, &csv_trace, &png, a.vcd.as_deref()))?;
     } else {
         print_summary(&cfg, &r);
         println!(
-            "  wrote {}, {} and {}{}",
+            "  wrote {}, {}, {} and {}{}",
             csv.display(),
             csv_trace.display(),
             png.display(),
+            png.with_extension("svg").display(),
             a.vcd.as_ref().map(|v| format!(" and {}", v.display())).unwrap_or_default()
         );
     }
@@ -329,12 +321,7 @@ pub fn run(a: SquareArgs) -> Result<i32, Box<dyn Error>> {
 fn describe_short(cfg: &SquareConfig) -> String {
     match &cfg.path {
         PathSpec::Square { side_nm, edge_s, .. } => {
-            format!(
-                "{} µm square, {} ms per edge ({:.0} µm/s)",
-                side_nm / 1000.0,
-                edge_s * 1000.0,
-                side_nm / edge_s / 1000.0
-            )
+            format!("{} µm square at {:.0} µm/s", side_nm / 1000.0, side_nm / edge_s / 1000.0)
         }
         PathSpec::Waypoints { waypoints, .. } => format!("{} waypoints", waypoints.len()),
     }
@@ -516,8 +503,8 @@ fn json(
         Some(i) => serde_json::json!({
                 "method": i.method, "found": true, "lock_time_ms": i.lock_time_ms().map(num),
                 "lock_error_nm": i.lock_error_nm.map(num), "handover_error_nm": num(i.handover_error_nm),
-                "tool_start_um": [i.tool_start_nm.0 / 1000.0, i.tool_start_nm.1 / 1000.0],
-                "view_centre_um": [i.view_centre_nm.0 / 1000.0, i.view_centre_nm.1 / 1000.0],
+                "tool_start_um": xy(i.tool_start_nm.0 / 1000.0, i.tool_start_nm.1 / 1000.0),
+                "view_centre_um": xy(i.view_centre_nm.0 / 1000.0, i.view_centre_nm.1 / 1000.0),
                 "coarse_score": i.coarse_score, "fine_score": i.fine_score,
                 "breakdown_ms": {"imaging": num(i.imaging_ms), "matching": num(i.matching_ms), "zoom": num(i.zoom_ms),
                     "priming": num(i.priming_ms)},
@@ -531,7 +518,7 @@ fn json(
             serde_json::json!({
             "lost_at_ms": v.lost_at_s * 1000.0, "recovered_after_ms": v.recovered_after_s * 1000.0,
             "reason": v.reason, "images": v.images, "window_um": v.window_nm / 1000.0,
-            "relocked_at_nm": [v.relocked_at_nm.0, v.relocked_at_nm.1]})
+            "relocked_at_nm": xy(v.relocked_at_nm.0, v.relocked_at_nm.1)})
         })
         .collect::<Vec<_>>();
     let bc = &r.bc;
@@ -544,9 +531,9 @@ fn json(
             "tec": c.tec, "overflows": c.overflows, "rtl_lockstep_cycles": c.lockstep_cycles})
     });
     serde_json::json!({
-        "command": "square", "seed": cfg.seed, "preset": cfg.preset.name(), "path": cfg.path.describe(),
+        "seed": cfg.seed, "preset": cfg.preset.name(), "path": cfg.path.describe(),
         "edges": r.edges.iter().map(|e| serde_json::json!({
-            "index": e.index, "start_nm": [e.start_nm.0, e.start_nm.1], "end_nm": [e.end_nm.0, e.end_nm.1],
+            "index": e.index, "start_nm": xy(e.start_nm.0, e.start_nm.1), "end_nm": xy(e.end_nm.0, e.end_nm.1),
             "planned_s": e.planned_s, "duration_s": e.duration_s, "closest_nm": num(e.closest_nm),
             "deviation": dev(&e.deviation)})).collect::<Vec<_>>(),
         "corner_tolerance_nm": cfg.corner_tolerance_nm,
@@ -555,30 +542,32 @@ fn json(
         "total_time_s": r.total_time_s, "settled_time_s": r.settled_time_s, "final_tolerance_nm": cfg.final_tolerance_nm,
         "updates": r.updates, "achieved_rate_hz": num(r.achieved_rate_hz), "target_rate_hz": r.target_rate_hz,
         "overruns": r.overruns, "saturated_updates": r.saturated_updates,
-        "tracking_noise_nm": [num(r.tracking_noise_nm.0), num(r.tracking_noise_nm.1)],
-        "tracking_bias_nm": [num(r.tracking_bias_nm.0), num(r.tracking_bias_nm.1)],
-        "rest_noise_nm": [num(r.rest_noise_nm.0), num(r.rest_noise_nm.1)],
+        "tracking_noise_nm": xy(r.tracking_noise_nm.0, r.tracking_noise_nm.1),
+        "tracking_bias_nm": xy(r.tracking_bias_nm.0, r.tracking_bias_nm.1),
+        "rest_noise_nm": xy(r.rest_noise_nm.0, r.rest_noise_nm.1),
         "robot": {"steps": r.robot_steps, "slips": r.robot_slips},
         "placements_clamped": r.placements_clamped, "placements_refused": r.placements_refused,
         "lost": r.lost.iter().map(|l| serde_json::json!({"t_s": l.t_s, "reason": l.reason,
-            "last_known_nm": [l.last_known_nm.0, l.last_known_nm.1]})).collect::<Vec<_>>(),
+            "last_known_nm": xy(l.last_known_nm.0, l.last_known_nm.1)})).collect::<Vec<_>>(),
         "brightness_contrast": {
             "enabled": bc.enabled, "set_points": bc.set_points.map(|(b, d)| serde_json::json!({"pmax": b, "pmin": d})),
             "final_pmax": num(bc.final_pmax), "final_pmin": num(bc.final_pmin),
-            "final_rel_err": [num(bc.final_rel_err.0), num(bc.final_rel_err.1)],
-            "max_rel_err": [num(bc.max_rel_err.0), num(bc.max_rel_err.1)],
-            "untracked_final": bc.untracked_final.map(|(b, d)| [b, d]),
+            "final_rel_err": {"pmax": num(bc.final_rel_err.0), "pmin": num(bc.final_rel_err.1)},
+            "max_rel_err": {"pmax": num(bc.max_rel_err.0), "pmin": num(bc.max_rel_err.1)},
+            "untracked_final": bc.untracked_final.map(|(b, d)| serde_json::json!({"pmax": num(b), "pmin": num(d)})),
             "lines_fed": bc.lines_fed, "lines_skipped": bc.lines_skipped,
-            "drift_at_end": [bc.drift_at_end.0, bc.drift_at_end.1, bc.drift_at_end.2],
-            "firmware_final": [bc.fw_final.0, bc.fw_final.1],
+            "drift_at_end": {"brightness": num(bc.drift_at_end.0), "contrast": num(bc.drift_at_end.1),
+                "detector_gain_factor": num(bc.drift_at_end.2)},
+            "firmware_final": {"brightness": num(bc.fw_final.0), "contrast": num(bc.fw_final.1)},
         },
         "init": init_j, "slip": slip_j, "recoveries": rec_j,
         "link": cfg.link.name(), "can": can_j,
-        "csv": csv, "csv_trace": csv_trace, "png": png, "vcd": vcd, "stats": stats_json(&r.stats),
+        "csv": csv, "csv_trace": csv_trace, "png": png, "svg": png.with_extension("svg"), "vcd": vcd,
+        "stats": stats_json(&r.stats),
     })
 }
 
-fn write_series(path: &Path, r: &SquareResult) -> std::io::Result<()> {
+fn write_series(path: &Path, r: &SquareResult) -> Result<(), String> {
     write_csv(
         path,
         &[
@@ -641,7 +630,7 @@ fn write_series(path: &Path, r: &SquareResult) -> std::io::Result<()> {
 }
 
 /// The true motion every 20 us (every tenth trace sample at the default 2 us).
-fn write_trace(path: &Path, r: &SquareResult) -> std::io::Result<()> {
+fn write_trace(path: &Path, r: &SquareResult) -> Result<(), String> {
     let step = (20e-6 / trace_dt(r)).round().max(1.0) as usize;
     write_csv(
         path,
@@ -674,22 +663,25 @@ fn range_of(v: impl Iterator<Item = f64>, pad_frac: f64) -> (f64, f64) {
 
 /// Fig. 9 and more: (a) x and y over time with the set points, (b) the path in the plane, (c) the deviation
 /// from the path over time, (d) brightness/contrast tracking.
-fn plot(path: &Path, r: &SquareResult, cfg: &SquareConfig, title: &str) -> Result<(), Box<dyn Error>> {
-    init_fonts();
-    let root = BitMapBackend::new(path, (1500, 1150)).into_drawing_area();
-    root.fill(&WHITE)?;
-    let (top, rest) = root.split_vertically(45);
-    top.draw(&Text::new(title.to_string(), (20, 10), ("sans-serif", 24).into_font()))?;
-    let (upper, lower) = rest.split_vertically(560);
-    let (pa, pb) = upper.split_horizontally(930);
-    let (pc, pd) = lower.split_horizontally(930);
-    let font = ("sans-serif", 15);
-    let desc = ("sans-serif", 17);
-    let cap = ("sans-serif", 18);
-    let blue = RGBColor(31, 119, 180);
-    let orange = RGBColor(230, 110, 20);
-    let green = RGBColor(44, 160, 44);
-    let grey = RGBColor(120, 120, 120);
+fn plot<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    r: &SquareResult,
+    cfg: &SquareConfig,
+    title: &str,
+) -> Result<(), Box<dyn Error>>
+where
+    DB::ErrorType: 'static,
+{
+    let (top, rest) = root.split_vertically(60);
+    top.draw(&Text::new(title.to_string(), (20, 10), fig::font(CAPTION).into_font()))?;
+    let panels = rest.split_evenly((4, 1));
+    let (pa, pb, pc, pd) = (&panels[0], &panels[1], &panels[2], &panels[3]);
+    let font = fig::font(TEXT);
+    let desc = fig::font(LABEL);
+    let cap = fig::font(CAPTION);
+    let blue = fig::BLUE;
+    let orange = fig::ORANGE;
+    let grey = fig::GREY;
     let ms = |t: f64| t * 1000.0;
     let t_lo = ms(r.trace.first().map_or(0.0, |p| p.t_s));
     let t_hi = ms(r.trace.last().map_or(1.0, |p| p.t_s)).max(t_lo + 1e-3);
@@ -699,40 +691,44 @@ fn plot(path: &Path, r: &SquareResult, cfg: &SquareConfig, title: &str) -> Resul
     // (a) x and y over time.
     let (lo, hi) = range_of(tr.iter().flat_map(|p| [p.x_nm, p.y_nm]).map(|v| v / 1000.0), 0.06);
     let total = r.total_time_s.map(|t| format!("{:.1} ms", t * 1000.0)).unwrap_or_else(|| "not reached".into());
-    let mut ch = ChartBuilder::on(&pa)
-        .caption(
-            format!(
-                "(a) position over path time: set point (thin) and robot (thick); total time {total}, {:.0} Hz updates",
-                r.achieved_rate_hz
-            ),
-            cap,
-        )
-        .margin(12)
-        .x_label_area_size(45)
-        .y_label_area_size(65)
+    let mut ch = ChartBuilder::on(pa)
+        .caption(format!("(a) position; total time {total}"), cap)
+        .margin(15)
+        .x_label_area_size(80)
+        .y_label_area_size(110)
         .build_cartesian_2d(t_lo..t_hi, lo..hi)?;
     ch.configure_mesh()
         .x_desc("path time (ms)")
         .y_desc("position (µm)")
+        .y_labels(6)
         .x_label_formatter(&|v| format!("{v:.0}"))
-        .y_label_formatter(&|v| format!("{:.0}", v.round() + 0.0))
+        .y_label_formatter(&|v| {
+            if hi - lo < 8.0 {
+                format!("{:.1}", (v * 10.0).round() / 10.0 + 0.0)
+            } else {
+                format!("{:.0}", v.round() + 0.0)
+            }
+        })
         .label_style(font)
         .axis_desc_style(desc)
         .draw()?;
-    for (is_y, col, name) in [(false, blue, "x"), (true, orange, "y")] {
+    // Robot: thick light lines; set points: dashed dark lines of the same hue on top, so both stay visible.
+    for (is_y, robot, set, name) in [(false, fig::SKY_BLUE, blue, "x"), (true, orange, fig::VERMILLION, "y")] {
         let pick = move |p: (f64, f64)| if is_y { p.1 } else { p.0 };
         ch.draw_series(LineSeries::new(
             tr.iter().map(|p| (ms(p.t_s), pick((p.x_nm, p.y_nm)) / 1000.0)),
-            col.stroke_width(3),
+            robot.stroke_width(7),
         ))?
-        .label(format!("{name} robot (true)"))
-        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(3)));
-        ch.draw_series(LineSeries::new(
+        .label(format!("{name} robot"))
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 30, y)], robot.stroke_width(7)));
+        ch.draw_series(DashedLineSeries::new(
             tr.iter().map(|p| (ms(p.t_s), pick(r.set_point(p.t_s)) / 1000.0)),
-            BLACK.stroke_width(1),
+            14,
+            8,
+            set.stroke_width(3),
         ))?
         .label(format!("{name} set point"))
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(1)));
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 12, y)], set.stroke_width(3)));
     }
     legend(&mut ch, SeriesLabelPosition::UpperRight, font)?;
 
@@ -741,39 +737,43 @@ fn plot(path: &Path, r: &SquareResult, cfg: &SquareConfig, title: &str) -> Resul
     let (xlo, xhi) = range_of(verts.iter().map(|v| v.0 / 1000.0).chain(tr.iter().map(|p| p.x_nm / 1000.0)), 0.08);
     let (ylo, yhi) = range_of(verts.iter().map(|v| v.1 / 1000.0).chain(tr.iter().map(|p| p.y_nm / 1000.0)), 0.08);
     let (cx, cy, half) = ((xlo + xhi) / 2.0, (ylo + yhi) / 2.0, ((xhi - xlo).max(yhi - ylo)) / 2.0);
-    let mut ch = ChartBuilder::on(&pb)
-        .caption("(b) in the plane: path (black), robot (blue), tracked (dots)", cap)
-        .margin(12)
-        .x_label_area_size(45)
-        .y_label_area_size(55)
+    let mut ch = ChartBuilder::on(pb)
+        .caption(format!("(b) in the plane: {}", describe_short(cfg)), cap)
+        .margin(15)
+        .x_label_area_size(80)
+        .y_label_area_size(110)
         .build_cartesian_2d(cx - half..cx + half, cy - half..cy + half)?;
     ch.configure_mesh().x_desc("x (µm)").y_desc("y (µm)").label_style(font).axis_desc_style(desc).draw()?;
-    ch.draw_series(LineSeries::new(verts.iter().map(|v| (v.0 / 1000.0, v.1 / 1000.0)), BLACK.stroke_width(1)))?;
-    ch.draw_series(LineSeries::new(tr.iter().map(|p| (p.x_nm / 1000.0, p.y_nm / 1000.0)), blue.stroke_width(2)))?;
+    ch.draw_series(LineSeries::new(verts.iter().map(|v| (v.0 / 1000.0, v.1 / 1000.0)), BLACK.stroke_width(2)))?
+        .label("path")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 30, y)], BLACK.stroke_width(2)));
+    ch.draw_series(LineSeries::new(tr.iter().map(|p| (p.x_nm / 1000.0, p.y_nm / 1000.0)), blue.stroke_width(3)))?
+        .label("robot")
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 30, y)], blue.stroke_width(3)));
     ch.draw_series(
-        r.series.iter().map(|p| Circle::new((p.tracked_nm.0 / 1000.0, p.tracked_nm.1 / 1000.0), 2, orange.filled())),
-    )?;
-    for l in &r.lost {
-        ch.draw_series(std::iter::once(Cross::new(
-            (l.last_known_nm.0 / 1000.0, l.last_known_nm.1 / 1000.0),
-            8,
-            RED.stroke_width(3),
-        )))?;
+        r.series.iter().map(|p| Circle::new((p.tracked_nm.0 / 1000.0, p.tracked_nm.1 / 1000.0), 4, orange.filled())),
+    )?
+    .label("tracked")
+    .legend(move |(x, y)| Circle::new((x + 15, y), 6, orange.filled()));
+    if !r.lost.is_empty() {
+        ch.draw_series(r.lost.iter().map(|l| {
+            Cross::new((l.last_known_nm.0 / 1000.0, l.last_known_nm.1 / 1000.0), 12, fig::VERMILLION.stroke_width(4))
+        }))?
+        .label("lost (last known)")
+        .legend(|(x, y)| Cross::new((x + 15, y), 9, fig::VERMILLION.stroke_width(4)));
     }
+    legend(&mut ch, SeriesLabelPosition::UpperRight, font)?;
 
     // (c) deviation over time.
     let dmax = r.deviation_true.max_nm.max(r.deviation_tracked.max_nm).max(130.0) * 1.1;
-    let mut ch = ChartBuilder::on(&pc)
+    let mut ch = ChartBuilder::on(pc)
         .caption(
-            format!(
-                "(c) deviation from the path: true max {:.0} nm, RMS {:.0} nm; mid-edge max {:.0} nm; tracked max {:.0} nm",
-                r.deviation_true.max_nm, r.deviation_true.rms_nm, r.deviation_mid_edge.max_nm, r.deviation_tracked.max_nm
-            ),
+            format!("(c) deviation: max {:.0} nm, RMS {:.0} nm", r.deviation_true.max_nm, r.deviation_true.rms_nm),
             cap,
         )
-        .margin(12)
-        .x_label_area_size(45)
-        .y_label_area_size(65)
+        .margin(15)
+        .x_label_area_size(80)
+        .y_label_area_size(110)
         .build_cartesian_2d(t_lo..t_hi, 0.0..dmax)?;
     ch.configure_mesh()
         .x_desc("path time (ms)")
@@ -788,30 +788,30 @@ fn plot(path: &Path, r: &SquareResult, cfg: &SquareConfig, title: &str) -> Resul
         ch.draw_series(LineSeries::new([(t, 0.0), (t, dmax)], grey.mix(0.5).stroke_width(1)))?;
     }
     if is_papers(cfg) {
-        ch.draw_series(LineSeries::new([(t_lo, 120.0), (t_hi, 120.0)], RED.stroke_width(2)))?
+        ch.draw_series(DashedLineSeries::new([(t_lo, 120.0), (t_hi, 120.0)], 14, 8, BLACK.stroke_width(3)))?
             .label("paper: < 120 nm")
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED.stroke_width(2)));
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 12, y)], BLACK.stroke_width(3)));
     }
     ch.draw_series(LineSeries::new(
         tr.iter().map(|p| (ms(p.t_s), r.path.distance_to_polyline_nm((p.x_nm, p.y_nm)))),
-        blue.stroke_width(1),
+        blue.stroke_width(2),
     ))?
     .label("robot (true)")
-    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], blue.stroke_width(2)));
-    ch.draw_series(r.series.iter().map(|p| Circle::new((ms(p.t_s), p.tracked_deviation_nm), 2, orange.filled())))?
+    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 30, y)], blue.stroke_width(3)));
+    ch.draw_series(r.series.iter().map(|p| Circle::new((ms(p.t_s), p.tracked_deviation_nm), 4, orange.filled())))?
         .label("tracked")
-        .legend(move |(x, y)| Circle::new((x + 10, y), 3, orange.filled()));
+        .legend(move |(x, y)| Circle::new((x + 15, y), 6, orange.filled()));
     legend(&mut ch, SeriesLabelPosition::UpperRight, font)?;
 
     // (d) brightness/contrast: p_max and p_min relative to the set points.
     let bc = &r.bc;
     let caption = match (bc.enabled, bc.set_points) {
         (true, Some(_)) => format!(
-            "(d) line extremes vs set points: final p_max {:+.1} %, p_min {:+.1} %",
+            "(d) extremes: final p_max {:+.1} %, p_min {:+.1} %",
             bc.final_rel_err.0 * 100.0,
             bc.final_rel_err.1 * 100.0
         ),
-        _ => "(d) line extremes (brightness/contrast tracking off)".to_string(),
+        _ => "(d) line extremes (B/C tracking off)".to_string(),
     };
     let refs = bc.set_points.unwrap_or_else(|| {
         let n = r.series.len().clamp(1, 10);
@@ -832,11 +832,11 @@ fn plot(path: &Path, r: &SquareResult, cfg: &SquareConfig, title: &str) -> Resul
         ),
         0.08,
     );
-    let mut ch = ChartBuilder::on(&pd)
+    let mut ch = ChartBuilder::on(pd)
         .caption(caption, cap)
-        .margin(12)
-        .x_label_area_size(45)
-        .y_label_area_size(55)
+        .margin(15)
+        .x_label_area_size(80)
+        .y_label_area_size(110)
         .build_cartesian_2d(t_lo..t_hi, elo.min(-5.0)..ehi.max(5.0))?;
     ch.configure_mesh()
         .x_desc("path time (ms)")
@@ -846,26 +846,27 @@ fn plot(path: &Path, r: &SquareResult, cfg: &SquareConfig, title: &str) -> Resul
         .label_style(font)
         .axis_desc_style(desc)
         .draw()?;
-    ch.draw_series(r.series.iter().map(|p| Circle::new((ms(p.t_s), rel(p.pmax, refs.0)), 2, blue.filled())))?
+    ch.draw_series(r.series.iter().map(|p| Circle::new((ms(p.t_s), rel(p.pmax, refs.0)), 4, blue.filled())))?
         .label("p_max")
-        .legend(move |(x, y)| Circle::new((x + 10, y), 3, blue.filled()));
-    ch.draw_series(r.series.iter().map(|p| Circle::new((ms(p.t_s), rel(p.pmin, refs.1)), 2, green.filled())))?
+        .legend(move |(x, y)| Circle::new((x + 15, y), 6, blue.filled()));
+    ch.draw_series(r.series.iter().map(|p| TriangleMarker::new((ms(p.t_s), rel(p.pmin, refs.1)), 5, orange.filled())))?
         .label("p_min")
-        .legend(move |(x, y)| Circle::new((x + 10, y), 3, green.filled()));
+        .legend(move |(x, y)| TriangleMarker::new((x + 15, y), 7, orange.filled()));
     ch.draw_series(LineSeries::new(
         tr.iter().map(|p| (ms(p.t_s), rel(untracked(p.t_s, refs.0), refs.0))),
-        blue.mix(0.6).stroke_width(1),
+        blue.stroke_width(2),
     ))?
-    .label("p_max, untracked drift")
-    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], blue.mix(0.6)));
-    ch.draw_series(LineSeries::new(
+    .label("p_max, untracked")
+    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 30, y)], blue.stroke_width(2)));
+    ch.draw_series(DashedLineSeries::new(
         tr.iter().map(|p| (ms(p.t_s), rel(untracked(p.t_s, refs.1), refs.1))),
-        green.mix(0.6).stroke_width(1),
+        14,
+        8,
+        orange.stroke_width(2),
     ))?
-    .label("p_min, untracked drift")
-    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], green.mix(0.6)));
+    .label("p_min, untracked")
+    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 12, y)], orange.stroke_width(2)));
     legend(&mut ch, SeriesLabelPosition::LowerLeft, font)?;
-    root.present()?;
     Ok(())
 }
 
