@@ -54,7 +54,19 @@ fn scan_and_bench() {
     validated("scan", &["scan", "--mode", "both", "--n", "16"]);
     let j = validated("bench", &["bench", "--cycles", "1000", "--trace", "1000", "--reps", "1"]);
     let ids: Vec<&str> = j["rows"].as_array().unwrap().iter().map(|r| r["id"].as_str().unwrap()).collect();
-    assert_eq!(ids, ["plain_cpp", "rtl", "golden", "lockstep", "closed_loop"]);
+    assert_eq!(
+        ids,
+        [
+            "plain_cpp",
+            "rtl",
+            "golden",
+            "lockstep",
+            "lockstep_overlap",
+            "stimulus_lockstep",
+            "closed_loop_single",
+            "closed_loop"
+        ]
+    );
 }
 
 #[test]
