@@ -46,6 +46,11 @@ module cog_unit (
     output wire        pix_last_o,     // i == N-1
     output wire        pixdrop_o,      // an IMAGE pixel is dropped at this edge (PIXDROP event)
 
+    // The pixel completed at the last edge, for the refinement unit (any mode; value and index as above).
+    output wire        px_valid_o,
+    output wire        px_track_o,     // its line has TRACK set
+    output wire [3:0]  px_avg_o,       // log2 A of its line
+
     // Line record (registered; pushed into the result FIFO at the next edge while rec_push_o).
     output wire        rec_push_o,     // a TRACK line's record is final
     output wire [7:0]  rec_id_o,
@@ -116,6 +121,9 @@ module cog_unit (
     assign pix_index_o = s_idx_q;
     assign pix_id_o    = s_id_q;
     assign pix_last_o  = s_last_q;
+    assign px_valid_o  = pdone_q;
+    assign px_track_o  = s_mode_q[0];
+    assign px_avg_o    = s_avg_q;
 
     wire rail   = (adc_i == 14'd0) | (adc_i == ADC_MAX);
     wire first2 = (idx2_q == 14'd0);

@@ -11,7 +11,9 @@
 // Bookkeeping here: the result credit (pending + result occupancy) and the number of popped valid lines not yet
 // complete, which together with the engine state and the task FIFO make busy_o.
 //
-// SPEC.md (version 1.3) sections implemented here: 3 (ports and depth parameters), 4 (the credit scheme: a
+//   refine_unit (SPEC section 14: template correlation beside the CoG; with REF_CFG EN records and line
+//   completion K edges later) between cog_unit and the result FIFO.
+// SPEC.md (version 1.4) sections implemented here: 3 (ports and depth parameters), 4 (the credit scheme: a
 // TRACK task takes a credit, an invalid one none), 7 (busy_o, mode-0 lines included), 9 (reset state); the
 // submodules cite theirs.
 `default_nettype none
@@ -60,6 +62,12 @@ module scan_core #(
     output wire [14:0] res_count_o,
     output wire [14:0] res_nabove_o,
     output wire [3:0]  res_flags_o,
+    // Refinement fields of the record (SPEC section 14).
+    output wire        res_rok_o,
+    output wire [4:0]  res_rk_o,
+    output wire [27:0] res_rp_o,
+    output wire [39:0] res_rf_o,
+    output wire [39:0] res_rg_o,
 
     output wire        pix_valid_o,
     input  wire        pix_ready_i,
@@ -99,7 +107,8 @@ module scan_core #(
 
     localparam TASK_W = 172;   // {cont, mode, id, thresh, settle, avg, n, dy, dx, y, x}
     localparam PIX_W  = 37;    // {last, id, index, value}
-    localparam RES_W  = 139;   // {flags, nabove, count, pmax, pmin, sv[27:0], sw[40:0], id}
+    localparam REC_W  = 139;   // cog record {flags, nabove, count, pmax, pmin, sv[27:0], sw[40:0], id}
+    localparam RES_W  = 253;   // {rg[39:0], rf[39:0], rp[27:0], rk[4:0], rok, cog record}
     localparam ETAG_W = 46;    // beam engine tag {pfirst, plast, llast, sat, idx, avg, thresh, id, mode}
     localparam TAG_W  = 47;    // tag of a sample on the DAC: {engine tag, xfsat}
     localparam CW     = $clog2(RES_DEPTH) + 1;   // width of the credit counter, 0 .. RES_DEPTH
@@ -225,10 +234,11 @@ module scan_core #(
     );
 
     // ---------------------------------------------------------------- averaging and CoG
-    wire        pix_full, pix_push, pixdrop_ev, pix_last;
+    wire        pix_full, pix_push, pixdrop_ev, pix_last, px_valid, px_track;
+    wire [3:0]  px_avg;
     wire [13:0] pix_value, pix_index;
     wire [7:0]  pix_id;
-    wire        rec_push, line_done;
+    wire        cog_rec_push, cog_line_done;
     wire [7:0]  rec_id;
     wire [40:0] rec_sw;
     wire [27:0] rec_sv;
@@ -258,7 +268,10 @@ module scan_core #(
         .pix_id_o     (pix_id),
         .pix_last_o   (pix_last),
         .pixdrop_o    (pixdrop_ev),
-        .rec_push_o   (rec_push),
+        .px_valid_o   (px_valid),
+        .px_track_o   (px_track),
+        .px_avg_o     (px_avg),
+        .rec_push_o   (cog_rec_push),
         .rec_id_o     (rec_id),
         .rec_sw_o     (rec_sw),
         .rec_sv_o     (rec_sv),
@@ -267,7 +280,33 @@ module scan_core #(
         .rec_count_o  (rec_count),
         .rec_nabove_o (rec_nabove),
         .rec_flags_o  (rec_flags),
-        .line_done_o  (line_done)
+        .line_done_o  (cog_line_done)
+    );
+
+    // ---------------------------------------------------------------- refinement (SPEC section 14)
+    wire             ref_ok, rec_push, line_done;
+    wire [RES_W-1:0] res_in;
+
+    refine_unit #(.RES_DEPTH(RES_DEPTH), .REC_W(REC_W)) u_refine (
+        .clk_i       (clk_i),
+        .rst_i       (rst_i),
+        .reg_we_i    (reg_we_i),
+        .reg_addr_i  (reg_addr_i),
+        .reg_wdata_i (reg_wdata_i),
+        .busy_i      (busy_o),
+        .reg_ok_o    (ref_ok),
+        .px_valid_i  (px_valid),
+        .px_value_i  (pix_value),
+        .px_index_i  (pix_index),
+        .px_last_i   (pix_last),
+        .px_track_i  (px_track),
+        .px_avg_i    (px_avg),
+        .rec_push_i  (cog_rec_push),
+        .rec_i       ({rec_flags, rec_nabove, rec_count, rec_pmax, rec_pmin, rec_sv, rec_sw, rec_id}),
+        .line_done_i (cog_line_done),
+        .res_push_o  (rec_push),
+        .res_o       (res_in),
+        .line_done_o (line_done)
     );
 
     // ---------------------------------------------------------------- pixel FIFO
@@ -297,7 +336,7 @@ module scan_core #(
         .clk_i   (clk_i),
         .rst_i   (rst_i),
         .push_i  (rec_push),
-        .data_i  ({rec_flags, rec_nabove, rec_count, rec_pmax, rec_pmin, rec_sv, rec_sw, rec_id}),
+        .data_i  (res_in),
         .pop_i   (res_ready_i),
         .data_o  (res_head),
         .valid_o (res_valid_o),
@@ -312,6 +351,11 @@ module scan_core #(
     assign res_count_o  = res_head[119:105];
     assign res_nabove_o = res_head[134:120];
     assign res_flags_o  = res_head[138:135];
+    assign res_rok_o    = res_head[139];
+    assign res_rk_o     = res_head[144:140];
+    assign res_rp_o     = res_head[172:145];
+    assign res_rf_o     = res_head[212:173];
+    assign res_rg_o     = res_head[252:213];
 
 `ifdef FORMAL
     `define SCAN_INV_CHECKS
@@ -413,7 +457,7 @@ module scan_core #(
         .pixdrop_ev_i  (pixdrop_ev),
         .badtask_ev_i  (badtask_ev),
         .xfsat_ev_i    (xfsat_ev),
-        .xf_ok_i       (xf_ok),
+        .xf_ok_i       (xf_ok | ref_ok),
         .err_o         (err_o),
         .cnt_sat_o     (cnt_sat_o),
         .cnt_pixdrop_o (cnt_pixdrop_o),

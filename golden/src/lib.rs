@@ -102,8 +102,8 @@ pub use xf::{XfAcc, XfCode, XfCoef, XfQ, XfSet, XfSetError, XF_COEF_MAX_RAW, XF_
 use ring::Ring;
 use scan_iface::{
     sext28, HwTask, Pixel, ResultRecord, AVG_LOG2_MAX, CODE_MAX, ERR_BADTASK, ERR_CFGERR, ERR_PIXDROP, ERR_SAT,
-    ERR_XFSAT, MODE_IMAGE, MODE_TRACK, N_MAX, PIX_DEPTH, POS_MAX_RAW, REG_DELAY, REG_ERR_CLEAR, REG_XF_COMMIT,
-    RES_DEPTH, RFLAG_PIXDROP, RFLAG_RAIL, RFLAG_SAT, RFLAG_XFSAT, TASK_DEPTH, XF_LATENCY,
+    ERR_XFSAT, MODE_IMAGE, MODE_TRACK, N_MAX, PIX_DEPTH, POS_MAX_RAW, REG_DELAY, REG_ERR_CLEAR, REG_REF_CFG,
+    REG_REF_TADDR, REG_REF_TDATA, REG_XF_COMMIT, REF_H_MAX, REF_TEMPLATE_LEN, RefineSums, RES_DEPTH, RFLAG_PIXDROP, RFLAG_RAIL, RFLAG_SAT, RFLAG_XFSAT, TASK_DEPTH, XF_LATENCY,
 };
 
 /// Number of flags an `ERR_CLEAR` write may clear: `wdata[4:0]`, XFSAT included (SPEC section 8).
@@ -127,8 +127,12 @@ const LINE_SLOTS: usize = 128;
 const PIPE_SLOTS: usize = 4;
 const _: () = assert!(PIPE_SLOTS as u64 == XF_LATENCY + 1);
 
-/// Slots of the line-completion queue, keyed by the edge (mod 8) at which the line completes (f+4).
-const DONE_SLOTS: usize = 8;
+/// Slots of the line-completion queue, keyed by the edge (mod 64) at which the line completes (f+4, or f+4+K
+/// with the refinement unit enabled, K <= 31: SPEC section 14). Lines complete at distinct edges.
+const DONE_SLOTS: usize = 64;
+
+/// Largest number of refinement candidates K = 2H+1 (SPEC section 14).
+const REF_K_MAX: usize = 2 * REF_H_MAX as usize + 1;
 
 /// Largest raw position as a fixed-point value.
 const POS_MAX: I18F14 = I18F14::from_bits(POS_MAX_RAW as i32);
@@ -222,6 +226,77 @@ struct Line {
     pmin: u16,
     pmax: u16,
     nabove: u16,
+    /// Refinement fields (SPEC section 14), final at the line's last pixel; zero if not refined.
+    refine: RefineSums,
+}
+
+/// The refinement unit's registers and template (SPEC section 14).
+#[derive(Clone, Copy, Debug)]
+struct RefUnit {
+    en: bool,
+    h: u8,
+    b: u16,
+    taddr: u8,
+    /// (f_j, g_j); kept over a reset.
+    tpl: [(i16, i16); REF_TEMPLATE_LEN],
+    /// Running F_k, G_k (slot k + H) and P of the refined line being collected.
+    f: [i64; REF_K_MAX],
+    g: [i64; REF_K_MAX],
+    p: u32,
+}
+
+impl RefUnit {
+    const POWER_UP: RefUnit = RefUnit {
+        en: false,
+        h: 0,
+        b: 0,
+        taddr: 0,
+        tpl: [(0, 0); REF_TEMPLATE_LEN],
+        f: [0; REF_K_MAX],
+        g: [0; REF_K_MAX],
+        p: 0,
+    };
+
+    /// K = 2H+1.
+    fn k(&self) -> usize {
+        2 * self.h as usize + 1
+    }
+
+    /// Whether a line with this mode and log2 averaging is refined: EN, TRACK and A >= K (SPEC section 14).
+    fn refines(&self, mode: u8, avg: u8) -> bool {
+        self.en && mode & MODE_TRACK != 0 && (1usize << avg) >= self.k()
+    }
+
+    /// Pixel `i` of value `p` of a refined line: the sums of SPEC section 14 (restart at pixel 0).
+    fn add_pixel(&mut self, i: u16, p: u16) {
+        let k = self.k();
+        if i == 0 {
+            self.f = [0; REF_K_MAX];
+            self.g = [0; REF_K_MAX];
+            self.p = 0;
+        }
+        self.p += p as u32;
+        for s in 0..k {
+            let cand = s as i64 - self.h as i64;
+            let j = i as i64 - self.b as i64 - cand;
+            if (0..REF_TEMPLATE_LEN as i64).contains(&j) {
+                let (f, g) = self.tpl[j as usize];
+                self.f[s] += p as i64 * f as i64;
+                self.g[s] += p as i64 * g as i64;
+            }
+        }
+    }
+
+    /// The record fields after the last pixel: k* the smallest k with the largest F_k.
+    fn result(&self) -> RefineSums {
+        let mut best = 0;
+        for s in 1..self.k() {
+            if self.f[s] > self.f[best] {
+                best = s;
+            }
+        }
+        RefineSums { ok: true, k: best as i8 - self.h as i8, p: self.p, f: self.f[best], g: self.g[best] }
+    }
 }
 
 /// Bit-exact, cycle-accurate model of `scan_core` (see the crate documentation).
@@ -269,6 +344,9 @@ pub struct Golden {
 
     res: Ring<ResultRecord, FIFO_CAP>,
     pix: Ring<Pixel, FIFO_CAP>,
+
+    /// The refinement unit (SPEC section 14).
+    refu: Box<RefUnit>,
 }
 
 impl Default for Golden {
@@ -318,6 +396,7 @@ impl Golden {
             done: [None; DONE_SLOTS],
             res: Ring::new(),
             pix: Ring::new(),
+            refu: Box::new(RefUnit::POWER_UP),
         }
     }
 
@@ -348,7 +427,15 @@ impl Golden {
     #[cold]
     #[inline(never)]
     fn reset(&mut self) {
+        // SPEC section 14: reset does not change the refinement template.
+        let tpl = self.refu.tpl;
         *self = Golden::with_depths(self.task_depth, self.res_depth, self.pix_depth);
+        self.refu.tpl = tpl;
+    }
+
+    /// The refinement template entry j (f_j, g_j) after the last edge (SPEC section 14). Not a port.
+    pub fn ref_template(&self, j: usize) -> (i16, i16) {
+        self.refu.tpl[j]
     }
 
     /// `busy_o` as a function of the current state (section 7; mode-0 lines count, section 4).
@@ -361,6 +448,7 @@ impl Golden {
     fn compute_outputs(&self) -> Outputs {
         let r = self.res.front().copied().unwrap_or_default();
         let p = self.pix.front().copied().unwrap_or_default();
+        let rb = r.refine.to_bits();
         // The entry written three edges ago (`edge` is already the number of the next edge).
         let dac = self.pipe[(self.edge as usize) & (PIPE_SLOTS - 1)];
         Outputs {
@@ -379,6 +467,11 @@ impl Golden {
             cnt_badtask: self.cnt[2],
             cnt_cfgerr: self.cnt[3],
             cnt_xfsat: self.cnt[4],
+            res_rok: rb.0,
+            res_rk: rb.1,
+            res_rp: rb.2,
+            res_rf: rb.3,
+            res_rg: rb.4,
             task_ready: (self.tasks.len() < self.task_depth) as u8,
             res_valid: (self.res.len() != 0) as u8,
             res_id: r.id,
@@ -451,11 +544,19 @@ impl Golden {
             l.nabove += 1;
         }
         let last = i + 1 == l.n;
+        if self.refu.refines(l.mode, l.avg) {
+            self.refu.add_pixel(i, p);
+            if last {
+                l.refine = self.refu.result();
+            }
+        }
         if l.mode & MODE_IMAGE != 0 {
             self.pix_sched = Some((Pixel { value: p, index: i, id: l.id, last }, slot));
         }
         if last {
-            self.done[(e.wrapping_add(4) as usize) & (DONE_SLOTS - 1)] = Some(slot);
+            // Complete at f+4, or f+4+K with the refinement unit enabled (SPEC sections 6, 14).
+            let lat = 4 + if self.refu.en { self.refu.k() as u32 } else { 0 };
+            self.done[(e.wrapping_add(lat) as usize) & (DONE_SLOTS - 1)] = Some(slot);
         }
     }
 }
@@ -534,7 +635,33 @@ impl ScanCoreModel for Golden {
                         ev |= ERR_CFGERR;
                     }
                 }
-                // XF_M00 ..= XF_OY: shadow registers, accepted busy or not (SPEC section 12); 0xB..0xF: reserved
+                // SPEC section 14: the refinement registers need busy_o = 0 before the edge.
+                REG_REF_CFG => {
+                    if !busy_pre && i.reg_wdata >> 19 == 0 {
+                        self.refu.en = i.reg_wdata & 1 != 0;
+                        self.refu.h = ((i.reg_wdata >> 1) & 0xf) as u8;
+                        self.refu.b = ((i.reg_wdata >> 5) & 0x3fff) as u16;
+                    } else {
+                        ev |= ERR_CFGERR;
+                    }
+                }
+                REG_REF_TADDR => {
+                    if !busy_pre && (i.reg_wdata as usize) < REF_TEMPLATE_LEN {
+                        self.refu.taddr = i.reg_wdata as u8;
+                    } else {
+                        ev |= ERR_CFGERR;
+                    }
+                }
+                REG_REF_TDATA => {
+                    if !busy_pre {
+                        let a = self.refu.taddr as usize;
+                        self.refu.tpl[a] = (i.reg_wdata as u16 as i16, (i.reg_wdata >> 16) as u16 as i16);
+                        self.refu.taddr = self.refu.taddr.wrapping_add(1);
+                    } else {
+                        ev |= ERR_CFGERR;
+                    }
+                }
+                // XF_M00 ..= XF_OY: shadow registers, accepted busy or not (SPEC section 12); 0xB..0xC: reserved
                 // (SPEC section 8).
                 a => match self.xf_shadow.write(a, i.reg_wdata) {
                     Ok(true) => {}
@@ -576,6 +703,7 @@ impl ScanCoreModel for Golden {
                     count: l.n,
                     nabove: l.nabove,
                     flags: l.flags,
+                    refine: l.refine,
                 });
                 debug_assert!(self.res.len() <= self.res_depth);
                 self.pending -= 1;

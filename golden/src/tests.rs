@@ -213,7 +213,7 @@ fn diagram_delayed_sampling_and_result_at_f_plus_4() {
     assert_eq!(s.col(9..=12, |o| o.res_valid), [0, 0, 1, 1]);
     assert_eq!(s.o(10), Outputs { res_valid: 0, ..reset_outputs_with(&s.o(10)) });
     let r = ResultRecord::from_outputs(&s.o(11)).unwrap();
-    assert_eq!(r, ResultRecord { id: 0x5a, sw: 1134, sv: 1534, pmin: 500, pmax: 1234, count: 2, nabove: 2, flags: 0 });
+    assert_eq!(r, ResultRecord { id: 0x5a, sw: 1134, sv: 1534, pmin: 500, pmax: 1234, count: 2, nabove: 2, flags: 0, ..Default::default() });
 }
 
 /// The outputs `o` with every res_*/pix_* field zero (what an empty FIFO must show).
@@ -272,7 +272,7 @@ fn diagram_averaging() {
     // Record at f+4 = 11: t(11) = 3, t(7) = 0; sv = 3, sw = 0*3 + 1*0 = 0; nabove = 1 (7 is not > 8).
     assert_eq!(s.o(10).res_valid, 0);
     let r = ResultRecord::from_outputs(&s.o(11)).unwrap();
-    assert_eq!(r, ResultRecord { id: 3, sw: 0, sv: 3, pmin: 7, pmax: 11, count: 2, nabove: 1, flags: 0 });
+    assert_eq!(r, ResultRecord { id: 3, sw: 0, sv: 3, pmin: 7, pmax: 11, count: 2, nabove: 1, flags: 0, ..Default::default() });
 }
 
 #[test]
@@ -425,7 +425,7 @@ fn single_pixel_line() {
     assert_eq!(Pixel::from_outputs(&s.o(5)), Some(Pixel { value: 80, index: 0, id: 9, last: true }));
     assert_eq!(s.col(7..=8, |o| o.res_valid), [0, 1]);
     let r = ResultRecord::from_outputs(&s.o(8)).unwrap();
-    assert_eq!(r, ResultRecord { id: 9, sw: 0, sv: 30, pmin: 80, pmax: 80, count: 1, nabove: 1, flags: 0 });
+    assert_eq!(r, ResultRecord { id: 9, sw: 0, sv: 30, pmin: 80, pmax: 80, count: 1, nabove: 1, flags: 0, ..Default::default() });
     assert_eq!(s.col(7..=8, |o| o.busy), [1, 0]);
 }
 
@@ -469,7 +469,7 @@ fn hand_computed_line_statistics() {
     let r = ResultRecord::from_outputs(&s.o(21)).unwrap();
     assert_eq!(
         r,
-        ResultRecord { id: 0xc3, sw: 49448, sv: 16533, pmin: 99, pmax: 16382, count: 5, nabove: 3, flags: RFLAG_RAIL }
+        ResultRecord { id: 0xc3, sw: 49448, sv: 16533, pmin: 99, pmax: 16382, count: 5, nabove: 3, flags: RFLAG_RAIL, ..Default::default() }
     );
     assert_eq!(s.col(20..=21, |o| o.busy), [1, 0]);
 }
@@ -690,11 +690,11 @@ fn delay_register_write_rules() {
     let r = ResultRecord::from_outputs(&s.o(18)).unwrap();
     assert_eq!(r.pmin, 777, "D = 5 pairs the sample on the DAC after 8 with adc before 14");
 
-    // Reserved addresses (0xB..0xF; 0x2..0xA are the transform registers now) and a bad ERR_CLEAR (bit 5 set:
-    // only wdata[4:0] is a field): CFGERR, nothing else changes.
+    // Reserved addresses (0xB..0xC; 0x2..0xA are the transform registers, 0xD..0xF the refinement unit's) and a
+    // bad ERR_CLEAR (bit 5 set: only wdata[4:0] is a field): CFGERR, nothing else changes.
     let before = s.o(19);
     s.step(write(0xb, 1));
-    s.step(write(0xf, 0));
+    s.step(write(0xc, 0));
     s.step(write(REG_ERR_CLEAR, 0x20 | ERR_CFGERR as u32));
     let after = s.o(22);
     assert_eq!(after, Outputs { cnt_cfgerr: 7, ..before });
@@ -727,7 +727,7 @@ fn counters_saturate_at_65535() {
     // CFGERR: one event per edge at edges 0..; after edge 65534 the counter is 65535.
     let mut g = Golden::new();
     for e in 0..65540u32 {
-        let o = g.step(&write(0xd, 0));
+        let o = g.step(&write(0xb, 0));
         assert_eq!(o.cnt_cfgerr as u32, (e + 1).min(65535));
     }
     assert_eq!(g.step(&write(REG_ERR_CLEAR, ERR_CFGERR as u32)).cnt_cfgerr, 0);
@@ -980,6 +980,7 @@ mod props {
                 count: n,
                 nabove: p.iter().filter(|&&v| v > thresh).count() as u16,
                 flags: if (0..m).any(|k| code(k) == 0 || code(k) == 16383) { RFLAG_RAIL } else { 0 },
+                ..Default::default()
             };
             let done = f(n as i64 - 1) + 4;
             for e in 0..80i64 {

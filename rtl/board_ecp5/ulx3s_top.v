@@ -169,6 +169,11 @@ module ulx3s_top #(
     wire [15:0] cnt_sat, cnt_pixdrop, cnt_badtask, cnt_cfgerr, cnt_xfsat;
     wire [5:0]  delay;
 
+    wire        unused_res_rok;
+    wire [4:0]  unused_res_rk;
+    wire [27:0] unused_res_rp;
+    wire [39:0] unused_res_rf, unused_res_rg;
+
     scan_core #(
         .TASK_DEPTH (TASK_DEPTH),
         .RES_DEPTH  (RES_DEPTH),
@@ -205,6 +210,12 @@ module ulx3s_top #(
         .res_count_o   (res_count),
         .res_nabove_o  (res_nabove),
         .res_flags_o   (res_flags),
+        // Refinement fields (SPEC section 14): not yet carried by the host protocol.
+        .res_rok_o     (unused_res_rok),
+        .res_rk_o      (unused_res_rk),
+        .res_rp_o      (unused_res_rp),
+        .res_rf_o      (unused_res_rf),
+        .res_rg_o      (unused_res_rg),
         .pix_valid_o   (pix_valid),
         .pix_ready_i   (pix_ready),
         .pix_value_o   (pix_value),

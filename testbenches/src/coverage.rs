@@ -161,7 +161,7 @@ cover_points! {
     XfCentreRefused = "reg.xf_centre_refused", "12", "XF_C. write >= 2^28 (CFGERR)";
     XfOffsetRefused = "reg.xf_offset_refused", "12", "XF_O. write not the sign extension of 16 bits (CFGERR)";
     CommitRefused = "reg.xf_commit_refused", "12", "XF_COMMIT with wdata != 1 (CFGERR)";
-    ReservedAddr = "reg.reserved_address", "8, 12", "write to 0xB ..= 0xF (CFGERR)";
+    ReservedAddr = "reg.reserved_address", "8, 12", "write to 0xB ..= 0xC (CFGERR)";
     // Records and ADC codes (section 6).
     RecSat = "record.flag_sat", "5, 6", "a popped record with SAT";
     RecPixdrop = "record.flag_pixdrop", "6", "a popped record with PIXDROP";
@@ -559,7 +559,7 @@ impl Coverage {
                     self.hit(Cp::CommitCentreNeOffset);
                 }
             }
-            0xB..=0xF => self.hit(Cp::ReservedAddr),
+            0xB..=0xC => self.hit(Cp::ReservedAddr),
             _ => {}
         }
     }

@@ -38,6 +38,7 @@ pub mod acquire;
 pub mod crlb;
 pub mod errmap;
 pub mod imaging;
+pub mod refine;
 pub mod rig;
 pub mod rotate;
 pub mod square;

@@ -52,6 +52,8 @@ pub struct TrackConfig {
     pub sweep_max_ms: f64,
     /// Move the patterns every this many cycles (default 4: 0.16 us, 0.2 nm at 1.2 mm/s).
     pub motion_every_cycles: u64,
+    /// Position estimator (default: the refined one, SPEC section 14; `Cog` for the paper's CoG alone).
+    pub estimator: crate::refine::Estimator,
 }
 
 impl TrackConfig {
@@ -72,7 +74,23 @@ impl TrackConfig {
             sweep_travel_nm: 12000.0,
             sweep_max_ms: 100.0,
             motion_every_cycles: 4,
+            estimator: crate::refine::Estimator::default(),
         }
+    }
+
+    /// The tracker settings with the estimator's template for lines through `centre_nm` of `sem`.
+    fn tracker_for(&self, sem: &Sem, centre_nm: Point2<f64>) -> Result<TrackerConfig, ExpError> {
+        let mut t = self.tracker.clone();
+        t.refine = match self.estimator {
+            crate::refine::Estimator::Cog => None,
+            crate::refine::Estimator::Refined => Some(crate::refine::template_for(
+                sem,
+                &t,
+                centre_nm,
+                crate::refine::DEFAULT_CANDIDATES,
+            )?),
+        };
+        Ok(t)
     }
 
     fn validate(&self) -> Result<(), ExpError> {
@@ -245,7 +263,8 @@ pub fn run(cfg: &TrackConfig) -> Result<TrackResult, ExpError> {
     let mut stats = RunStats::default();
     let sem = sem_with(cfg, &[cfg.stationary_nm, cfg.moving_start_nm], cfg.seed)?;
     let cal = calibration_of(&sem);
-    let fw = Tracker::new(cfg.tracker.clone(), cal, sem.total_lag_samples())?;
+    let tcfg = cfg.tracker_for(&sem, Point2::new(cfg.stationary_nm.0, cfg.stationary_nm.1))?;
+    let fw = Tracker::new(tcfg.clone(), cal, sem.total_lag_samples())?;
     let v_nm_per_cycle = cfg.direction() * (cfg.velocity_um_s * 1e3 / CLOCK_HZ);
     let info = RunInfo {
         name: "track".into(),
@@ -255,6 +274,9 @@ pub fn run(cfg: &TrackConfig) -> Result<TrackResult, ExpError> {
     let stationary = Point2::new(cfg.stationary_nm.0, cfg.stationary_nm.1);
     let every = cfg.motion_every_cycles;
     let (trace, lost, rate, overruns) = with_core(sem, cfg.golden_only, info, |c| {
+        if let Some(t) = &tcfg.refine {
+            crate::refine::program(c, &t.config)?;
+        }
         let t0 = c.cycle();
         let mover = Mover {
             id: sem_sim::PatternId(1),
@@ -362,7 +384,8 @@ fn sweep_run(cfg: &TrackConfig, v_um_s: f64, seed: u64, stats: &mut RunStats) ->
     let start = Point2::origin() - dir * (cfg.sweep_travel_nm / 2.0);
     let sem = sem_with(cfg, &[(start.x, start.y)], seed)?;
     let cal = calibration_of(&sem);
-    let fw = Tracker::new(cfg.tracker.clone(), cal, sem.total_lag_samples())?;
+    let tcfg = cfg.tracker_for(&sem, start)?;
+    let fw = Tracker::new(tcfg.clone(), cal, sem.total_lag_samples())?;
     let ms = (cfg.sweep_travel_nm / (v_um_s * 1e3) * 1e3).min(cfg.sweep_max_ms);
     let info = RunInfo {
         name: format!("track-sweep-{v_um_s}"),
@@ -375,6 +398,9 @@ fn sweep_run(cfg: &TrackConfig, v_um_s: f64, seed: u64, stats: &mut RunStats) ->
     let every = cfg.motion_every_cycles;
     let range = cfg.tracker.tracking_range_nm;
     with_core(sem, cfg.golden_only, info, |c| {
+        if let Some(t) = &tcfg.refine {
+            crate::refine::program(c, &t.config)?;
+        }
         let t0 = c.cycle();
         let mover = Mover { id: sem_sim::PatternId(0), start, vel_nm_per_cycle: dir * (v_um_s * 1e3 / CLOCK_HZ), t0 };
         let mut lp = Loop::new(fw, c);

@@ -59,6 +59,10 @@ pub struct TrackerConfig {
     /// reports the overrun. Default 25000 (1 ms: 1 kHz, two patterns alternately at 500 Hz each, as in the
     /// paper). Range 1 ..= 250e6.
     pub update_period_cycles: u64,
+    /// The refinement stage (SPEC section 14, [`crate::refine`]): `Some(template)` makes every line's position the
+    /// template fit from the unit's sums, the CoG staying for capture and as the fallback; `None` (default): the
+    /// CoG alone. The caller loads `template.config.writes()` into the core before the first pair.
+    pub refine: Option<crate::refine::RefineTemplate>,
 }
 
 impl Default for TrackerConfig {
@@ -74,6 +78,7 @@ impl Default for TrackerConfig {
             tracking_range_nm: 600.0,
             compute_cycles: 2500,
             update_period_cycles: 25_000,
+            refine: None,
         }
     }
 }
@@ -125,6 +130,12 @@ impl TrackerConfig {
         }
         if !(1..=250_000_000).contains(&self.update_period_cycles) {
             return Err(bad("update_period_cycles", self.update_period_cycles, "1 ..= 250000000 cycles (10 s)"));
+        }
+        if let Some(t) = &self.refine {
+            let d = t.max_disagree_px;
+            if !(d.is_finite() && d > 0.0) {
+                return Err(bad("refine.max_disagree_px", d, "> 0 pixels (finite)"));
+            }
         }
         Ok(())
     }

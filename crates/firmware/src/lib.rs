@@ -46,7 +46,7 @@
 //! assert_eq!(tasks.len(), 2);
 //! assert_eq!(fw.poll(1).len(), 0); // one pair at a time
 //! // ... the core scans; each popped record goes back in:
-//! let rec = |id| ResultRecord { id, sw: 1, sv: 1, pmin: 1000, pmax: 9000, count: 256, nabove: 10, flags: 0 };
+//! let rec = |id| ResultRecord { id, sw: 1, sv: 1, pmin: 1000, pmax: 9000, count: 256, nabove: 10, flags: 0, ..Default::default() };
 //! fw.on_result(20_000, rec(0)).unwrap();
 //! fw.on_result(20_100, rec(1)).unwrap();
 //! // Next threshold T = pmin + alpha (pmax - pmin) with the default alpha = 1/4: 1000 + 8000 / 4.
@@ -62,12 +62,14 @@ pub mod config;
 pub mod coords;
 pub mod crlb;
 pub mod imaging;
+pub mod refine;
 pub mod rotation;
 pub mod tracker;
 
 pub use cog::{checked_cog, next_threshold, record_of_pixels, LostReason, RecordLimits};
 pub use config::{SettingsError, TrackerConfig, CLOCK_HZ, PIPELINE_SLACK_CYCLES};
 pub use coords::{Axis, Calibration, CalibrationError, LineGeometry};
+pub use refine::{line_profile, refine_sums_of_pixels, Fallback, RefineTemplate};
 pub use crlb::{cog_sigma_linearised, line_crlb, CrlbError, CrlbOptions, DetectorModel, FnModel, LineCrlb};
 pub use rotation::{
     solve_square, CoreAction, Edge, RotPose, RotationConfig, RotationEvent, RotationLost, RotationStatus,

@@ -1166,6 +1166,7 @@ mod tests {
                 count: e.geometry.n as u16,
                 nabove: 20,
                 flags: 0,
+                ..Default::default()
             };
         }
         out

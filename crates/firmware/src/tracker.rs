@@ -28,6 +28,7 @@ use nalgebra::{Point2, Vector2};
 use scan_iface::{BeamPlanner, HwTask, Incr, Pos, ResultRecord, ScanTask, Start, TaskSpec, MODE_TRACK, XF_LATENCY};
 
 use crate::cog::{checked_cog, next_threshold, LostReason, RecordLimits};
+use crate::refine::Fallback;
 use crate::config::{SettingsError, TrackerConfig};
 use crate::coords::{Axis, Calibration, LineGeometry};
 
@@ -88,7 +89,11 @@ pub struct LineMeasurement {
     pub result_cycle: u64,
     /// CoG in pixel units, sw / sv.
     pub cog_pixels: f64,
-    /// SEM position (nm) of the CoG on the line.
+    /// The refined position in pixel units (the template fit, [`crate::refine`]), when it was used.
+    pub refined_pixels: Option<f64>,
+    /// Why the CoG was used although the refinement stage is configured (None: refined, or no refinement).
+    pub fallback: Option<Fallback>,
+    /// SEM position (nm) on the line of the estimate used (refined, else the CoG).
     pub point_nm: Point2<f64>,
     /// The measured coordinate: `point_nm` along the line's axis.
     pub coord_nm: f64,
@@ -144,6 +149,10 @@ pub struct TrackerStats {
     pub overrun_cycles: u64,
     pub first_issue: Option<u64>,
     pub last_issue: Option<u64>,
+    /// Lines whose position came from the refinement stage, and lines that fell back to the CoG although it is
+    /// configured.
+    pub refined: u64,
+    pub fallbacks: u64,
 }
 
 impl TrackerStats {
@@ -472,12 +481,28 @@ impl Tracker {
                 Ok(c) => c,
                 Err(r) => return lost(r),
             };
-            let point_nm = line.geometry.pixel_to_nm(c, &self.cal);
+            // Second stage: the template fit, if configured and trustworthy; else the CoG (module doc).
+            let (pos, refined_pixels, fallback) = match &self.cfg.refine {
+                None => (c, None, None),
+                Some(t) => match t.estimate(rec.count, &rec.refine, c) {
+                    Ok(r) => {
+                        self.stats.refined += 1;
+                        (r, Some(r), None)
+                    }
+                    Err(f) => {
+                        self.stats.fallbacks += 1;
+                        (c, None, Some(f))
+                    }
+                },
+            };
+            let point_nm = line.geometry.pixel_to_nm(pos, &self.cal);
             meas.push(LineMeasurement {
                 line: *line,
                 record: rec,
                 result_cycle: rc,
                 cog_pixels: c,
+                refined_pixels,
+                fallback,
                 point_nm,
                 coord_nm: point_nm[line.axis.index()],
                 next_threshold: next_threshold(rec.pmin, rec.pmax, self.cfg.alpha),
@@ -530,7 +555,7 @@ mod tests {
 
     /// A record whose CoG is pixel `c` (in tenths), with good contrast.
     fn rec(id: u8, c_tenths: u64) -> ResultRecord {
-        ResultRecord { id, sw: c_tenths * 100, sv: 1000, pmin: 2000, pmax: 8000, count: 256, nabove: 8, flags: 0 }
+        ResultRecord { id, sw: c_tenths * 100, sv: 1000, pmin: 2000, pmax: 8000, count: 256, nabove: 8, flags: 0, ..Default::default() }
     }
 
     fn events(t: &mut Tracker) -> Vec<Event> {

@@ -19,6 +19,9 @@ struct ScOutputs {
     uint16_t dac_x, dac_y, res_pmin, res_pmax, res_count, res_nabove, pix_value, pix_index;
     uint16_t cnt_sat, cnt_pixdrop, cnt_badtask, cnt_cfgerr, cnt_xfsat;
     uint8_t task_ready, res_valid, res_id, res_flags, pix_valid, pix_id, pix_last, busy, err, delay;
+    uint8_t res_rok, res_rk;
+    uint32_t res_rp;
+    uint64_t res_rf, res_rg;
 };
 
 struct ScCore;

@@ -55,6 +55,11 @@ inline void sc_collect(const M* t, ScOutputs* o) {
     o->cnt_cfgerr = t->cnt_cfgerr_o;
     o->cnt_xfsat = t->cnt_xfsat_o;
     o->delay = t->delay_o;
+    o->res_rok = t->res_rok_o;
+    o->res_rk = t->res_rk_o;
+    o->res_rp = t->res_rp_o;
+    o->res_rf = t->res_rf_o;
+    o->res_rg = t->res_rg_o;
 }
 
 struct SC_FACTORY_T : ScCore {

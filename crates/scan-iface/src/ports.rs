@@ -39,7 +39,8 @@ pub const ERR_BADTASK: u8 = 1 << 2;
 pub const ERR_CFGERR: u8 = 1 << 3;
 pub const ERR_XFSAT: u8 = 1 << 4;
 
-/// Register addresses (`reg_addr_i`; SPEC section 8, the transform registers section 12; 0xB..0xF are reserved).
+/// Register addresses (`reg_addr_i`; SPEC section 8, the transform registers section 12, the refinement unit
+/// section 14; 0xB..0xC are reserved).
 pub const REG_DELAY: u8 = 0x0;
 pub const REG_ERR_CLEAR: u8 = 0x1;
 /// Beam transform shadow registers (SPEC section 12) and the commit that applies them atomically.
@@ -55,6 +56,16 @@ pub const REG_XF_COMMIT: u8 = 0xA;
 /// Pipeline latency of the beam transform in edges: a position is on the DAC this many edges after the
 /// position register holds it (SPEC section 12).
 pub const XF_LATENCY: u64 = 3;
+/// Refinement unit (SPEC section 14): EN, H (2H+1 candidates), base pixel B; busy_o must be 0.
+pub const REG_REF_CFG: u8 = 0xD;
+/// Refinement template write address (0..=255).
+pub const REG_REF_TADDR: u8 = 0xE;
+/// Refinement template entry (f in wdata[15:0], g in wdata[31:16]); the address then increments.
+pub const REG_REF_TDATA: u8 = 0xF;
+/// Template entries of the refinement unit (SPEC section 14).
+pub const REF_TEMPLATE_LEN: usize = 256;
+/// Largest H of `REF_CFG` (K = 2H+1 <= 31 candidates).
+pub const REF_H_MAX: u8 = 15;
 /// Transform coefficient 1.0 in signed 2.16.
 pub const XF_ONE: i32 = 1 << 16;
 
@@ -115,6 +126,13 @@ pub struct Outputs {
     pub busy: u8,
     pub err: u8,
     pub delay: u8,
+    /// Refinement fields of the result FIFO head (SPEC section 14). `res_rk` is 5-bit, `res_rf`/`res_rg`
+    /// 40-bit two's complement (raw bits, right-aligned).
+    pub res_rok: u8,
+    pub res_rk: u8,
+    pub res_rp: u32,
+    pub res_rf: u64,
+    pub res_rg: u64,
 }
 
 /// One output port: its name, its width, and how to read it from [`Outputs`]. Used to compare and to trace.
@@ -146,6 +164,7 @@ ports! {
     res_flags: 4,
     pix_valid: 1, pix_value: 14, pix_index: 14, pix_id: 8, pix_last: 1,
     busy: 1, err: 5, cnt_sat: 16, cnt_pixdrop: 16, cnt_badtask: 16, cnt_cfgerr: 16, cnt_xfsat: 16, delay: 6,
+    res_rok: 1, res_rk: 5, res_rp: 28, res_rf: 40, res_rg: 40,
 }
 
 macro_rules! in_ports {
@@ -226,6 +245,43 @@ pub struct ResultRecord {
     pub count: u16,
     pub nabove: u16,
     pub flags: u8,
+    /// The refinement unit's sums (SPEC section 14); all zero when the line was not refined.
+    pub refine: RefineSums,
+}
+
+/// The refinement fields of a record (SPEC section 14), decoded to signed integers.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct RefineSums {
+    /// The line was refined (`res_rok_o`).
+    pub ok: bool,
+    /// Best candidate k* (-15 ..= 15).
+    pub k: i8,
+    /// P = sum of all pixels of the line.
+    pub p: u32,
+    /// F at k* (sum of p_i f_j).
+    pub f: i64,
+    /// G at k* (sum of p_i g_j).
+    pub g: i64,
+}
+
+impl RefineSums {
+    /// Decode the raw port bits.
+    pub fn from_outputs(o: &Outputs) -> RefineSums {
+        let s40 = |v: u64| ((v << 24) as i64) >> 24;
+        RefineSums {
+            ok: o.res_rok & 1 != 0,
+            k: (((o.res_rk & 0x1f) << 3) as i8) >> 3,
+            p: o.res_rp & ((1 << 28) - 1),
+            f: s40(o.res_rf),
+            g: s40(o.res_rg),
+        }
+    }
+
+    /// The raw port bits of these fields (the inverse of [`RefineSums::from_outputs`]): (rok, rk, rp, rf, rg).
+    pub fn to_bits(&self) -> (u8, u8, u32, u64, u64) {
+        let m40 = |v: i64| (v as u64) & ((1u64 << 40) - 1);
+        (self.ok as u8, (self.k as u8) & 0x1f, self.p, m40(self.f), m40(self.g))
+    }
 }
 
 impl ResultRecord {
@@ -240,6 +296,7 @@ impl ResultRecord {
             count: o.res_count,
             nabove: o.res_nabove,
             flags: o.res_flags,
+            refine: RefineSums::from_outputs(o),
         })
     }
 

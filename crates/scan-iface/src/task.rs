@@ -288,6 +288,56 @@ impl BeamPlanner {
     }
 }
 
+/// The refinement unit's settings (SPEC section 14), validated; [`RefineConfig::writes`] gives the register
+/// writes (`REF_TADDR`, 256 x `REF_TDATA`, `REF_CFG`) that program it. They are refused while the core is busy,
+/// so issue them between line scans.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RefineConfig {
+    /// Candidates K = 2H+1 (odd, 1 ..= 31).
+    pub candidates: u8,
+    /// Base pixel index B (0 ..= 16383): candidate k pairs pixel i with template entry i - B - k.
+    pub base: u16,
+    /// The template (f_j, g_j), exactly 256 entries.
+    pub template: Vec<(i16, i16)>,
+}
+
+impl RefineConfig {
+    /// Check every field; errors name it and its allowed range. `buffer_len` is the template length.
+    pub fn new(candidates: u32, base: u32, template: Vec<(i16, i16)>) -> Result<RefineConfig, TaskError> {
+        if !(candidates % 2 == 1 && (1..=2 * crate::REF_H_MAX as u32 + 1).contains(&candidates)) {
+            return Err(oor("candidates", candidates, "an odd count in 1 ..= 31 (2H+1 candidate centres)"));
+        }
+        if base > 16383 {
+            return Err(oor("base", base, "0 ..= 16383 (pixel index of template entry 0 at candidate 0)"));
+        }
+        if template.len() != crate::REF_TEMPLATE_LEN {
+            return Err(oor("template length", template.len(), "exactly 256 entries (the unit's template buffer)"));
+        }
+        Ok(RefineConfig { candidates: candidates as u8, base: base as u16, template })
+    }
+
+    /// H = (K - 1) / 2.
+    pub fn half(&self) -> u8 {
+        (self.candidates - 1) / 2
+    }
+
+    /// The `REF_CFG` data word with EN = `enable`.
+    pub fn cfg_word(&self, enable: bool) -> u32 {
+        enable as u32 | (self.half() as u32) << 1 | (self.base as u32) << 5
+    }
+
+    /// Register writes (address, data) that load the template from entry 0 and then enable the unit.
+    pub fn writes(&self) -> Vec<(u8, u32)> {
+        let mut w = Vec::with_capacity(self.template.len() + 2);
+        w.push((crate::REG_REF_TADDR, 0));
+        for &(f, g) in &self.template {
+            w.push((crate::REG_REF_TDATA, (f as u16 as u32) | ((g as u16 as u32) << 16)));
+        }
+        w.push((crate::REG_REF_CFG, self.cfg_word(true)));
+        w
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -356,5 +406,28 @@ mod tests {
         let (ex, ey) = t.end_from((0, 0)).unwrap();
         assert!((ex as f64 / 16384.0 - 110.0).abs() < 1.0 / 16384.0 * 200.0);
         assert_eq!(ey, 20 << 14);
+    }
+
+    #[test]
+    fn refine_config_names_bad_fields() {
+        let t = vec![(0i16, 0i16); 256];
+        for (k, b, len, field) in
+            [(0, 0, 256, "candidates"), (4, 0, 256, "candidates"), (33, 0, 256, "candidates"), (3, 16384, 256, "base")]
+                .into_iter()
+                .chain([(3, 0, 255, "template length"), (3, 0, 257, "template length")])
+        {
+            let e = RefineConfig::new(k, b, vec![(0, 0); len]).unwrap_err().to_string();
+            assert!(e.contains(&format!("`{field}`")) && e.contains("allowed"), "{e}");
+        }
+        let c = RefineConfig::new(31, 16383, t).unwrap();
+        assert_eq!(c.cfg_word(true), 1 | 15 << 1 | 16383 << 5);
+        assert!(c.cfg_word(true) >> 19 == 0, "fits the REF_CFG fields");
+        let mut c = RefineConfig::new(5, 7, vec![(0, 0); 256]).unwrap();
+        c.template[1] = (-1, 2);
+        let w = c.writes();
+        assert_eq!(w.len(), 258);
+        assert_eq!(w[0], (crate::REG_REF_TADDR, 0));
+        assert_eq!(w[2], (crate::REG_REF_TDATA, 0x0002_ffff));
+        assert_eq!(w[257], (crate::REG_REF_CFG, 1 | 2 << 1 | 7 << 5));
     }
 }

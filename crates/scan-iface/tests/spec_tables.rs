@@ -48,7 +48,7 @@ fn port_table_matches_the_spec() {
 #[test]
 fn register_maps_match_the_spec() {
     let mut spec: Vec<(u8, String)> = Vec::new();
-    for n in [8, 12] {
+    for n in [8, 12, 14] {
         for r in rows(section(n)) {
             if let (Some(a), Some(name)) = (r[0].strip_prefix("0x"), r[1].strip_prefix('`')) {
                 if !a.contains("..") {
@@ -70,6 +70,9 @@ fn register_maps_match_the_spec() {
         (REG_XF_OX, "XF_OX"),
         (REG_XF_OY, "XF_OY"),
         (REG_XF_COMMIT, "XF_COMMIT"),
+        (REG_REF_CFG, "REF_CFG"),
+        (REG_REF_TADDR, "REF_TADDR"),
+        (REG_REF_TDATA, "REF_TDATA"),
     ]
     .iter()
     .map(|(a, n)| (*a, n.to_string()))
@@ -77,7 +80,8 @@ fn register_maps_match_the_spec() {
     assert_eq!(ours, spec);
     // Section 8 says which range the transform owns and which is reserved.
     let s8 = section(8);
-    assert!(s8.contains("| 0x2..0xA | `XF_*` |") && s8.contains("| 0xB..0xF | reserved |"), "section 8 map");
+    assert!(s8.contains("| 0x2..0xA | `XF_*` |") && s8.contains("| 0xB..0xC | reserved |")
+        && s8.contains("| 0xD..0xF | `REF_*` |"), "section 8 map");
 }
 
 #[test]
