@@ -20,6 +20,17 @@ pub enum Estimator {
     Refined,
 }
 
+impl Estimator {
+    /// `refined` or `cog` (the CLI's `--estimator`).
+    pub fn parse(s: &str) -> Result<Estimator, ExpError> {
+        match s {
+            "refined" => Ok(Estimator::Refined),
+            "cog" => Ok(Estimator::Cog),
+            _ => Err(setting("estimator", s, "refined or cog")),
+        }
+    }
+}
+
 /// Default candidate count K (2H+1): +-15 pixels around the line centre; needs A >= 31 (the default A is 32).
 pub const DEFAULT_CANDIDATES: u32 = 31;
 /// Default largest |refined - CoG| (pixels) before the firmware uses the CoG.

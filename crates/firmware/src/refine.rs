@@ -215,7 +215,7 @@ mod tests {
 
     #[test]
     fn noise_free_lines_are_located_to_a_small_fraction_of_a_pixel() {
-        let t = template(7);
+        let t = template(11);
         for c in [128.0, 128.3, 127.6, 131.45, 124.8] {
             let p = px(&profile(256, c, 4000.0, 2000.0));
             let rs = refine_sums_of_pixels(&p, &t.config);
@@ -254,13 +254,13 @@ mod tests {
 
     #[test]
     fn partly_deviating_shape_biases_little() {
-        // A bump on one side (10 % of the wall height, away from the walls) moves the fit far less than the CoG.
+        // A bump on one side (above the threshold, away from the walls) moves the fit far less than the CoG.
         let t = template(5);
         let c = 128.0;
         let mut v = profile(256, c, 4000.0, 2000.0);
         for (i, x) in v.iter_mut().enumerate() {
             let d = i as f64 - (c + 30.0);
-            *x += 400.0 * (-(d * d) / 4.0).exp();
+            *x += 1500.0 * (-(d * d) / 4.0).exp();
         }
         let p = px(&v);
         let rec = crate::cog::record_of_pixels(&p, 2500, 0);

@@ -30,6 +30,10 @@ pub struct TrackArgs {
     /// Bisection steps between the last tracked and the first failed velocity (0 ..= 20).
     #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u32).range(0..=20))]
     pub refine: u32,
+    /// Position estimator: `refined` (the template fit from the refinement unit's sums, SPEC section 14, the CoG
+    /// for capture and fallback) or `cog` (the thresholded CoG alone, the paper's).
+    #[arg(long, default_value = "refined", value_parser = ["refined", "cog"])]
+    pub estimator: String,
 }
 
 pub fn run(a: TrackArgs) -> Result<i32, Box<dyn Error>> {
@@ -42,6 +46,7 @@ pub fn run(a: TrackArgs) -> Result<i32, Box<dyn Error>> {
     cfg.direction_deg = a.direction_deg;
     cfg.sweep_um_s = a.sweep.0.clone();
     cfg.sweep_refine_steps = a.refine;
+    cfg.estimator = scan_experiments::refine::Estimator::parse(&a.estimator)?;
     let r = track::run(&cfg)?;
     let dir = c.out_dir("track")?;
     let csv = dir.join("track.csv");
