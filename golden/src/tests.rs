@@ -213,7 +213,20 @@ fn diagram_delayed_sampling_and_result_at_f_plus_4() {
     assert_eq!(s.col(9..=12, |o| o.res_valid), [0, 0, 1, 1]);
     assert_eq!(s.o(10), Outputs { res_valid: 0, ..reset_outputs_with(&s.o(10)) });
     let r = ResultRecord::from_outputs(&s.o(11)).unwrap();
-    assert_eq!(r, ResultRecord { id: 0x5a, sw: 1134, sv: 1534, pmin: 500, pmax: 1234, count: 2, nabove: 2, flags: 0, ..Default::default() });
+    assert_eq!(
+        r,
+        ResultRecord {
+            id: 0x5a,
+            sw: 1134,
+            sv: 1534,
+            pmin: 500,
+            pmax: 1234,
+            count: 2,
+            nabove: 2,
+            flags: 0,
+            ..Default::default()
+        }
+    );
 }
 
 /// The outputs `o` with every res_*/pix_* field zero (what an empty FIFO must show).
@@ -272,7 +285,10 @@ fn diagram_averaging() {
     // Record at f+4 = 11: t(11) = 3, t(7) = 0; sv = 3, sw = 0*3 + 1*0 = 0; nabove = 1 (7 is not > 8).
     assert_eq!(s.o(10).res_valid, 0);
     let r = ResultRecord::from_outputs(&s.o(11)).unwrap();
-    assert_eq!(r, ResultRecord { id: 3, sw: 0, sv: 3, pmin: 7, pmax: 11, count: 2, nabove: 1, flags: 0, ..Default::default() });
+    assert_eq!(
+        r,
+        ResultRecord { id: 3, sw: 0, sv: 3, pmin: 7, pmax: 11, count: 2, nabove: 1, flags: 0, ..Default::default() }
+    );
 }
 
 #[test]
@@ -425,7 +441,10 @@ fn single_pixel_line() {
     assert_eq!(Pixel::from_outputs(&s.o(5)), Some(Pixel { value: 80, index: 0, id: 9, last: true }));
     assert_eq!(s.col(7..=8, |o| o.res_valid), [0, 1]);
     let r = ResultRecord::from_outputs(&s.o(8)).unwrap();
-    assert_eq!(r, ResultRecord { id: 9, sw: 0, sv: 30, pmin: 80, pmax: 80, count: 1, nabove: 1, flags: 0, ..Default::default() });
+    assert_eq!(
+        r,
+        ResultRecord { id: 9, sw: 0, sv: 30, pmin: 80, pmax: 80, count: 1, nabove: 1, flags: 0, ..Default::default() }
+    );
     assert_eq!(s.col(7..=8, |o| o.busy), [1, 0]);
 }
 
@@ -469,7 +488,17 @@ fn hand_computed_line_statistics() {
     let r = ResultRecord::from_outputs(&s.o(21)).unwrap();
     assert_eq!(
         r,
-        ResultRecord { id: 0xc3, sw: 49448, sv: 16533, pmin: 99, pmax: 16382, count: 5, nabove: 3, flags: RFLAG_RAIL, ..Default::default() }
+        ResultRecord {
+            id: 0xc3,
+            sw: 49448,
+            sv: 16533,
+            pmin: 99,
+            pmax: 16382,
+            count: 5,
+            nabove: 3,
+            flags: RFLAG_RAIL,
+            ..Default::default()
+        }
     );
     assert_eq!(s.col(20..=21, |o| o.busy), [1, 0]);
 }

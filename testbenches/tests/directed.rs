@@ -25,7 +25,20 @@ fn n1_a1_single_pixel_and_result_timing() {
     let f = j + 1;
     assert_eq!(tb.out(f + 3).res_valid, 0, "record must not appear before f+4");
     let r = ResultRecord::from_outputs(tb.out(f + 4)).expect("record visible after edge f+4");
-    assert_eq!(r, ResultRecord { id: 0x5a, sw: 0, sv: 990, pmin: 1000, pmax: 1000, count: 1, nabove: 1, flags: 0, ..Default::default() });
+    assert_eq!(
+        r,
+        ResultRecord {
+            id: 0x5a,
+            sw: 0,
+            sv: 990,
+            pmin: 1000,
+            pmax: 1000,
+            count: 1,
+            nabove: 1,
+            flags: 0,
+            ..Default::default()
+        }
+    );
     assert_eq!(tb.out(j).busy, 1);
     let idle = tb.first_edge(j, |o| o.busy == 0).unwrap();
     assert_eq!(idle, f + 4, "busy until the line completes at f+4");

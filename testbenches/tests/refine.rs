@@ -91,7 +91,8 @@ fn line(id: u8, n: u16, avg: u8) -> HwTask {
 
 #[test]
 fn refined_sums_at_every_h_and_base_match_the_spec() {
-    for (seed, h, b, n) in [(1u64, 0u32, 0u32, 40u16), (2, 3, 0, 256), (3, 15, 5, 300), (4, 7, 200, 260), (5, 2, 16383, 20)]
+    for (seed, h, b, n) in
+        [(1u64, 0u32, 0u32, 40u16), (2, 3, 0, 256), (3, 15, 5, 300), (4, 7, 200, 260), (5, 2, 16383, 20)]
     {
         let mut tb = Tb::new("refined_sums", noisy(seed));
         let tpl = random_template(seed * 7);

@@ -68,6 +68,9 @@ pub struct CrlbConfig {
     pub mc_draws: usize,
     /// Displacement of the ring for the oracle's gain check (nm, > 0). Default 2.
     pub oracle_shift_nm: f64,
+    /// Also measure the refined estimator (SPEC section 14, [`crate::refine`]): the same open- and closed-loop
+    /// scans with the refinement unit on and the template fit giving the position. Default true.
+    pub refined: bool,
 }
 
 impl CrlbConfig {
@@ -86,6 +89,7 @@ impl CrlbConfig {
             oracle_pairs: 100,
             mc_draws: 4000,
             oracle_shift_nm: 2.0,
+            refined: true,
         }
     }
 
@@ -166,6 +170,15 @@ pub struct CrlbPoint {
     /// line jitter moves the pixel grid over the pattern and adds the CoG's pixel-phase error.
     pub closed_loop_nm: [f64; 2],
     pub efficiency_closed_loop: [f64; 2],
+    /// The refined estimator, same scans as `measured_nm` but with the refinement unit on (NaN if skipped):
+    /// standard deviation (nm), bias (nm), CRLB / variance, and the closed-loop standard deviation.
+    pub refined_nm: [f64; 2],
+    pub refined_bias_nm: [f64; 2],
+    pub efficiency_refined: [f64; 2],
+    pub refined_closed_loop_nm: [f64; 2],
+    pub efficiency_refined_closed_loop: [f64; 2],
+    /// Lines of the refined runs whose position fell back to the CoG.
+    pub refined_fallbacks: u64,
     /// Mean threshold T of the measured scans (LSB).
     pub mean_threshold: [f64; 2],
     /// Position updates measured (open loop; as many in closed loop).
@@ -246,7 +259,83 @@ pub fn run(cfg: &CrlbConfig) -> Result<CrlbResult, ExpError> {
         } else {
             ([f64::NAN; 2], [f64::NAN; 2])
         };
-        let (open, closed) = with_core(sem, cfg.golden_only, info, |c| {
+        let refined = if cfg.refined {
+            let sem_r = Sem::new(cfg.sem_for(i_pa)?, seed ^ 0x2EF1)?;
+            let t = crate::refine::template_for(&sem_r, &cfg.tracker, truth, crate::refine::DEFAULT_CANDIDATES)?;
+            let tcfg = TrackerConfig { refine: Some(t), ..cfg.tracker.clone() };
+            let fw_r = Tracker::new(tcfg.clone(), cal.clone(), sem_r.total_lag_samples())?;
+            let info_r = RunInfo { name: format!("crlb-refined-{i_pa}pA"), ..info.clone() };
+            let (open, closed, fallbacks) = with_core(sem_r, cfg.golden_only, info_r, |c| {
+                if let Some(t) = &tcfg.refine {
+                    crate::refine::program(c, &t.config)?;
+                }
+                let r = scan_phases(c, fw_r, cfg, truth, &mut stats)?;
+                Ok(r)
+            })?;
+            Some((open, closed, fallbacks))
+        } else {
+            None
+        };
+        let (open, closed, _) = with_core(sem, cfg.golden_only, info, |c| scan_phases(c, fw, cfg, truth, &mut stats))?;
+        let (xs, ys, thr, lost) = (&open.xs, &open.ys, open.thr, open.lost + closed.lost);
+        let closed_sd = [mean_std(&closed.xs).1, mean_std(&closed.ys).1];
+        let (mx, sx) = mean_std(xs);
+        let (my, sy) = mean_std(ys);
+        let measured = [sx, sy];
+        let lin = [
+            cog_sigma_linearised(&bounds[0], thr[0]).unwrap_or(f64::NAN),
+            cog_sigma_linearised(&bounds[1], thr[1]).unwrap_or(f64::NAN),
+        ];
+        let nan2 = [f64::NAN; 2];
+        let (r_sd, r_bias, r_closed, r_fb) = match &refined {
+            Some((o, cl, fb)) => {
+                let (rmx, rsx) = mean_std(&o.xs);
+                let (rmy, rsy) = mean_std(&o.ys);
+                ([rsx, rsy], [rmx - truth.x, rmy - truth.y], [mean_std(&cl.xs).1, mean_std(&cl.ys).1], *fb)
+            }
+            None => (nan2, nan2, nan2, 0),
+        };
+        let eff = |sd: [f64; 2]| [(crlb[0] / sd[0]).powi(2), (crlb[1] / sd[1]).powi(2)];
+        points.push(CrlbPoint {
+            current_pa: i_pa,
+            primaries_per_sample: pps,
+            contrast,
+            crlb_nm: crlb,
+            crlb_diag_nm: crlb_diag,
+            cog_linearised_nm: lin,
+            cog_mc_nm: mc,
+            oracle_nm: oracle,
+            oracle_gain,
+            measured_nm: measured,
+            bias_nm: [mx - truth.x, my - truth.y],
+            efficiency: [(crlb[0] / sx).powi(2), (crlb[1] / sy).powi(2)],
+            closed_loop_nm: closed_sd,
+            efficiency_closed_loop: [(crlb[0] / closed_sd[0]).powi(2), (crlb[1] / closed_sd[1]).powi(2)],
+            refined_nm: r_sd,
+            refined_bias_nm: r_bias,
+            efficiency_refined: eff(r_sd),
+            refined_closed_loop_nm: r_closed,
+            efficiency_refined_closed_loop: eff(r_closed),
+            refined_fallbacks: r_fb,
+            mean_threshold: thr,
+            updates: xs.len().min(closed.xs.len()),
+            lost,
+        });
+    }
+    Ok(CrlbResult { points, pixel_nm, samples_per_pixel: cfg.tracker.avg, stats })
+}
+
+/// The open-loop (every pair placed on the truth) and closed-loop series of one core, and the tracker's fallback
+/// count.
+fn scan_phases(
+    c: &mut dyn crate::rig::CoreLoop,
+    fw: Tracker,
+    cfg: &CrlbConfig,
+    truth: Point2<f64>,
+    stats: &mut RunStats,
+) -> Result<(Series, Series, u64), ExpError> {
+    {
+        {
             let mut lp = Loop::new(fw, c);
             let p = lp.fw.add_pattern(truth)?;
             let guard =
@@ -293,38 +382,10 @@ pub fn run(cfg: &CrlbConfig) -> Result<CrlbResult, ExpError> {
             let report = c.finish();
             stats.add(c, wall, &report);
             let closed = phases.pop().unwrap();
-            Ok((phases.pop().unwrap(), closed))
-        })?;
-        let (xs, ys, thr, lost) = (&open.xs, &open.ys, open.thr, open.lost + closed.lost);
-        let closed_sd = [mean_std(&closed.xs).1, mean_std(&closed.ys).1];
-        let (mx, sx) = mean_std(xs);
-        let (my, sy) = mean_std(ys);
-        let measured = [sx, sy];
-        let lin = [
-            cog_sigma_linearised(&bounds[0], thr[0]).unwrap_or(f64::NAN),
-            cog_sigma_linearised(&bounds[1], thr[1]).unwrap_or(f64::NAN),
-        ];
-        points.push(CrlbPoint {
-            current_pa: i_pa,
-            primaries_per_sample: pps,
-            contrast,
-            crlb_nm: crlb,
-            crlb_diag_nm: crlb_diag,
-            cog_linearised_nm: lin,
-            cog_mc_nm: mc,
-            oracle_nm: oracle,
-            oracle_gain,
-            measured_nm: measured,
-            bias_nm: [mx - truth.x, my - truth.y],
-            efficiency: [(crlb[0] / sx).powi(2), (crlb[1] / sy).powi(2)],
-            closed_loop_nm: closed_sd,
-            efficiency_closed_loop: [(crlb[0] / closed_sd[0]).powi(2), (crlb[1] / closed_sd[1]).powi(2)],
-            mean_threshold: thr,
-            updates: xs.len().min(closed.xs.len()),
-            lost,
-        });
+            let fallbacks = lp.fw.stats().fallbacks;
+            Ok((phases.pop().unwrap(), closed, fallbacks))
+        }
     }
-    Ok(CrlbResult { points, pixel_nm, samples_per_pixel: cfg.tracker.avg, stats })
 }
 
 /// The thresholded CoG under the model: `draws` pixel vectors from N(mu, Sigma) (Sigma without the 1/12 of the

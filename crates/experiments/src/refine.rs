@@ -37,8 +37,9 @@ pub const DEFAULT_CANDIDATES: u32 = 31;
 pub const DEFAULT_MAX_DISAGREE_PX: f64 = 8.0;
 
 /// The template for lines of `tcfg` through a pattern at `centre_nm`, from `sem`'s noise-free signal (the pattern
-/// where `sem` has it, every other object included as the model shows it): pixel means with the pattern moved
-/// so that it is centred on pixel B + 128, B = max(0, N/2 - 128), and their derivative per pixel.
+/// where `sem` has it, every other object included as the model shows it): pixel means with the pattern on the
+/// line's centre, pixel c0 = (N-1)/2 (where the tracker expects it), entries from pixel B = max(0, N/2 - 128),
+/// and their derivative per pixel.
 pub fn template_for(
     sem: &Sem,
     tcfg: &TrackerConfig,
@@ -48,16 +49,17 @@ pub fn template_for(
     let cal = calibration_of(sem);
     let probe = TrackerConfig { refine: None, ..tcfg.clone() };
     let t = Tracker::new(probe, cal.clone(), 0)?;
-    let task = t.line_task(centre_nm, Axis::X, 0, 0).map_err(|e| setting("refine template", e, "a line inside the field"))?;
+    let task =
+        t.line_task(centre_nm, Axis::X, 0, 0).map_err(|e| setting("refine template", e, "a line inside the field"))?;
     let g = LineGeometry::of_task(&task, (0, 0));
     let n = g.n as i64;
     let base = (n / 2 - 128).max(0);
     let pixel_nm = tcfg.line_length_nm / g.n as f64;
-    // Pixel (N-1)/2 is the line's centre (the pattern); move it to pixel base + 128.
-    let theta = (base as f64 + 128.0 - (n as f64 - 1.0) / 2.0) * pixel_nm;
-    let (mu, dmu) = line_profile(&SemModel(sem), &g, &cal, Axis::X.unit(), theta, 0.5);
+    // Pixel (N-1)/2 is the line's centre (the pattern).
+    let (mu, dmu) = line_profile(&SemModel(sem), &g, &cal, Axis::X.unit(), 0.0, 0.5);
     let dmu_px: Vec<f64> = dmu.iter().map(|d| d * pixel_nm).collect();
-    RefineTemplate::from_profile(&mu, &dmu_px, candidates, base as u32, DEFAULT_MAX_DISAGREE_PX)
+    let c0 = (n as f64 - 1.0) / 2.0;
+    RefineTemplate::from_profile(&mu, &dmu_px, candidates, base as u32, c0, DEFAULT_MAX_DISAGREE_PX)
         .map_err(|e| setting("refine template", e, "a valid refinement configuration"))
 }
 

@@ -83,12 +83,9 @@ impl TrackConfig {
         let mut t = self.tracker.clone();
         t.refine = match self.estimator {
             crate::refine::Estimator::Cog => None,
-            crate::refine::Estimator::Refined => Some(crate::refine::template_for(
-                sem,
-                &t,
-                centre_nm,
-                crate::refine::DEFAULT_CANDIDATES,
-            )?),
+            crate::refine::Estimator::Refined => {
+                Some(crate::refine::template_for(sem, &t, centre_nm, crate::refine::DEFAULT_CANDIDATES)?)
+            }
         };
         Ok(t)
     }

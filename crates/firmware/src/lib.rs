@@ -69,8 +69,8 @@ pub mod tracker;
 pub use cog::{checked_cog, next_threshold, record_of_pixels, LostReason, RecordLimits};
 pub use config::{SettingsError, TrackerConfig, CLOCK_HZ, PIPELINE_SLACK_CYCLES};
 pub use coords::{Axis, Calibration, CalibrationError, LineGeometry};
-pub use refine::{line_profile, refine_sums_of_pixels, Fallback, RefineTemplate};
 pub use crlb::{cog_sigma_linearised, line_crlb, CrlbError, CrlbOptions, DetectorModel, FnModel, LineCrlb};
+pub use refine::{line_profile, refine_sums_of_pixels, Fallback, RefineTemplate};
 pub use rotation::{
     solve_square, CoreAction, Edge, RotPose, RotationConfig, RotationEvent, RotationLost, RotationStatus,
     RotationTracker,

@@ -3,7 +3,7 @@
 //! the fallback; the fit gives the position when the unit refined the line and the fit is trustworthy.
 //!
 //! # Model
-//! The template is the expected pixel profile of the pattern centred on pixel `c0 = B + 128` (k = 0), minus its
+//! The template is the expected pixel profile of the pattern centred on pixel coordinate `c0` (k = 0), minus its
 //! background, `phi_j`, and its derivative with respect to the pattern's position in pixels, `phi'_j`, quantised
 //! to `f_j = round(sf phi_j)`, `g_j = round(sg phi'_j)` (signed 16 bits). For the best candidate k* the unit returns
 //! `P = sum p_i`, `F = sum p_i f_j`, `G = sum p_i g_j` (j = i - B - k*). The fit `p_i = a + b f_j + e g_j`
@@ -46,7 +46,7 @@ pub enum Fallback {
 pub struct RefineTemplate {
     /// The validated register settings (candidates, base, the 256 integer entries).
     pub config: RefineConfig,
-    /// Pixel coordinate of the pattern centre at candidate 0 (B + 128 by construction).
+    /// Pixel coordinate of the pattern centre at candidate 0 (where the profile the template came from had it).
     pub c0: f64,
     /// Quantisation scales: f_j = round(sf phi_j), g_j = round(sg phi'_j).
     pub sf: f64,
@@ -85,13 +85,16 @@ pub fn line_profile(
 }
 
 impl RefineTemplate {
-    /// The template from a line profile: `mu[i]` the pixel means with the pattern centred on pixel `base + 128`,
-    /// `dmu_px[i]` their derivative per pixel of displacement. The background is the mean of the two end pixels.
+    /// The template from a line profile: `mu[i]` the pixel means with the pattern centred on pixel coordinate
+    /// `c0` (template entry j holds pixel base + j), `dmu_px[i]` their derivative per pixel of displacement. The
+    /// background is the mean of the two end pixels. Put `c0` where the pattern is expected (the line's centre,
+    /// (N-1)/2, for a tracker that centres its lines on the last position): the Gauss-Newton step is then short.
     pub fn from_profile(
         mu: &[f64],
         dmu_px: &[f64],
         candidates: u32,
         base: u32,
+        c0: f64,
         max_disagree_px: f64,
     ) -> Result<RefineTemplate, TaskError> {
         let n = mu.len();
@@ -105,7 +108,7 @@ impl RefineTemplate {
         let q = |x: f64| x.round().clamp(-32768.0, 32767.0) as i16;
         let template = phi.iter().zip(&dphi).map(|(&f, &g)| (q(f * sf), q(g * sg))).collect();
         let config = RefineConfig::new(candidates, base, template)?;
-        Ok(RefineTemplate { config, c0: base as f64 + 128.0, sf, sg, max_disagree_px })
+        Ok(RefineTemplate { config, c0, sf, sg, max_disagree_px })
     }
 
     /// The refined position (pixel coordinate, like the CoG's) of a line of `n` pixels from the unit's sums, or
@@ -206,7 +209,7 @@ mod tests {
                 (a - b) / 2e-3
             })
             .collect();
-        RefineTemplate::from_profile(&mu, &d, k, 0, 8.0).unwrap()
+        RefineTemplate::from_profile(&mu, &d, k, 0, 128.0, 8.0).unwrap()
     }
 
     fn px(v: &[f64]) -> Vec<u16> {

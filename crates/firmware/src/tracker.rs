@@ -28,9 +28,9 @@ use nalgebra::{Point2, Vector2};
 use scan_iface::{BeamPlanner, HwTask, Incr, Pos, ResultRecord, ScanTask, Start, TaskSpec, MODE_TRACK, XF_LATENCY};
 
 use crate::cog::{checked_cog, next_threshold, LostReason, RecordLimits};
-use crate::refine::Fallback;
 use crate::config::{SettingsError, TrackerConfig};
 use crate::coords::{Axis, Calibration, LineGeometry};
+use crate::refine::Fallback;
 
 /// Largest number of patterns (task ids 2p and 2p+1 must fit 8 bits).
 pub const MAX_PATTERNS: usize = 128;
@@ -555,7 +555,17 @@ mod tests {
 
     /// A record whose CoG is pixel `c` (in tenths), with good contrast.
     fn rec(id: u8, c_tenths: u64) -> ResultRecord {
-        ResultRecord { id, sw: c_tenths * 100, sv: 1000, pmin: 2000, pmax: 8000, count: 256, nabove: 8, flags: 0, ..Default::default() }
+        ResultRecord {
+            id,
+            sw: c_tenths * 100,
+            sv: 1000,
+            pmin: 2000,
+            pmax: 8000,
+            count: 256,
+            nabove: 8,
+            flags: 0,
+            ..Default::default()
+        }
     }
 
     fn events(t: &mut Tracker) -> Vec<Event> {

@@ -80,8 +80,12 @@ fn register_maps_match_the_spec() {
     assert_eq!(ours, spec);
     // Section 8 says which range the transform owns and which is reserved.
     let s8 = section(8);
-    assert!(s8.contains("| 0x2..0xA | `XF_*` |") && s8.contains("| 0xB..0xC | reserved |")
-        && s8.contains("| 0xD..0xF | `REF_*` |"), "section 8 map");
+    assert!(
+        s8.contains("| 0x2..0xA | `XF_*` |")
+            && s8.contains("| 0xB..0xC | reserved |")
+            && s8.contains("| 0xD..0xF | `REF_*` |"),
+        "section 8 map"
+    );
 }
 
 #[test]

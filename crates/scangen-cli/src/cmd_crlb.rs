@@ -131,7 +131,11 @@ pub fn run(a: CrlbArgs) -> Result<i32, Box<dyn Error>> {
                     "cog_mc_nm": v(p.cog_mc_nm), "cog_linearised_nm": v(p.cog_linearised_nm), "measured_nm": v(p.measured_nm),
                     "bias_nm": v(p.bias_nm), "efficiency": v(p.efficiency), "closed_loop_nm": v(p.closed_loop_nm),
                     "efficiency_closed_loop": v(p.efficiency_closed_loop), "mean_threshold": v(p.mean_threshold),
-                    "updates": p.updates, "lost": p.lost})
+                    "updates": p.updates, "lost": p.lost,
+                    "refined_nm": v(p.refined_nm), "refined_bias_nm": v(p.refined_bias_nm),
+                    "efficiency_refined": v(p.efficiency_refined), "refined_closed_loop_nm": v(p.refined_closed_loop_nm),
+                    "efficiency_refined_closed_loop": v(p.efficiency_refined_closed_loop),
+                    "refined_fallbacks": p.refined_fallbacks})
             })
             .collect();
         let j = serde_json::json!({"command": "crlb", "seed": c.seed, "preset": c.preset().name(), "pixel_nm": r.pixel_nm,
@@ -178,6 +182,24 @@ pub fn run(a: CrlbArgs) -> Result<i32, Box<dyn Error>> {
                 p.closed_loop_nm[0],
                 p.efficiency_closed_loop[0],
                 p.lost
+            );
+        }
+        println!("  refined estimator (SPEC section 14 unit + template fit), same scans, x and y:");
+        println!(
+            "  {:>7} {:>9} {:>9} {:>10} {:>10} {:>9} {:>9} {:>9}",
+            "I (pA)", "sigma x", "sigma y", "eff x", "eff y", "closed x", "closed y", "fallback"
+        );
+        for p in &r.points {
+            println!(
+                "  {:>7.1} {:>9.3} {:>9.3} {:>10.3} {:>10.3} {:>9.3} {:>9.3} {:>9}",
+                p.current_pa,
+                p.refined_nm[0],
+                p.refined_nm[1],
+                p.efficiency_refined[0],
+                p.efficiency_refined[1],
+                p.refined_closed_loop_nm[0],
+                p.refined_closed_loop_nm[1],
+                p.refined_fallbacks
             );
         }
         println!(
