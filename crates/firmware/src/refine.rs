@@ -276,7 +276,7 @@ mod tests {
     fn fallbacks_give_no_number() {
         let t = template(5);
         let p = px(&profile(256, 128.0, 4000.0, 2000.0));
-        let mut rs = refine_sums_of_pixels(&p, &t.config);
+        let rs = refine_sums_of_pixels(&p, &t.config);
         assert_eq!(t.estimate(256, &RefineSums { ok: false, ..rs }, 128.0), Err(Fallback::NotRefined));
         assert_eq!(t.estimate(256, &RefineSums { k: 2, ..rs }, 128.0), Err(Fallback::AtSearchEdge { k: 2 }));
         assert!(matches!(t.estimate(256, &rs, 140.0), Err(Fallback::Disagrees { .. })));
@@ -287,7 +287,6 @@ mod tests {
         let inv: Vec<u16> = p.iter().map(|&v| 8000 - v).collect();
         assert!(t.estimate(256, &refine_sums_of_pixels(&inv, &t.config), 128.0).is_err());
         // Too few pixels under the template: a 2-pixel line.
-        rs.k = 0;
         assert!(t.estimate(2, &refine_sums_of_pixels(&p[..2], &t.config), 1.0).is_err());
     }
 }

@@ -65,6 +65,10 @@ pub struct SquareArgs {
     /// Run the golden model alone (about 2x faster) instead of the RTL in lockstep with it.
     #[arg(long)]
     pub golden_only: bool,
+    /// Position estimator: `refined` (template fit from the refinement unit's sums, SPEC section 14; the CoG for
+    /// capture and fallback) or `cog` (the thresholded CoG alone).
+    #[arg(long, default_value = "refined", value_parser = ["refined", "cog"])]
+    pub estimator: String,
     /// No drift of the SEM's brightness, contrast and gain.
     #[arg(long)]
     pub no_drift: bool,
@@ -112,6 +116,7 @@ pub fn config_of(a: &SquareArgs) -> Result<SquareConfig, Box<dyn Error>> {
         cfg.seed = s;
     }
     cfg.golden_only |= a.golden_only;
+    cfg.estimator = scan_experiments::refine::Estimator::parse(&a.estimator)?;
     if a.no_drift {
         cfg.drift = square::Drift::none();
     }

@@ -227,6 +227,8 @@ pub struct SquareConfig {
     pub sem: SemConfig,
     /// Seed of the SEM's noise and of the robot's disturbances (the robot's ChaCha8 stream gets the same u64).
     pub seed: u64,
+    /// Position estimator (default: the refined one, SPEC section 14; `Cog` for the CoG alone).
+    pub estimator: crate::refine::Estimator,
     pub golden_only: bool,
     pub tracker: TrackerConfig,
     pub ring: RingPattern,
@@ -314,6 +316,7 @@ impl SquareConfig {
             sem: preset.config(),
             seed,
             golden_only: false,
+            estimator: crate::refine::Estimator::default(),
             tracker: TrackerConfig::default(),
             ring: RingPattern::default(),
             robot: RobotConfig::default(),

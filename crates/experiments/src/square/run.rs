@@ -635,6 +635,23 @@ fn drive<C: SquareCore>(
     });
     let total_s = cfg.run_s();
     let base_end = (total_s * CLOCK_HZ).round() as u64;
+    // Second stage (SPEC section 14): the template of the ring's line through the start, loaded before the
+    // first pair; the CoG keeps capture and the fallback.
+    let fw = match cfg.estimator {
+        crate::refine::Estimator::Cog => fw,
+        crate::refine::Estimator::Refined => {
+            let mut tcfg = fw.config().clone();
+            let t = crate::refine::template_for(
+                c.sem_ref(),
+                &tcfg,
+                Point2::new(first.0, first.1),
+                crate::refine::DEFAULT_CANDIDATES,
+            )?;
+            crate::refine::program(c, &t.config)?;
+            tcfg.refine = Some(t);
+            Tracker::new(tcfg, fw.calibration().clone(), delay)?
+        }
+    };
     let mut lp = Loop::new(fw, &*c);
     let pattern = lp.fw.add_pattern(Point2::new(first.0, first.1))?;
     let mut motion = |sem: &mut Sem, now: u64| {
