@@ -112,6 +112,8 @@ fn crlb_is_attained_by_the_oracle_and_the_cog_noise_lies_between_the_bound_and_i
 fn closed_loop_tracking_noise_is_the_model_noise_plus_at_most_the_pixel_phase_error() {
     let mut cfg = TrackConfig::new(Preset::Tungsten, 5);
     cfg.golden_only = true;
+    // The CoG's own model is checked here (the refined estimator has its test below).
+    cfg.estimator = scan_experiments::refine::Estimator::Cog;
     cfg.velocity_um_s = 0.0;
     cfg.sweep_um_s = vec![];
     cfg.duration_ms = 400.0;
@@ -305,4 +307,23 @@ fn errmap_smoke_centre_error_is_noise_and_the_deviation_biases_y_towards_it() {
     let (_, ey, _) = r.err_at_centre_nm;
     let tol = 4.0 * sigma[1] / (cfg.repeats as f64).sqrt() + floor;
     assert!(ey < -tol && ey > -a - tol, "y error {ey} nm at zero offset, expected in (-{a}, 0) beyond the noise {tol}");
+}
+
+#[test]
+fn refined_tracking_noise_meets_the_3_nm_target_and_never_falls_back_on_a_clean_ring() {
+    // Issue 11 target: stationary tracking noise (1 sigma) <= 3 nm per axis at 50 pA, 1 kHz; the CoG gives ~10 nm
+    // on the same run (the test above), the bound is 0.34 nm per line.
+    let mut cfg = TrackConfig::new(Preset::Tungsten, 5);
+    cfg.golden_only = true;
+    cfg.velocity_um_s = 0.0;
+    cfg.sweep_um_s = vec![];
+    cfg.duration_ms = 200.0;
+    let r = track::run(&cfg).unwrap();
+    assert!(r.lost.is_empty(), "{:?}", r.lost);
+    for st in [&r.stationary, &r.moving] {
+        assert!(st.updates >= 90, "{}", st.updates);
+        for n in [st.noise_nm.0, st.noise_nm.1] {
+            assert!(n > 0.1 && n <= 3.0, "refined tracking noise {n} nm");
+        }
+    }
 }
