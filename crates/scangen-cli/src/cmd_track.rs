@@ -33,6 +33,10 @@ pub struct TrackArgs {
     /// Bisection steps between the last tracked and the first failed velocity (0 ..= 20).
     #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u32).range(0..=20))]
     pub refine: u32,
+    /// Position estimator: `refined` (the template fit from the refinement unit's sums, SPEC section 14, the CoG
+    /// for capture and fallback) or `cog` (the thresholded CoG alone, the paper's).
+    #[arg(long, default_value = "refined", value_parser = ["refined", "cog"])]
+    pub estimator: String,
 }
 
 pub fn run(a: TrackArgs) -> Result<i32, Box<dyn Error>> {
@@ -45,6 +49,7 @@ pub fn run(a: TrackArgs) -> Result<i32, Box<dyn Error>> {
     cfg.direction_deg = a.direction_deg;
     cfg.sweep_um_s = a.sweep.0.clone();
     cfg.sweep_refine_steps = a.refine;
+    cfg.estimator = scan_experiments::refine::Estimator::parse(&a.estimator)?;
     let dir = c.out_dir("track", &["track.csv", "track_sweep.csv", "track.png", "track.svg"])?;
     let r = crate::ui::ExperimentBar::run("track", || track::run(&cfg))?;
     let csv = dir.path("track.csv");
