@@ -4,29 +4,24 @@
 
 use std::collections::VecDeque;
 
+use rand::{RngCore, SeedableRng};
+use rand_xoshiro::Xoshiro256PlusPlus;
 use scan_iface::{AdcSource, CODE_MAX};
 
-/// xorshift64*: tiny, fast and deterministic across platforms.
+/// The testbenches' seeded generator: a thin wrapper over `rand_xoshiro`'s Xoshiro256++ (value-stable, seeded
+/// through SplitMix64 by `seed_from_u64`), keeping the small API the stimulus code calls.
 #[derive(Clone, Debug)]
-pub struct XorShift(u64);
+pub struct XorShift(Xoshiro256PlusPlus);
 
 impl XorShift {
     pub fn new(seed: u64) -> XorShift {
-        // splitmix64 of the seed, never zero.
-        let mut z = seed.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        XorShift((z ^ (z >> 31)) | 1)
+        XorShift(Xoshiro256PlusPlus::seed_from_u64(seed))
     }
     #[inline]
     pub fn next_u64(&mut self) -> u64 {
-        let mut x = self.0;
-        x ^= x >> 12;
-        x ^= x << 25;
-        x ^= x >> 27;
-        self.0 = x;
-        x.wrapping_mul(0x2545_F491_4F6C_DD1D)
+        self.0.next_u64()
     }
+    /// Uniform in 0..n (multiply-high of the top 32 bits; n = 0 gives 0).
     #[inline]
     pub fn below(&mut self, n: u32) -> u32 {
         (((self.next_u64() >> 32) * n as u64) >> 32) as u32

@@ -420,10 +420,14 @@ impl RandomStream {
                     self.gap = Gap::Hold(e + 1 + self.rng.below(40) as u64);
                     if self.chance(self.cfg.gap_delay_per_mille) {
                         self.n_gap_delays += 1;
-                        let d = match self.rng.below(10) {
-                            0 | 1 => 0,
-                            2 | 3 => 1,
-                            4 | 5 => 63,
+                        // Mostly the edge values; one write in 20 is out of range, so that a refusal while
+                        // idle (CFGERR, delay unchanged) is reached by design rather than by a random register
+                        // write that happens to land in an idle gap.
+                        let d = match self.rng.below(20) {
+                            0..=3 => 0,
+                            4..=7 => 1,
+                            8..=11 => 63,
+                            12 => 64 + self.rng.below(1000),
                             _ => self.rng.below(64),
                         };
                         drv.push_reg(RegWrite { at_cycle: e, addr: REG_DELAY, data: d });

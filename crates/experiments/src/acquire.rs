@@ -117,8 +117,8 @@ impl AcquireSettings {
 /// The tool's start for `seed`: uniform in +-`range_nm` in x and y (ChaCha8, value-stable across platforms).
 pub fn start_pose(seed: u64, range_nm: f64) -> (f64, f64) {
     let mut r = ChaCha8Rng::seed_from_u64(seed ^ 0x5741_5254_504f_5345);
-    let x = r.gen_range(-1.0..=1.0) * range_nm;
-    let y = r.gen_range(-1.0..=1.0) * range_nm;
+    let x = r.random_range(-1.0..=1.0) * range_nm;
+    let y = r.random_range(-1.0..=1.0) * range_nm;
     (x, y)
 }
 

@@ -40,7 +40,7 @@ use scan_firmware::{
 };
 use scan_iface::{BeamPlanner, ScanTask, TaskSpec, MODE_IMAGE, MODE_TRACK};
 use scan_testbench::RunInfo;
-use sem_sim::rng::Xoshiro256pp;
+use sem_sim::rng::{SeedableRng, Xoshiro256pp};
 use sem_sim::{law4, PatternSpec, PlacedPattern, Pose, RingPattern, Sem, SemConfig};
 
 use crate::rig::{calibration_of, mean_std, setting, with_core, ExpError, Flow, Loop, Preset, RunStats, SemModel};

@@ -213,10 +213,10 @@ impl Robot {
 
     /// One Bernoulli draw per completed step; on a slip, a uniform direction and a uniform magnitude.
     fn maybe_slip(&mut self) {
-        let u: f64 = self.rng.gen();
+        let u: f64 = self.rng.random();
         if u < self.cfg.slip_probability_per_step {
-            let theta = std::f64::consts::TAU * self.rng.gen::<f64>();
-            let r = self.cfg.slip_max_nm * self.rng.gen::<f64>();
+            let theta = std::f64::consts::TAU * self.rng.random::<f64>();
+            let r = self.cfg.slip_max_nm * self.rng.random::<f64>();
             self.pos[0] += r * theta.cos();
             self.pos[1] += r * theta.sin();
             self.stats.slips += 1;

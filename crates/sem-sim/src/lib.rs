@@ -97,7 +97,7 @@
 //! 4.6 tau_coil (37 samples) to settle within 1 %.
 //!
 //! # Reproducibility and speed
-//! The random stream is the crate's own Xoshiro256++ ([`rng`]) seeded from the `u64` passed to [`Sem::new`];
+//! The random stream is Xoshiro256++ from `rand_xoshiro` ([`rng`]) seeded from the `u64` passed to [`Sem::new`];
 //! the same seed, configuration and call sequence give the same codes bit for bit (on the same platform and
 //! math library, since table construction uses `exp`/`ln`, and with the `rand_distr` version of `Cargo.lock`,
 //! whose ziggurat draws the amplifier noise and the exponential variates). The per-sample path has no allocation, no square root for

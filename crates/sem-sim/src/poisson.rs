@@ -22,7 +22,7 @@ use std::sync::{Arc, OnceLock};
 
 use rand_distr::{Distribution, Exp1};
 
-use crate::rng::Xoshiro256pp;
+use crate::rng::{RngCore, Uniform53, Xoshiro256pp};
 
 /// Grid step h of the tabulated means (electrons).
 pub const LEVEL_STEP: f64 = 0.125;
@@ -149,7 +149,7 @@ impl PoissonSampler {
     #[inline(always)]
     fn table_sample(&self, rng: &mut Xoshiro256pp, j: usize) -> u32 {
         let (off, len) = self.t.levels[j];
-        let r = rng.gen_u64();
+        let r = rng.next_u64();
         let i = (((r >> 32) * len as u64) >> 32) as usize;
         let e = self.t.entries[off as usize + i];
         if (r as u32) < e.keep {
@@ -204,6 +204,7 @@ impl PoissonSampler {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::rng::SeedableRng;
 
     /// Mean and variance of `n` variates; both must equal lambda within 5 standard errors. The standard error of
     /// the sample variance of a Poisson variable is sqrt((mu4 - sigma^4)/n) = sqrt((lambda + 2 lambda^2)/n).

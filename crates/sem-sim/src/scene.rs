@@ -57,7 +57,7 @@
 //! the grid only the tool and the texture are evaluated.
 
 use crate::config::ConfigError;
-use crate::rng::Xoshiro256pp;
+use crate::rng::{RngCore, SeedableRng, Xoshiro256pp};
 use crate::specimen::{
     check_range, check_yield, ParticlePattern, PatternRt, PatternSpec, Pose, ProfileTable, RingPattern, SpotKernel,
 };
@@ -321,7 +321,7 @@ impl SceneConfig {
     /// The clutter particles' poses and shapes, as generated from `clutter_seed` (deterministic).
     pub fn clutter(&self) -> Vec<(ParticlePattern, Pose)> {
         let mut rng = Xoshiro256pp::seed_from_u64(self.clutter_seed ^ 0xC1u64.wrapping_mul(0x9E37_79B9_7F4A_7C15));
-        let mut u = move || (rng.gen_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64);
+        let mut u = move || (rng.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64);
         let h = self.half_range_nm() - 20_000.0_f64.min(0.25 * self.working_range_nm);
         let mut avoid: Vec<(f64, f64)> = vec![(self.particle_pose.x_nm, self.particle_pose.y_nm)];
         avoid.extend(self.distractors.iter().map(|d| (d.pose().x_nm, d.pose().y_nm)));

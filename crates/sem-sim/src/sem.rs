@@ -9,7 +9,7 @@ use crate::config::{
 };
 use crate::law4;
 use crate::poisson::PoissonSampler;
-use crate::rng::Xoshiro256pp;
+use crate::rng::{SeedableRng, Xoshiro256pp};
 use crate::scene::{check_in_range, SceneRt, TemplateKind};
 use crate::specimen::{check_range, PatternRt, PatternSpec, Pose, SpotKernel};
 

@@ -15,13 +15,13 @@ fn ncc_map_equals_the_definition() {
     // Random 16-bit image (full range) with a flat patch, random template: every map entry against the direct
     // f64 sum. The flat patch must score exactly 0.
     let mut rng = StdRng::seed_from_u64(11);
-    let mut img = Gray16::from_fn(40, 31, |_, _| scan_vision::image::Luma([rng.gen::<u16>()]));
+    let mut img = Gray16::from_fn(40, 31, |_, _| scan_vision::image::Luma([rng.random::<u16>()]));
     for y in 10..25 {
         for x in 5..30 {
             img.put_pixel(x, y, scan_vision::image::Luma([40000]));
         }
     }
-    let tpl = Gray16::from_fn(9, 7, |_, _| scan_vision::image::Luma([rng.gen::<u16>()]));
+    let tpl = Gray16::from_fn(9, 7, |_, _| scan_vision::image::Luma([rng.random::<u16>()]));
     let map = ncc_map(&img, &tpl).unwrap();
     assert_eq!(map.dimensions(), (40 - 9 + 1, 31 - 7 + 1));
     let mut worst = 0.0f64;
