@@ -9,7 +9,10 @@
 //!
 //! * `hash`: a trivial source that only hashes the DAC codes (the cost of the loop itself);
 //! * `sem tungsten, noise off`: the default SEM with shot and amplifier noise disabled;
-//! * `sem tungsten`: the default preset (the number that matters; the goal is >= 20 M samples/s);
+//! * `sem tungsten`: the default preset (the number that matters; the goal is >= 20 M samples/s) with the
+//!   default cascade ET detector (two Poisson draws and a gamma draw per sample);
+//! * `sem ideal detector`: the tungsten preset with the earlier ideal detector (one Poisson draw); the default's
+//!   ratio to it is printed;
 //! * `sem noisy`, `sem clean`: the other presets;
 //! * `sem workcell`: the tungsten preset looking at the work-cell scene ([`sem_sim::SemConfig::workcell`]) at a
 //!   20 um field centred on the tool's first ring, the same line pair through that ring: the cost of the scene
@@ -100,6 +103,9 @@ fn main() {
     let mut sem = tungsten;
     let (w, c, _) = run(&mut sem, &codes, n);
     results.push(("sem tungsten (default)", w, c, sem.clipped_samples()));
+    let mut ideal = Sem::new(SemConfig::ideal(), 1).expect("valid");
+    let (w, c, _) = run(&mut ideal, &codes, n);
+    results.push(("sem ideal detector", w, c, ideal.clipped_samples()));
     let mut noisy = Sem::new(SemConfig::noisy(), 1).expect("valid");
     let (w, c, _) = run(&mut noisy, &codes, n);
     results.push(("sem noisy", w, c, noisy.clipped_samples()));
@@ -138,5 +144,11 @@ fn main() {
         best(t) / hash,
         best(t) / quiet_rate
     );
-    println!("RESULT sem_workcell_ratio_to_default={:.4}", best(&results[5]) / best(t));
+    println!("RESULT sem_workcell_ratio_to_default={:.4}", best(&results[6]) / best(t));
+    println!(
+        "RESULT sem_default_detector_ratio_to_ideal={:.4} (default {:.2} M/s, ideal {:.2} M/s per CPU second)",
+        best(t) / best(&results[3]),
+        best(t) / 1e6,
+        best(&results[3]) / 1e6
+    );
 }

@@ -1,7 +1,10 @@
 //! SEM parameters, presets and validation.
 
+use crate::detector::Detector;
+pub use crate::error::ConfigError;
+use crate::error::{check_range, check_yield};
 use crate::law4;
-use crate::specimen::{check_range, check_yield, PatternSpec, PlacedPattern, Pose, RingPattern};
+use crate::specimen::{PatternSpec, PlacedPattern, Pose, RingPattern};
 
 /// One ADC sample = one scan-generator clock: 40 ns (25 MHz, paper Section II-C).
 pub const SAMPLE_PERIOD_NS: f64 = 40.0;
@@ -15,25 +18,6 @@ pub const CODES: f64 = (1u32 << CONVERTER_BITS) as f64;
 pub const ELEMENTARY_CHARGE_C: f64 = 1.602_176_634e-19;
 /// Variance of rounding to integer ADC codes (LSB^2), included in [`crate::Sem::noise_variance`].
 pub const QUANTISATION_VARIANCE_LSB2: f64 = 1.0 / 12.0;
-
-/// A parameter outside its allowed range; names the field (a path such as `patterns[1].ring.outer_diameter_nm`),
-/// the rejected value and the allowed range with its unit.
-#[derive(Clone, Debug, PartialEq, thiserror::Error)]
-#[error("invalid SEM parameter `{field}` = {value}: allowed {allowed}")]
-pub struct ConfigError {
-    /// The offending field.
-    pub field: String,
-    /// Its value.
-    pub value: f64,
-    /// The allowed range and unit.
-    pub allowed: String,
-}
-
-impl ConfigError {
-    pub(crate) fn new(field: String, value: f64, allowed: String) -> Self {
-        Self { field, value, allowed }
-    }
-}
 
 /// Every parameter of the simulated SEM. Construct from a preset ([`SemConfig::tungsten`], the [`Default`],
 /// [`SemConfig::noisy`], [`SemConfig::clean`]) and change fields as needed; [`crate::Sem::new`] validates.
@@ -61,9 +45,14 @@ pub struct SemConfig {
     /// Detected SE per primary electron on the plain specimen surface. Default 0.30 (assumption: SE yield of a
     /// Si/oxide surface at 10-20 kV times ET-detector collection efficiency). Range [0, 100].
     pub background_yield: f64,
-    /// Whether the detected-electron count is Poisson distributed (true) or equal to its mean (false).
-    /// Default true.
+    /// Whether the detected signal is random (true: the [`SemConfig::detector`] model's draws) or equal to its
+    /// mean (false). Default true.
     pub shot_noise: bool,
+    /// The detector chain ([`crate::detector`]): the emission cascade and Everhart-Thornley gain noise
+    /// ([`Detector::Cascade`], default [`crate::CascadeDetector::et_tungsten`]) or the earlier ideal model
+    /// ([`Detector::Ideal`]: Poisson(n_p * yield), with the yields read as detected SE per primary). Change it
+    /// with [`SemConfig::with_detector`], which keeps the background's mean level.
+    pub detector: Detector,
     /// Detector gain: the signal s of law (4) per detected electron, in "ADC LSB at contrast c = 0". Default 1,
     /// i.e. s is the (bandwidth-filtered) detected electron count per sample; the contrast setting then supplies
     /// the gain e^(28 c). Range (0, 1e9].
@@ -103,9 +92,52 @@ impl Default for SemConfig {
 
 impl SemConfig {
     /// A tungsten-cathode SEM like the paper's Zeiss LEO 1450 (the default): 50 pA, sigma 5 nm, 20 um field,
-    /// coil tau 320 ns, detector tau 80 ns, amplifier noise 16 LSB, b = 0.55, c = 0.22, one default ring at the
-    /// field centre. See the field documentation for each value's source.
+    /// coil tau 320 ns, detector tau 80 ns, amplifier noise 16 LSB, b = 0.55, the realistic ET detector
+    /// ([`crate::CascadeDetector::et_tungsten`]) with the contrast raised from 0.22 so that the background keeps
+    /// the level it has with the ideal detector, one default ring at the field centre. See the field
+    /// documentation for each value's source.
     pub fn tungsten() -> Self {
+        Self::tungsten_with(Detector::default())
+    }
+
+    /// The tungsten preset with the earlier ideal detector ([`Detector::Ideal`], contrast 0.22): exactly the
+    /// configuration of the tree before the detector model, codes included (`tests/sem.rs` pins a checksum).
+    pub fn ideal() -> Self {
+        Self::tungsten_with(Detector::Ideal)
+    }
+
+    /// The tungsten preset with `detector` (background level kept, see [`SemConfig::with_detector`]).
+    pub fn tungsten_with(detector: Detector) -> Self {
+        Self::tungsten_ideal_base().with_detector(detector)
+    }
+
+    /// [`SemConfig::noisy`] with `detector`.
+    pub fn noisy_with(detector: Detector) -> Self {
+        Self::noisy_ideal_base().with_detector(detector)
+    }
+
+    /// [`SemConfig::clean`] with `detector`.
+    pub fn clean_with(detector: Detector) -> Self {
+        Self::clean_ideal_base().with_detector(detector)
+    }
+
+    /// This configuration with `detector` instead of its own, the contrast c of law (4) changed by
+    /// ln(m_old / m_new) / 28, m the detected electrons per primary on the flat background under each model, so
+    /// that the background keeps its mean ADC level (as an operator would readjust). Changing to the same
+    /// detector changes nothing. The contrast may leave 0..1 for extreme detectors: [`crate::Sem::new`] rejects
+    /// that with the field named.
+    pub fn with_detector(self, detector: Detector) -> Self {
+        if detector == self.detector {
+            return self;
+        }
+        let m_old = self.detector.background_detected(self.background_yield);
+        let m_new = detector.background_detected(self.background_yield);
+        let contrast =
+            if m_old > 0.0 && m_new > 0.0 { self.contrast + (m_old / m_new).ln() / law4::K1 } else { self.contrast };
+        Self { detector, contrast, ..self }
+    }
+
+    fn tungsten_ideal_base() -> Self {
         Self {
             field_of_view_nm: 20_000.0,
             coil_time_constant_ns: 320.0,
@@ -115,6 +147,7 @@ impl SemConfig {
             probe_current_pa: 50.0,
             background_yield: 0.30,
             shot_noise: true,
+            detector: Detector::Ideal,
             detector_gain_lsb_per_electron: 1.0,
             detector_time_constant_ns: 80.0,
             amplifier_noise_lsb: 16.0,
@@ -144,12 +177,16 @@ impl SemConfig {
     /// bright walls occasionally reach the top rail: about 5 in 10^6 samples of the bench's tracking sweep clip
     /// (counted, as on a real SEM at this setting).
     pub fn noisy() -> Self {
+        Self::noisy_with(Detector::default())
+    }
+
+    fn noisy_ideal_base() -> Self {
         Self {
             spot_sigma_nm: 8.0,
             probe_current_pa: 10.0,
             amplifier_noise_lsb: 60.0,
             contrast: 0.22 + 5f64.ln() / law4::K1,
-            ..Self::tungsten()
+            ..Self::tungsten_ideal_base()
         }
     }
 
@@ -157,12 +194,16 @@ impl SemConfig {
     /// (125 primaries per sample), sigma 3 nm, amplifier noise 2 LSB; contrast lowered by ln(10)/28 so the mean
     /// levels equal the tungsten preset's. Dynamics as tungsten.
     pub fn clean() -> Self {
+        Self::clean_with(Detector::default())
+    }
+
+    fn clean_ideal_base() -> Self {
         Self {
             spot_sigma_nm: 3.0,
             probe_current_pa: 500.0,
             amplifier_noise_lsb: 2.0,
             contrast: 0.22 - 10f64.ln() / law4::K1,
-            ..Self::tungsten()
+            ..Self::tungsten_ideal_base()
         }
     }
 
@@ -178,6 +219,7 @@ impl SemConfig {
         check_range("spot_sigma_nm", self.spot_sigma_nm, 0.1, 1000.0, "nm")?;
         check_range("probe_current_pa", self.probe_current_pa, 0.0, 1e6, "pA")?;
         check_yield("background_yield", self.background_yield)?;
+        self.detector.validate()?;
         check_detector_gain(self.detector_gain_lsb_per_electron)?;
         check_range("detector_time_constant_ns", self.detector_time_constant_ns, 0.0, 1e6, "ns")?;
         check_range("amplifier_noise_lsb", self.amplifier_noise_lsb, 0.0, 16384.0, "LSB")?;

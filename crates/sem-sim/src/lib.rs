@@ -29,8 +29,14 @@
 //!    bright column, dark trench, bright sloped walls), the irregular particle of Fig. 3 ([`ParticlePattern`],
 //!    secant-law bright rim, shape deviation at negative y) and the rotation-detecting cross ([`CrossPattern`],
 //!    with how a square scan yields x, y and angle). Each pattern's position (nm) and angle (rad) is settable.
-//! 3. **Shot noise.** Detected electrons N ~ Poisson(lambda), lambda = n_p * yield(beam), with
-//!    `n_p = I / e * T = 6.24 * I[pA] * 0.04` primaries per sample (exact sampler, [`poisson`]).
+//! 3. **Emission and detection** ([`detector`], [`SemConfig::detector`]), with
+//!    `n_p = I / e * T = 6.24 * I[pA] * 0.04` mean primaries per sample. Default, the cascade
+//!    ([`CascadeDetector::et_tungsten`]): primaries N_p ~ Poisson(n_p); detected electrons
+//!    D ~ Poisson(N_p m(x)), m(x) the detected SE per primary (SE1 following the specimen's yield map, plus the
+//!    flat SE2/SE3 that backscattered electrons release); summed Everhart-Thornley pulse heights
+//!    N ~ Gamma(D k, 1/k), k = 1/(F - 1), F the excess noise factor (mean D, variance D (F - 1)). Mean
+//!    lambda = n_p m(x), variance lambda (F + m). The `ideal` detector ([`SemConfig::ideal`], the earlier model):
+//!    N ~ Poisson(lambda), lambda = n_p * yield(beam). Exact samplers ([`poisson`], `rand_distr::Gamma`).
 //! 4. **Detector bandwidth.** `s[n] = s[n-1] + (1 - e^(-T/tau_det)) (g N[n] - s[n-1])`, g the detector gain.
 //! 5. **Law (4)** ([`law4`]): p = s e^(28 c) + (b - 0.496) 26000, plus amplifier noise ~ N(0, sigma_amp^2) LSB.
 //! 6. **ADC.** Round to nearest; below 0 or above 16383 clips to the rail and counts
@@ -46,22 +52,23 @@
 //! | `probe_current_pa` | pA | 50 (12.5 e/sample) | 10 | 500 | "tens of pA", tungsten SEM |
 //! | `background_yield` | SE/primary | 0.30 | = | = | assumption (delta times collection efficiency) |
 //! | `shot_noise` | bool | true | true | true | |
+//! | `detector` | | `et` cascade | = | = | [`detector`] module: yields, collection and F cited there; [`SemConfig::ideal`]: the earlier model |
 //! | `detector_gain_lsb_per_electron` | LSB at c = 0 per electron | 1 | = | = | normalisation: s counts electrons |
 //! | `detector_time_constant_ns` | ns | 80 | = | = | assumption, 2 MHz detector chain |
 //! | `amplifier_noise_lsb` | LSB rms | 16 | 60 | 2 | assumption |
 //! | `brightness` b | 0..1 | 0.55 | 0.55 | 0.55 | offset 1404 LSB keeps the trench off code 0 |
-//! | `contrast` c | 0..1 | 0.22 | 0.2775 | 0.1378 | 473 LSB/electron; noisy/clean keep the mean levels |
+//! | `contrast` c | 0..1 | 0.22 (+ ln(0.30/0.092)/28 = 0.262 with `et`) | 0.2775 (+) | 0.1378 (+) | 473 LSB/electron (ideal); the detector's shift keeps the background level; noisy/clean keep the mean levels |
 //! | `patterns` | | one ring at (0, 0) | = | = | paper Fig. 6a, 2 um |
 //! | `fov_settle_ms` | ms | 20 | = | = | assumption: scan-coil range switch and eddy currents settle in tens of ms |
 //! | `scene` | | None | = | = | [`SemConfig::workcell`] selects [`SceneConfig::workcell`] (1 mm field) |
 //!
 //! Pattern defaults (each documented on its field): ring outer/column diameter 2000/1000 nm, walls 40 nm; yields
-//! column 0.45, walls 1.2, trench 0.08, outer wall 0.30; particle 2000 nm with a 200 nm bulge towards -y; cross
+//! column 0.45, walls 1.2, trench 0.08, outer wall 0.30; particle 2000 nm with a 50 nm bulge at -150 degrees (the shape Fig. 4 implies; `bulge_down` the earlier 200 nm towards -y); cross
 //! arms 2000 x 400 nm in a 300 nm trench.
 //!
 //! **Normalisation of s.** With gain 1 the detector signal s is the (bandwidth-filtered) number of detected
-//! electrons per sample, and the contrast gain e^(28 c) is the LSB per electron. At the default b = 0.55,
-//! c = 0.22 (473 LSB per electron, offset 1404 LSB) the default ring gives mean levels of 1877 LSB in the
+//! electrons per sample, and the contrast gain e^(28 c) is the LSB per electron. With the ideal detector at
+//! b = 0.55, c = 0.22 (473 LSB per electron, offset 1404 LSB) the default ring gives mean levels of 1877 LSB in the
 //! trench, 3177 on the background, 4063 on the column and up to 8.5 k on the blurred bright walls; shot-noise
 //! peaks stay below 16383, so a 50 M-sample tracking sweep does not clip (the bench reports the count), while
 //! code 0 is 1400 LSB (about 90 amplifier sigma) away.
@@ -120,6 +127,8 @@
 #![warn(missing_docs)]
 
 mod config;
+pub mod detector;
+mod error;
 pub mod law4;
 pub mod poisson;
 pub mod rng;
@@ -129,6 +138,7 @@ pub mod specimen;
 mod template;
 
 pub use config::*;
+pub use detector::{CascadeDetector, Detector, DETECTOR_NAMES};
 pub use scene::{Distractor, SceneConfig, TemplateKind, ToolSpec};
 pub use sem::{Gray16, PatternId, Sem, FOV_MAX_UM, FOV_MIN_UM, VIEW_CENTRE_MAX_NM};
 pub use specimen::{

@@ -31,9 +31,9 @@ pub const TABLE_MAX_MEAN: f64 = 64.0;
 
 /// One entry of an alias table: keep the column with probability `keep / 2^32`, else take `alias`.
 #[derive(Clone, Copy, Debug)]
-struct AliasEntry {
-    keep: u32,
-    alias: u32,
+pub(crate) struct AliasEntry {
+    pub(crate) keep: u32,
+    pub(crate) alias: u32,
 }
 
 #[derive(Debug)]
@@ -56,7 +56,7 @@ pub struct PoissonSampler {
 
 /// Walker's alias table (Vose's stable construction) for the probabilities `p` (summing to one); the keep
 /// probabilities are rounded to multiples of 2^-32.
-fn alias_table(p: &[f64], out: &mut Vec<AliasEntry>) {
+pub(crate) fn alias_table(p: &[f64], out: &mut Vec<AliasEntry>) {
     let n = p.len();
     let base = out.len();
     let mut scaled: Vec<f64> = p.iter().map(|&x| x * n as f64).collect();

@@ -34,7 +34,7 @@
 //! a 3.6 um line scan through a ring, plus the +-0.6 um capture range, stays 1.1 um inside the jaw's rim).
 //!
 //! # Clutter ([`SceneConfig`])
-//! * the 2 um particle ([`ParticlePattern::default`], default orientation: bulge towards -y), at
+//! * the 2 um particle ([`ParticlePattern::bulge_down`], default orientation: bulge towards -y), at
 //!   `particle_pose` (default (120, 80) um);
 //! * distractors ([`Distractor`]): by default a ring-like FIB pattern on the substrate (outer 2.4 um, column
 //!   1.2 um: a ring matcher that ignores scale or context can lock on it) at (-250, 250) um, and a gripper-like
@@ -56,11 +56,9 @@
 //! or one). The tool is checked against its bounding circle (one compare). The texture costs four hashes. Outside
 //! the grid only the tool and the texture are evaluated.
 
-use crate::config::ConfigError;
+use crate::error::{check_range, check_yield, ConfigError};
 use crate::rng::{RngCore, SeedableRng, Xoshiro256pp};
-use crate::specimen::{
-    check_range, check_yield, ParticlePattern, PatternRt, PatternSpec, Pose, ProfileTable, RingPattern, SpotKernel,
-};
+use crate::specimen::{ParticlePattern, PatternRt, PatternSpec, Pose, ProfileTable, RingPattern, SpotKernel};
 
 /// Size of the static-object grid's cells (nm).
 pub const GRID_CELL_NM: f64 = 20_000.0;
@@ -216,7 +214,8 @@ pub struct SceneConfig {
     pub tool: ToolSpec,
     /// Initial pose of the tool's reference point (stage nm, rad). Default (0, 0, 0).
     pub tool_pose: Pose,
-    /// The 2 um particle for direct initialisation. Default [`ParticlePattern::default`].
+    /// The 2 um particle for direct initialisation. Default [`ParticlePattern::bulge_down`] (the scene was built
+    /// with it; the Fig. 4 default of the free pattern changed later).
     pub particle: ParticlePattern,
     /// Its pose. Default (120 000, 80 000) nm, angle 0 (the bulge at -y as in the existing experiments).
     pub particle_pose: Pose,
@@ -251,7 +250,7 @@ impl SceneConfig {
             working_range_nm: 1_000_000.0,
             tool: ToolSpec::microgripper(),
             tool_pose: Pose::default(),
-            particle: ParticlePattern::default(),
+            particle: ParticlePattern::bulge_down(),
             particle_pose: Pose::new(120_000.0, 80_000.0, 0.0),
             distractors: vec![
                 Distractor::Ring {
@@ -343,7 +342,7 @@ impl SceneConfig {
                 diameter_nm: d,
                 deviation_nm: dev,
                 deviation_direction_rad: dir,
-                ..ParticlePattern::default()
+                ..ParticlePattern::bulge_down()
             };
             out.push((p, Pose::new(x, y, angle)));
         }

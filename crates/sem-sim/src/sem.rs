@@ -7,11 +7,13 @@ use crate::config::{
     alpha_of, check_detector_gain, check_pose, check_unit, ConfigError, SemConfig, CODES, CODE_MAX,
     QUANTISATION_VARIANCE_LSB2, SAMPLE_PERIOD_NS,
 };
+use crate::detector::{CompoundTable, Detector, PulseSum, COMPOUND_MAX_M};
+use crate::error::check_range;
 use crate::law4;
 use crate::poisson::PoissonSampler;
 use crate::rng::{SeedableRng, Xoshiro256pp};
 use crate::scene::{check_in_range, SceneRt, TemplateKind};
-use crate::specimen::{check_range, PatternRt, PatternSpec, Pose, SpotKernel};
+use crate::specimen::{PatternRt, PatternSpec, Pose, SpotKernel};
 
 /// Smallest field of view [`Sem::set_field_of_view_um`] accepts (um): 0.061 nm per DAC LSB.
 pub const FOV_MIN_UM: f64 = 1.0;
@@ -31,6 +33,17 @@ struct Settle {
     deadline: u64,
     /// Per-sample decay factor of the remaining error.
     k: f64,
+}
+
+/// The cascade detector's samplers: the compound count's tables (per-primary means up to
+/// [`COMPOUND_MAX_M`]), else primaries then detected counts (two Poisson draws; the primaries' sampler keeps its
+/// own fractional-part process), and the pulse-height sum.
+#[derive(Clone, Debug)]
+struct Cascade {
+    table: Option<std::sync::Arc<CompoundTable>>,
+    primaries: PoissonSampler,
+    pulses: PulseSum,
+    inv_primaries: f64,
 }
 
 /// Handle of a pattern on the specimen (its index in order of addition, config patterns first).
@@ -67,6 +80,11 @@ pub struct Sem {
     offset: f64,
     kernel: SpotKernel,
     poisson: PoissonSampler,
+    /// Detected electrons per primary = yield_scale * yield + yield_offset (ideal detector: 1, 0).
+    yield_scale: f64,
+    yield_offset: f64,
+    /// The cascade detector's draws (None: the ideal detector).
+    cascade: Option<Box<Cascade>>,
     // state
     rng: Xoshiro256pp,
     beam_x: f64,
@@ -92,6 +110,20 @@ impl Sem {
         let mut rng = Xoshiro256pp::seed_from_u64(seed);
         let x0_nm = -0.5 * CODES * nm_per_lsb;
         let scene = cfg.scene.as_ref().map(|sc| SceneRt::new(sc, &kernel, cfg.background_yield));
+        let (yield_scale, yield_offset) = cfg.detector.yield_map(cfg.background_yield);
+        let poisson = PoissonSampler::new(&mut rng);
+        let cascade = match cfg.detector {
+            Detector::Ideal => None,
+            Detector::Cascade(c) => {
+                let np = cfg.primaries_per_sample();
+                Some(Box::new(Cascade {
+                    table: CompoundTable::new(np).map(std::sync::Arc::new),
+                    primaries: PoissonSampler::new(&mut rng),
+                    pulses: PulseSum::new(c.excess_noise_factor),
+                    inv_primaries: if np > 0.0 { 1.0 / np } else { 0.0 },
+                }))
+            }
+        };
         let mut sem = Self {
             seed,
             nm_per_lsb,
@@ -112,7 +144,10 @@ impl Sem {
             gain_total: 0.0,
             offset: 0.0,
             kernel,
-            poisson: PoissonSampler::new(&mut rng),
+            poisson,
+            yield_scale,
+            yield_offset,
+            cascade,
             rng,
             beam_x: 0.0,
             beam_y: 0.0,
@@ -528,7 +563,7 @@ impl Sem {
         if let Some(sc) = &self.scene {
             yld += sc.contrast_at(x, y);
         }
-        yld.max(0.0) * self.primaries
+        (self.yield_scale * yld.max(0.0) + self.yield_offset) * self.primaries
     }
 
     /// Mean detected electrons per sample with the beam at rest at (`x_nm`, `y_nm`) (field frame, current
@@ -569,10 +604,12 @@ impl Sem {
     /// Per-sample variance (LSB^2) of the ADC value whose mean is `mean` (LSB, as from
     /// [`Sem::expected_signal_at`]), beam at rest, no clipping:
     ///
-    /// var = G^2 * a/(2 - a) * lambda + sigma_amp^2 + 1/12,
+    /// var = G^2 * a/(2 - a) * V(lambda) + sigma_amp^2 + 1/12,
     ///
     /// with G = detector gain * e^(28 c) (LSB per electron), lambda = (mean - (b - k2) k3) / G the mean
-    /// detected electrons (Poisson, variance = lambda; 0 if shot noise is off or mean is below the offset),
+    /// detected electrons (0 if the mean is below the offset), V(lambda) the variance of the per-sample signal
+    /// ([`Detector::signal_variance`]: lambda for the ideal Poisson detector, lambda (F + lambda / n_p) for the
+    /// cascade, n_p the mean primaries per sample and F the excess noise factor; 0 if shot noise is off),
     /// a = 1 - e^(-40 ns / tau_detector) (the first-order detector low-pass passes a fraction a/(2 - a) of
     /// white-noise variance), sigma_amp the amplifier noise and 1/12 the rounding to integer codes.
     /// Successive samples are correlated through the detector low-pass: see [`Sem::noise_covariance`].
@@ -586,7 +623,7 @@ impl Sem {
         }
         let lambda = ((mean - self.offset) / self.gain_total).max(0.0);
         let a = self.a_det;
-        self.gain_total * self.gain_total * a / (2.0 - a) * lambda
+        self.gain_total * self.gain_total * a / (2.0 - a) * self.cfg.detector.signal_variance(lambda, self.primaries)
     }
 
     /// Covariance (LSB^2) of two ADC values `lag` samples apart with the beam at rest where the mean is `mean`:
@@ -633,7 +670,27 @@ impl Sem {
         let sx = self.beam_x - self.drift_x_per_sample * t;
         let sy = self.beam_y - self.drift_y_per_sample * t;
         let lambda = self.electrons_at_specimen(sx, sy);
-        let electrons = if self.cfg.shot_noise { self.poisson.sample(&mut self.rng, lambda) as f64 } else { lambda };
+        let electrons = if !self.cfg.shot_noise {
+            lambda
+        } else if let Some(c) = &mut self.cascade {
+            // The compound count of detected electrons (table, or primaries then detected electrons given the
+            // primaries), then their summed pulse heights.
+            let m = lambda * c.inv_primaries;
+            let d = match &c.table {
+                Some(t) if m <= COMPOUND_MAX_M => t.sample(&mut self.rng, m),
+                _ => {
+                    let np = c.primaries.sample(&mut self.rng, self.primaries);
+                    if np == 0 {
+                        0
+                    } else {
+                        self.poisson.sample(&mut self.rng, np as f64 * m)
+                    }
+                }
+            };
+            c.pulses.sample(&mut self.rng, d)
+        } else {
+            self.poisson.sample(&mut self.rng, lambda) as f64
+        };
         self.det = low_pass(self.det, electrons, self.a_det);
         let mut p = self.det * self.gain_total + self.offset;
         if self.cfg.amplifier_noise_lsb > 0.0 {

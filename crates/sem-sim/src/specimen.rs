@@ -26,7 +26,7 @@
 //! Several patterns may be present; where their (bounded) supports overlap, their yield contrasts against the
 //! background add.
 
-use crate::config::ConfigError;
+use crate::error::{check_range, check_yield, ConfigError};
 
 /// Position (nm, field frame) and angle (rad) of a pattern.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
@@ -139,8 +139,21 @@ impl Default for RingPattern {
     }
 }
 
-/// An irregular particle like the paper's Fig. 3: about 2 um, almost circular, with a shape deviation on one side
-/// (by default at negative local y, as in Fig. 3/4 where the error grows for y < -0.1 um).
+/// An irregular particle like the paper's Fig. 3: about 2 um, almost circular, with a shape deviation on one side.
+///
+/// **Which side (the default, [`ParticlePattern::fig4`]).** The paper's Fig. 4 (Section II-A) has the error
+/// below 50 nm for scan offsets within +-0.6 um, growing "for y < -0.1 um, virtually independent of the
+/// x-offset". The x estimate comes from the horizontal line, the y estimate from the vertical one; an error that
+/// depends on the y offset and not on the x offset is therefore one that a horizontal line picks up once it runs
+/// below y = -0.1 um, whatever its x offset, while no vertical line within +-0.6 um does. A bulge on the lower
+/// *side* does that: centred at -150 degrees (lower left) with a 30 degree half-width, it spans the outline from
+/// -120 to -180 degrees, i.e. y = -0.87 .. 0 um at x = -0.5 .. -1.0 um: horizontal lines at y < -0.1 um cross
+/// it (their left crossing moves out, the CoG moves left), vertical lines at |x| <= 0.6 um cross the outline at
+/// top and bottom, away from it. Its height, 50 nm, is the smallest round figure that keeps a visible error
+/// growth while staying under the paper's 50 nm inside +-0.6 um (the height of the shape deviation in Fig. 3a is
+/// not readable in the paper's scan; the README's errmap section gives the measured map).
+/// [`ParticlePattern::bulge_down`] is the earlier default (200 nm straight down), which every vertical line near
+/// x = 0 sees, so its map is the paper's turned by 90 degrees.
 ///
 /// Outline radius R(theta) = R0 + A * q^2, q = max(0, (cos(theta - theta_d) - cos(w)) / (1 - cos(w))): a smooth
 /// bulge of height A centred on direction theta_d, vanishing at |theta - theta_d| = w. Inside, the particle is a
@@ -151,12 +164,11 @@ impl Default for RingPattern {
 pub struct ParticlePattern {
     /// Nominal diameter 2 R0 (nm). Default 2000 nm (paper Fig. 3: "about 2 um in diameter").
     pub diameter_nm: f64,
-    /// Height A of the shape deviation (nm, outwards > 0, inwards < 0). Default 200 nm (assumption, read off
-    /// Fig. 3a: a visible, not dominant, bulge).
+    /// Height A of the shape deviation (nm, outwards > 0, inwards < 0). Default 50 nm (see above).
     pub deviation_nm: f64,
-    /// Direction theta_d of the deviation in the pattern frame (rad). Default -pi/2 (negative y).
+    /// Direction theta_d of the deviation in the pattern frame (rad). Default -150 degrees (lower left).
     pub deviation_direction_rad: f64,
-    /// Angular half-width w of the deviation (rad), in (0, pi). Default 0.7 rad (40 degrees).
+    /// Angular half-width w of the deviation (rad), in (0, pi). Default 30 degrees.
     pub deviation_half_width_rad: f64,
     /// Detected SE per primary at the particle's centre (flat top). Default 0.45 (assumption: like the ring's
     /// column top).
@@ -169,13 +181,40 @@ pub struct ParticlePattern {
 
 impl Default for ParticlePattern {
     fn default() -> Self {
+        Self::fig4()
+    }
+}
+
+impl ParticlePattern {
+    /// The default: the shape the paper's Fig. 4 implies, a 50 nm bulge at -150 degrees, 30 degrees half-width
+    /// (see the type's documentation).
+    pub fn fig4() -> Self {
         Self {
             diameter_nm: 2000.0,
+            deviation_nm: 50.0,
+            deviation_direction_rad: (-150f64).to_radians(),
+            deviation_half_width_rad: 30f64.to_radians(),
+            yield_centre: 0.45,
+            max_edge_gain: 2.7,
+        }
+    }
+
+    /// The earlier default: a 200 nm bulge straight down (-90 degrees), 40 degrees (0.7 rad) half-width.
+    pub fn bulge_down() -> Self {
+        Self {
             deviation_nm: 200.0,
             deviation_direction_rad: -std::f64::consts::FRAC_PI_2,
             deviation_half_width_rad: 0.7,
-            yield_centre: 0.45,
-            max_edge_gain: 2.7,
+            ..Self::fig4()
+        }
+    }
+
+    /// The particle of `name`: `fig4` (the default) or `bulge-down` (the earlier default).
+    pub fn by_name(name: &str) -> Result<Self, String> {
+        match name {
+            "fig4" => Ok(Self::fig4()),
+            "bulge-down" => Ok(Self::bulge_down()),
+            _ => Err(format!("unknown particle `{name}`: allowed fig4, bulge-down")),
         }
     }
 }
@@ -279,18 +318,6 @@ pub struct PlacedPattern {
     pub spec: PatternSpec,
     /// Initial position and angle.
     pub pose: Pose,
-}
-
-pub(crate) fn check_range(field: &str, v: f64, lo: f64, hi: f64, unit: &str) -> Result<(), ConfigError> {
-    if v.is_finite() && v >= lo && v <= hi {
-        Ok(())
-    } else {
-        Err(ConfigError::new(field.to_string(), v, format!("{lo} ..= {hi} {unit} (finite)")))
-    }
-}
-
-pub(crate) fn check_yield(field: &str, v: f64) -> Result<(), ConfigError> {
-    check_range(field, v, 0.0, 100.0, "detected electrons per primary electron")
 }
 
 /// The beam spot's line-spread function sampled on a grid: weights w_j, j = -J..=J, at offsets j * step,

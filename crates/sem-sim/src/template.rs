@@ -3,9 +3,10 @@
 //! brightness/contrast (which normalised cross-correlation ignores).
 
 use crate::config::{ConfigError, SemConfig};
+use crate::error::check_range;
 use crate::scene::{SceneConfig, SceneRt, TemplateKind};
 use crate::sem::Gray16;
-use crate::specimen::{check_range, PatternRt, PatternSpec, Pose, SpotKernel};
+use crate::specimen::{PatternRt, PatternSpec, Pose, SpotKernel};
 use crate::{law4, CODE_MAX};
 
 /// Largest template side [`render_template`] draws (pixels).
@@ -81,6 +82,8 @@ pub fn render_template_with(
         }
     };
     let primaries = cfg.primaries_per_sample();
+    // Specimen yield to detected electrons per primary under the configured detector.
+    let (ys, yo) = cfg.detector.yield_map(cfg.background_yield);
     let gain = cfg.detector_gain_lsb_per_electron * law4::contrast_gain(cfg.contrast);
     let offset = law4::brightness_offset(cfg.brightness);
     let k = ((pixel_nm / (2.0 * cfg.spot_sigma_nm)).ceil() as u32).clamp(1, 16);
@@ -96,7 +99,7 @@ pub fn render_template_with(
             }
         }
         let yld = acc / (k * k) as f64;
-        let p = offset + gain * primaries * yld;
+        let p = offset + gain * primaries * (ys * yld + yo);
         px.0[0] = p.round().clamp(0.0, CODE_MAX as f64) as u16;
     }
     Ok(img)

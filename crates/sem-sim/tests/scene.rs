@@ -13,9 +13,11 @@ fn workcell() -> Sem {
     Sem::new(quiet(SemConfig::workcell()), 1).unwrap()
 }
 
-/// Mean ADC level of yield `y` at the tungsten preset (law (4), 12.48 primaries per sample).
+/// Mean ADC level of specimen yield `y` at the tungsten preset (law (4), 12.48 primaries per sample, the
+/// detector's map from yield to detected electrons per primary).
 fn level(sem: &Sem, y: f64) -> f64 {
-    law4::brightness_offset(sem.brightness()) + y * sem.primaries_per_sample() * sem.lsb_per_electron()
+    let (s, o) = sem.config().detector.yield_map(sem.config().background_yield);
+    law4::brightness_offset(sem.brightness()) + (s * y + o) * sem.primaries_per_sample() * sem.lsb_per_electron()
 }
 
 #[test]
@@ -31,13 +33,10 @@ fn default_presets_have_no_scene_and_the_old_field() {
     }
 }
 
-#[test]
-fn default_sem_codes_are_those_of_the_tree_before_the_scene() {
-    // FNV-1a over the first 200 000 codes of the default SEM (seed 42) on the bench's tracking scan (x line
-    // through the ring, 3 um, 12 500 samples, 40 settle, then the y line). The figure was computed by this same
-    // loop on commit 9be6baf (before the scene, the field-of-view setter and the view centre existed), so any
-    // change of the default per-sample chain fails here.
-    let mut sem = Sem::new(SemConfig::tungsten(), 42).unwrap();
+/// FNV-1a over the first 200 000 codes of `cfg` (seed 42) on the bench's tracking scan (x line through the ring,
+/// 3 um, 12 500 samples, 40 settle, then the y line).
+fn tracking_scan_fnv(cfg: SemConfig) -> u64 {
+    let mut sem = Sem::new(cfg, 42).unwrap();
     let c = sem.nm_to_dac(0.0);
     let half = 1500.0 / sem.nm_per_lsb();
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
@@ -57,11 +56,32 @@ fn default_sem_codes_are_those_of_the_tree_before_the_scene() {
             }
         }
     }
+    h
+}
+
+#[test]
+fn ideal_detector_codes_are_those_of_the_tree_before_the_scene() {
+    // The figure was computed by this same loop on commit 9be6baf (before the scene, the field-of-view setter,
+    // the view centre and the detector model existed; the default preset then was today's `ideal`), so any
+    // change of the ideal per-sample chain, or of the generator's stream (now rand_xoshiro), fails here.
+    let h = tracking_scan_fnv(SemConfig::ideal());
     assert_eq!(h, BEFORE_SCENE_FNV, "{h:#018x}");
 }
 
-/// See `default_sem_codes_are_those_of_the_tree_before_the_scene`.
+/// See `ideal_detector_codes_are_those_of_the_tree_before_the_scene`.
 const BEFORE_SCENE_FNV: u64 = 0xd8af_558d_b43d_997c;
+
+#[test]
+fn default_detector_codes_are_pinned() {
+    // The default (cascade ET detector) changed the codes by design; this pin, computed by this loop when the
+    // detector model was added, makes any later change of its per-sample chain visible (a reproducibility pin,
+    // not a correctness check: the statistics are tested in tests/sem.rs and src/detector.rs).
+    let h = tracking_scan_fnv(SemConfig::tungsten());
+    assert_eq!(h, DEFAULT_DETECTOR_FNV, "{h:#018x}");
+}
+
+/// See `default_detector_codes_are_pinned`.
+const DEFAULT_DETECTOR_FNV: u64 = 0x2012_a661_c5a2_ed7a;
 
 #[test]
 fn field_of_view_change_takes_its_settle_time() {

@@ -32,7 +32,7 @@ fn shot_noise_variance_equals_mean_end_to_end() {
     // No detector filter and no amplifier noise: each code is round(offset + G N) with G = 473 LSB per electron,
     // so N is recovered exactly and must be Poisson: variance = mean = lambda, within 5 standard errors of the
     // estimators (se of the sample variance of a Poisson variable: sqrt((lambda + 2 lambda^2) / n)).
-    let cfg = SemConfig { detector_time_constant_ns: 0.0, amplifier_noise_lsb: 0.0, ..SemConfig::tungsten() };
+    let cfg = SemConfig { detector_time_constant_ns: 0.0, amplifier_noise_lsb: 0.0, ..SemConfig::ideal() };
     let mut sem = Sem::new(cfg, 11).unwrap();
     let c = sem.nm_to_dac(0.0) as u16;
     sem.settle_beam(c, c);
@@ -56,6 +56,49 @@ fn shot_noise_variance_equals_mean_end_to_end() {
     assert!((mean - lambda).abs() < 5.0 * se_mean, "mean {mean} vs lambda {lambda}");
     assert!((var - mean).abs() < 5.0 * se_var, "variance {var} vs mean {mean} (5 se = {})", 5.0 * se_var);
     assert_eq!(sem.clipped_samples(), 0);
+}
+
+#[test]
+fn cascade_detector_signal_has_the_compound_moments_end_to_end() {
+    // No detector filter, no amplifier noise: code = round(offset + G S), S the summed pulse heights of the
+    // compound count; S must have mean lambda = n_p m and variance lambda (F + m) (1.3 to 2.2 times the ideal
+    // Poisson variance with the default detector), on the column and on the bright wall; 5 standard errors
+    // (sample variance: sqrt((mu4 - v^2)/n), bounded by sqrt(6 v^2 / n) for these near-Gaussian sums).
+    // Contrast 0.22 (473 LSB per electron) so that the unfiltered wall samples do not clip.
+    let cfg =
+        SemConfig { detector_time_constant_ns: 0.0, amplifier_noise_lsb: 0.0, contrast: 0.22, ..SemConfig::tungsten() };
+    let f = cfg.detector.excess_noise_factor();
+    assert!(f > 1.0);
+    for (x, seed) in [(0.0, 12u64), (500.0, 13)] {
+        let mut sem = Sem::new(cfg.clone(), seed).unwrap();
+        let c = sem.nm_to_dac(0.0);
+        let cx = sem.nm_to_dac(x);
+        sem.settle_beam(cx as u16, c as u16);
+        let (bx, by) = (sem.dac_to_nm(cx.floor()), sem.dac_to_nm(c.floor()));
+        let lambda = sem.expected_electrons_at(bx, by);
+        let m = lambda / sem.primaries_per_sample();
+        let g = sem.lsb_per_electron();
+        let offset = law4::brightness_offset(sem.brightness());
+        let n = 400_000;
+        let (mut s1, mut s2) = (0.0, 0.0);
+        for _ in 0..n {
+            let v = (sem.sample(cx as u16, c as u16) as f64 - offset) / g;
+            s1 += v;
+            s2 += v * v;
+        }
+        let nf = n as f64;
+        let mean = s1 / nf;
+        let var = s2 / nf - mean * mean - 1.0 / (12.0 * g * g);
+        let want = lambda * (f + m);
+        assert!((mean - lambda).abs() < 5.0 * (want / nf).sqrt(), "x {x}: mean {mean} vs {lambda}");
+        assert!((var - want).abs() < 5.0 * want * (6.0 / nf).sqrt(), "x {x}: variance {var} vs {want} (m {m})");
+        // Not the Poisson variance: the difference is many standard errors.
+        assert!(var > lambda * 1.3, "x {x}: variance {var} vs Poisson {lambda}");
+        // ... and the model the CRLB uses says the same (detector filter off: a = 1).
+        let model = sem.noise_variance(offset + g * lambda) - 1.0 / 12.0;
+        assert!((model / (g * g) / want - 1.0).abs() < 1e-9, "noise_variance {model}");
+        assert_eq!(sem.clipped_samples(), 0);
+    }
 }
 
 #[test]
@@ -271,9 +314,15 @@ fn ring_centre_is_bright_and_trench_dark() {
     let trench = sem.expected_signal_at(750.0, 0.0);
     let background = sem.expected_signal_at(0.0, 2000.0);
     let wall = sem.expected_signal_at(0.0, 500.0);
-    assert!(centre > background + 500.0, "centre {centre} background {background}");
-    assert!(trench < background - 800.0, "trench {trench} background {background}");
-    assert!(wall > centre + 2000.0, "wall {wall} centre {centre}");
+    // The cascade's flat SE2/SE3 lower the edge contrast (the ideal detector: +500, -800, +2000, below).
+    assert!(centre > background + 400.0, "centre {centre} background {background}");
+    assert!(trench < background - 600.0, "trench {trench} background {background}");
+    assert!(wall > centre + 1000.0, "wall {wall} centre {centre}");
+    let ideal = Sem::new(SemConfig::ideal(), 0).unwrap();
+    let (ic, ib) = (ideal.expected_signal_at(0.0, 0.0), ideal.expected_signal_at(0.0, 2000.0));
+    assert!(ic > ib + 500.0 && ideal.expected_signal_at(750.0, 0.0) < ib - 800.0);
+    assert!(ideal.expected_signal_at(0.0, 500.0) > ic + 2000.0);
+    assert!((ib - background).abs() < 1e-6, "the detector switch keeps the background level");
     // Rotational symmetry of the ring.
     for k in 0..16 {
         let a = k as f64 * std::f64::consts::PI / 8.0;
@@ -354,7 +403,13 @@ fn noise_model_matches_the_samples() {
         assert!((m - mean).abs() < 0.02 * sd + 1.0, "mean {m} vs {mean}");
         assert!((var / model - 1.0).abs() < 0.04, "variance {var} vs model {model}");
         assert!((cov1 / model1 - 1.0).abs() < 0.06, "lag-1 covariance {cov1} vs model {model1}");
-        assert_eq!(sem.clipped_samples(), 0);
+        if sem.config().probe_current_pa == 10.0 {
+            // The noisy preset (2.5 primaries per sample, contrast raised to keep the levels: about 7.7 k LSB per
+            // detected electron) clips bursts of 3 electrons on the column now and then.
+            assert!(sem.clipped_samples() < n as u64 / 200, "noisy: {} clipped", sem.clipped_samples());
+        } else {
+            assert_eq!(sem.clipped_samples(), 0);
+        }
     }
     // Shot noise dominates in the tungsten preset, and the variance grows with the signal.
     let sem = Sem::new(SemConfig::tungsten(), 0).unwrap();
@@ -423,8 +478,32 @@ fn square_scan_measures_cross_position_and_angle() {
 }
 
 #[test]
-fn particle_shape_deviation_biases_towards_negative_y() {
+fn fig4_particle_biases_only_horizontal_lines_below_the_centre() {
+    // The default particle's bulge sits at -150 degrees: a horizontal line at y = -400 nm crosses it (its left
+    // crossing moves out, the x CoG moves left), the mirror line at y = +400 nm does not, nor does a vertical
+    // line at x = 0 or x = +-500 nm (their y CoG stays at the centre).
     let cfg = with_pattern(SemConfig::tungsten(), PatternSpec::Particle(ParticlePattern::default()), Pose::default());
+    let sem = Sem::new(cfg, 0).unwrap();
+    let ts: Vec<f64> = (0..=6000).map(|i| -1500.0 + i as f64 * 0.5).collect();
+    let mid = 0.5 * (sem.expected_signal_at(0.0, 0.0) + sem.expected_signal_at(0.0, 2000.0));
+    let threshold = mid.max(sem.expected_signal_at(0.0, 2000.0) + 100.0);
+    let horiz = |y: f64| cog(&ts, &ts.iter().map(|&t| sem.expected_signal_at(t, y)).collect::<Vec<_>>(), threshold);
+    let vert = |x: f64| cog(&ts, &ts.iter().map(|&t| sem.expected_signal_at(x, t)).collect::<Vec<_>>(), threshold);
+    assert!(horiz(400.0).abs() < 0.5, "above the centre: {}", horiz(400.0));
+    assert!(horiz(-400.0) < -5.0, "below: {}", horiz(-400.0));
+    for x in [0.0, 500.0] {
+        assert!(vert(x).abs() < 0.5, "vertical line at x {x}: {}", vert(x));
+    }
+    // At x = -500 nm the vertical line meets the outline at -120 degrees, the bulge's end: its bright rim
+    // reaches a little of the bulge (about 10 nm of y error, still well under the paper's 50 nm).
+    assert!(vert(-500.0).abs() < 15.0, "vertical line at x -500: {}", vert(-500.0));
+}
+
+#[test]
+fn particle_shape_deviation_biases_towards_negative_y() {
+    // The earlier default, kept by name: 200 nm straight down.
+    let cfg =
+        with_pattern(SemConfig::tungsten(), PatternSpec::Particle(ParticlePattern::bulge_down()), Pose::default());
     let sem = Sem::new(cfg, 0).unwrap();
     let ts: Vec<f64> = (0..=6000).map(|i| -1500.0 + i as f64 * 0.5).collect();
     let threshold = 3500.0;
