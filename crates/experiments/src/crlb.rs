@@ -35,13 +35,13 @@
 use nalgebra::{DVector, Point2};
 use rand_distr::{Distribution, StandardNormal};
 use scan_firmware::{
-    checked_cog, cog_sigma_linearised, line_crlb, next_threshold, record_of_pixels, Axis, CrlbOptions, Event, LineCrlb,
-    LineGeometry, RecordLimits, Tracker, TrackerConfig,
+    checked_cog, cog_sigma_linearised, line_crlb, next_threshold, record_of_pixels, Axis, Calibration, CrlbOptions,
+    Event, LineCrlb, LineGeometry, RecordLimits, Tracker, TrackerConfig,
 };
 use scan_iface::{BeamPlanner, ScanTask, TaskSpec, MODE_IMAGE, MODE_TRACK};
 use scan_testbench::RunInfo;
 use sem_sim::rng::{SeedableRng, Xoshiro256pp};
-use sem_sim::{law4, PatternSpec, PlacedPattern, Pose, RingPattern, Sem, SemConfig};
+use sem_sim::{law4, Detector, PatternSpec, PlacedPattern, Pose, RingPattern, Sem, SemConfig};
 
 use crate::rig::{calibration_of, mean_std, setting, with_core, ExpError, Flow, Loop, Preset, RunStats, SemModel};
 
@@ -68,6 +68,9 @@ pub struct CrlbConfig {
     pub mc_draws: usize,
     /// Displacement of the ring for the oracle's gain check (nm, > 0). Default 2.
     pub oracle_shift_nm: f64,
+    /// Detector models to sweep (each with every current; [`SemConfig::with_detector`] keeps the background
+    /// level). Default: the SEM's own detector, then [`Detector::Ideal`] if that is not it.
+    pub detectors: Vec<Detector>,
 }
 
 impl CrlbConfig {
@@ -86,6 +89,14 @@ impl CrlbConfig {
             oracle_pairs: 100,
             mc_draws: 4000,
             oracle_shift_nm: 2.0,
+            detectors: {
+                let d = preset.config().detector;
+                if d == Detector::Ideal {
+                    vec![d]
+                } else {
+                    vec![d, Detector::Ideal]
+                }
+            },
         }
     }
 
@@ -109,12 +120,20 @@ impl CrlbConfig {
         if self.mc_draws > 1_000_000 {
             return Err(setting("mc_draws", self.mc_draws, "0 ..= 1000000"));
         }
+        if self.detectors.is_empty() || self.detectors.len() > 8 {
+            return Err(setting("detectors", self.detectors.len(), "1 ..= 8 detector models"));
+        }
         Ok(())
     }
 
-    /// The SEM configuration for current `i_pa`.
+    /// The SEM configuration for current `i_pa` with the SEM's own detector.
     pub fn sem_for(&self, i_pa: f64) -> Result<SemConfig, ExpError> {
-        let mut sc = self.sem.clone();
+        self.sem_for_detector(i_pa, self.sem.detector)
+    }
+
+    /// The SEM configuration for current `i_pa` and `detector` (background level kept).
+    pub fn sem_for_detector(&self, i_pa: f64, detector: Detector) -> Result<SemConfig, ExpError> {
+        let mut sc = self.sem.clone().with_detector(detector);
         if self.keep_levels && sc.probe_current_pa > 0.0 {
             sc.contrast += (sc.probe_current_pa / i_pa).ln() / law4::K1;
             if !(0.0..=1.0).contains(&sc.contrast) {
@@ -134,9 +153,28 @@ impl CrlbConfig {
     }
 }
 
-/// One current.
+/// One estimator's figures at one point, from the oracle run's co-simulated lines at the truth.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EstimatorPoint {
+    /// [`LineEstimator::name`].
+    pub name: String,
+    /// Standard deviation of its estimates (nm; x line, y line).
+    pub sigma_nm: [f64; 2],
+    /// Mean estimate minus the truth (nm).
+    pub bias_nm: [f64; 2],
+    /// CRLB / variance.
+    pub efficiency: [f64; 2],
+    /// Lines it returned no estimate for (flagged, not counted in sigma).
+    pub failed: [usize; 2],
+    /// Lines it was given per axis.
+    pub lines: usize,
+}
+
+/// One current and detector model.
 #[derive(Clone, Debug, PartialEq)]
 pub struct CrlbPoint {
+    /// The detector model ([`Detector::name`]).
+    pub detector: String,
     pub current_pa: f64,
     pub primaries_per_sample: f64,
     pub contrast: f64,
@@ -172,6 +210,8 @@ pub struct CrlbPoint {
     pub updates: usize,
     /// Times the pattern was lost (and reacquired at the truth).
     pub lost: usize,
+    /// The line estimators' figures on the oracle run's lines ([`run_with`]; empty if `oracle_pairs` = 0).
+    pub estimators: Vec<EstimatorPoint>,
 }
 
 #[derive(Clone, Debug, PartialEq)]
@@ -190,139 +230,164 @@ struct Series {
     lost: usize,
 }
 
-/// Run the sweep.
+/// Run the sweep with the built-in estimators ([`default_estimators`]: the thresholded CoG and the ML fit).
 pub fn run(cfg: &CrlbConfig) -> Result<CrlbResult, ExpError> {
+    let est = default_estimators();
+    let refs: Vec<&dyn LineEstimator> = est.iter().map(|e| e.as_ref()).collect();
+    run_with(cfg, &refs)
+}
+
+/// Run the sweep; every estimator in `estimators` is applied to each co-simulated line of the oracle run (at
+/// the truth) and reported per point ([`CrlbPoint::estimators`]).
+pub fn run_with(cfg: &CrlbConfig, estimators: &[&dyn LineEstimator]) -> Result<CrlbResult, ExpError> {
     cfg.validate()?;
     let mut stats = RunStats::default();
     let mut points = Vec::new();
     let truth = Point2::new(cfg.position_nm.0, cfg.position_nm.1);
     let mut pixel_nm = f64::NAN;
-    for (k, &i_pa) in cfg.currents_pa.iter().enumerate() {
-        let seed = cfg.seed.wrapping_add(k as u64);
-        let sem = Sem::new(cfg.sem_for(i_pa)?, seed)?;
-        let cal = calibration_of(&sem);
-        let fw = Tracker::new(cfg.tracker.clone(), cal.clone(), sem.total_lag_samples())?;
-        // The bound for lines centred on the truth, as the tracker plans them.
-        let mut crlb = [0.0; 2];
-        let mut crlb_diag = [0.0; 2];
-        let mut bounds = Vec::new();
-        let mut bounds_geom = Vec::new();
-        for axis in Axis::BOTH {
-            let task = fw
-                .line_task(truth, axis, 0, 0)
-                .map_err(|r| setting("position_nm", format!("{truth}"), r.to_string()))?;
-            let g = LineGeometry::of_task(&task, (0, 0));
-            let b = line_crlb(&SemModel(&sem), &g, &cal, axis.unit(), &cfg.options)?;
-            pixel_nm = b.pixel_nm;
-            crlb[axis.index()] = b.crlb_nm;
-            crlb_diag[axis.index()] = b.crlb_diag_nm;
-            bounds.push(b);
-            bounds_geom.push(g);
-        }
-        let (pps, contrast) = (sem.primaries_per_sample(), sem.contrast());
-        let info = RunInfo {
-            name: format!("crlb-{i_pa}pA"),
-            seed,
-            replay: format!(
-                "cargo run --release -p scangen -- crlb --seed {} (same options; current {i_pa} pA)",
-                cfg.seed
-            ),
-        };
-        let mc = [0, 1].map(|a| {
-            cog_monte_carlo(
-                &bounds[a],
-                &bounds_geom[a],
-                &cal,
-                &cfg.tracker,
-                Axis::BOTH[a],
-                cfg.mc_draws,
-                seed ^ (0x5eed + a as u64),
-            )
-        });
-        let oracle_info = RunInfo { name: format!("crlb-oracle-{i_pa}pA"), ..info.clone() };
-        let (oracle, oracle_gain) = if cfg.oracle_pairs > 0 {
-            let sem2 = Sem::new(cfg.sem_for(i_pa)?, seed ^ 0x0AC1E)?;
-            oracle_run(sem2, cfg, &bounds, &bounds_geom, truth, oracle_info, &mut stats)?
-        } else {
-            ([f64::NAN; 2], [f64::NAN; 2])
-        };
-        let (open, closed) = with_core(sem, cfg.golden_only, info, |c| {
-            let mut lp = Loop::new(fw, c);
-            let p = lp.fw.add_pattern(truth)?;
-            let guard =
-                (cfg.updates as u64 + 10) * cfg.tracker.update_period_cycles.max(cfg.tracker.min_update_cycles()) * 4;
-            let mut phases = Vec::new();
-            for open_loop in [true, false] {
-                let mut s = Series::default();
-                let until = c.cycle() + guard;
-                let mut reacquire = false;
-                lp.fw.place(p, truth)?;
-                while s.xs.len() < cfg.updates && c.cycle() < until {
-                    if reacquire {
-                        lp.fw.reacquire(p, truth)?;
-                        reacquire = false;
-                    }
-                    if open_loop {
-                        lp.fw.place(p, truth)?;
-                    }
-                    lp.run(c, until, &mut |_, _| {}, &mut |_, ev, _| match ev {
-                        Event::Position(u) => {
-                            s.xs.push(u.position_nm.x);
-                            s.ys.push(u.position_nm.y);
-                            s.thr[0] += u.lines[0].line.threshold as f64;
-                            s.thr[1] += u.lines[1].line.threshold as f64;
-                            if s.xs.len() >= cfg.updates || open_loop {
-                                Flow::Stop
-                            } else {
-                                Flow::Continue
-                            }
-                        }
-                        Event::Lost { .. } => {
-                            s.lost += 1;
-                            reacquire = true;
-                            Flow::Stop
-                        }
-                        Event::Primed { .. } => Flow::Continue,
-                    })?;
-                }
-                let n = s.xs.len().max(1) as f64;
-                s.thr = [s.thr[0] / n, s.thr[1] / n];
-                phases.push(s);
+    for (dk, &detector) in cfg.detectors.iter().enumerate() {
+        for (k, &i_pa) in cfg.currents_pa.iter().enumerate() {
+            let seed = cfg.seed.wrapping_add(k as u64).wrapping_add((dk as u64) << 32);
+            let sem = Sem::new(cfg.sem_for_detector(i_pa, detector)?, seed)?;
+            let cal = calibration_of(&sem);
+            let fw = Tracker::new(cfg.tracker.clone(), cal.clone(), sem.total_lag_samples())?;
+            // The bound for lines centred on the truth, as the tracker plans them.
+            let mut crlb = [0.0; 2];
+            let mut crlb_diag = [0.0; 2];
+            let mut bounds = Vec::new();
+            let mut bounds_geom = Vec::new();
+            for axis in Axis::BOTH {
+                let task = fw
+                    .line_task(truth, axis, 0, 0)
+                    .map_err(|r| setting("position_nm", format!("{truth}"), r.to_string()))?;
+                let g = LineGeometry::of_task(&task, (0, 0));
+                let b = line_crlb(&SemModel(&sem), &g, &cal, axis.unit(), &cfg.options)?;
+                pixel_nm = b.pixel_nm;
+                crlb[axis.index()] = b.crlb_nm;
+                crlb_diag[axis.index()] = b.crlb_diag_nm;
+                bounds.push(b);
+                bounds_geom.push(g);
             }
-            let wall = lp.wall_s();
-            let report = c.finish();
-            stats.add(c, wall, &report);
-            let closed = phases.pop().unwrap();
-            Ok((phases.pop().unwrap(), closed))
-        })?;
-        let (xs, ys, thr, lost) = (&open.xs, &open.ys, open.thr, open.lost + closed.lost);
-        let closed_sd = [mean_std(&closed.xs).1, mean_std(&closed.ys).1];
-        let (mx, sx) = mean_std(xs);
-        let (my, sy) = mean_std(ys);
-        let measured = [sx, sy];
-        let lin = [
-            cog_sigma_linearised(&bounds[0], thr[0]).unwrap_or(f64::NAN),
-            cog_sigma_linearised(&bounds[1], thr[1]).unwrap_or(f64::NAN),
-        ];
-        points.push(CrlbPoint {
-            current_pa: i_pa,
-            primaries_per_sample: pps,
-            contrast,
-            crlb_nm: crlb,
-            crlb_diag_nm: crlb_diag,
-            cog_linearised_nm: lin,
-            cog_mc_nm: mc,
-            oracle_nm: oracle,
-            oracle_gain,
-            measured_nm: measured,
-            bias_nm: [mx - truth.x, my - truth.y],
-            efficiency: [(crlb[0] / sx).powi(2), (crlb[1] / sy).powi(2)],
-            closed_loop_nm: closed_sd,
-            efficiency_closed_loop: [(crlb[0] / closed_sd[0]).powi(2), (crlb[1] / closed_sd[1]).powi(2)],
-            mean_threshold: thr,
-            updates: xs.len().min(closed.xs.len()),
-            lost,
-        });
+            let (pps, contrast) = (sem.primaries_per_sample(), sem.contrast());
+            let info = RunInfo {
+                name: format!("crlb-{i_pa}pA"),
+                seed,
+                replay: format!(
+                    "cargo run --release -p scangen -- crlb --seed {} (same options; current {i_pa} pA)",
+                    cfg.seed
+                ),
+            };
+            let mc = [0, 1].map(|a| {
+                cog_monte_carlo(
+                    &bounds[a],
+                    &bounds_geom[a],
+                    &cal,
+                    &cfg.tracker,
+                    Axis::BOTH[a],
+                    cfg.mc_draws,
+                    seed ^ (0x5eed + a as u64),
+                )
+            });
+            let oracle_info = RunInfo { name: format!("crlb-oracle-{i_pa}pA"), ..info.clone() };
+            let (oracle, oracle_gain, est_points) = if cfg.oracle_pairs > 0 {
+                let sem2 = Sem::new(cfg.sem_for_detector(i_pa, detector)?, seed ^ 0x0AC1E)?;
+                let (sd, gain, lines) = oracle_run(sem2, cfg, &bounds, &bounds_geom, truth, oracle_info, &mut stats)?;
+                let models: Vec<LineModel> = (0..2)
+                    .map(|a| LineModel {
+                        sem: &sem,
+                        bound: &bounds[a],
+                        geometry: &bounds_geom[a],
+                        calibration: &cal,
+                        axis: Axis::BOTH[a],
+                        truth,
+                    })
+                    .collect();
+                let ep = estimators.iter().map(|e| evaluate(*e, &models, &lines, &cfg.tracker, truth)).collect();
+                (sd, gain, ep)
+            } else {
+                ([f64::NAN; 2], [f64::NAN; 2], Vec::new())
+            };
+            let (open, closed) = with_core(sem, cfg.golden_only, info, |c| {
+                let mut lp = Loop::new(fw, c);
+                let p = lp.fw.add_pattern(truth)?;
+                let guard = (cfg.updates as u64 + 10)
+                    * cfg.tracker.update_period_cycles.max(cfg.tracker.min_update_cycles())
+                    * 4;
+                let mut phases = Vec::new();
+                for open_loop in [true, false] {
+                    let mut s = Series::default();
+                    let until = c.cycle() + guard;
+                    let mut reacquire = false;
+                    lp.fw.place(p, truth)?;
+                    while s.xs.len() < cfg.updates && c.cycle() < until {
+                        if reacquire {
+                            lp.fw.reacquire(p, truth)?;
+                            reacquire = false;
+                        }
+                        if open_loop {
+                            lp.fw.place(p, truth)?;
+                        }
+                        lp.run(c, until, &mut |_, _| {}, &mut |_, ev, _| match ev {
+                            Event::Position(u) => {
+                                s.xs.push(u.position_nm.x);
+                                s.ys.push(u.position_nm.y);
+                                s.thr[0] += u.lines[0].line.threshold as f64;
+                                s.thr[1] += u.lines[1].line.threshold as f64;
+                                if s.xs.len() >= cfg.updates || open_loop {
+                                    Flow::Stop
+                                } else {
+                                    Flow::Continue
+                                }
+                            }
+                            Event::Lost { .. } => {
+                                s.lost += 1;
+                                reacquire = true;
+                                Flow::Stop
+                            }
+                            Event::Primed { .. } => Flow::Continue,
+                        })?;
+                    }
+                    let n = s.xs.len().max(1) as f64;
+                    s.thr = [s.thr[0] / n, s.thr[1] / n];
+                    phases.push(s);
+                }
+                let wall = lp.wall_s();
+                let report = c.finish();
+                stats.add(c, wall, &report);
+                let closed = phases.pop().unwrap();
+                Ok((phases.pop().unwrap(), closed))
+            })?;
+            let (xs, ys, thr, lost) = (&open.xs, &open.ys, open.thr, open.lost + closed.lost);
+            let closed_sd = [mean_std(&closed.xs).1, mean_std(&closed.ys).1];
+            let (mx, sx) = mean_std(xs);
+            let (my, sy) = mean_std(ys);
+            let measured = [sx, sy];
+            let lin = [
+                cog_sigma_linearised(&bounds[0], thr[0]).unwrap_or(f64::NAN),
+                cog_sigma_linearised(&bounds[1], thr[1]).unwrap_or(f64::NAN),
+            ];
+            points.push(CrlbPoint {
+                detector: detector.name().to_string(),
+                current_pa: i_pa,
+                primaries_per_sample: pps,
+                contrast,
+                crlb_nm: crlb,
+                crlb_diag_nm: crlb_diag,
+                cog_linearised_nm: lin,
+                cog_mc_nm: mc,
+                oracle_nm: oracle,
+                oracle_gain,
+                measured_nm: measured,
+                bias_nm: [mx - truth.x, my - truth.y],
+                efficiency: [(crlb[0] / sx).powi(2), (crlb[1] / sy).powi(2)],
+                closed_loop_nm: closed_sd,
+                efficiency_closed_loop: [(crlb[0] / closed_sd[0]).powi(2), (crlb[1] / closed_sd[1]).powi(2)],
+                mean_threshold: thr,
+                updates: xs.len().min(closed.xs.len()),
+                lost,
+                estimators: est_points,
+            });
+        }
     }
     Ok(CrlbResult { points, pixel_nm, samples_per_pixel: cfg.tracker.avg, stats })
 }
@@ -399,7 +464,8 @@ pub fn cog_monte_carlo(
 
 #[allow(clippy::too_many_arguments)]
 /// Open-loop pairs at the truth with the pixel stream, the oracle one-step ML estimate per line; then as many
-/// with the ring moved by the shift. Returns the estimate's standard deviation at the truth and the gain.
+/// with the ring moved by the shift. Returns the estimate's standard deviation at the truth, the gain, and the
+/// complete lines at the truth per axis (in scan order) for the line estimators.
 fn oracle_run(
     sem: Sem,
     cfg: &CrlbConfig,
@@ -408,7 +474,7 @@ fn oracle_run(
     truth: Point2<f64>,
     info: RunInfo,
     stats: &mut RunStats,
-) -> Result<([f64; 2], [f64; 2]), ExpError> {
+) -> Result<([f64; 2], [f64; 2], [Vec<Vec<u16>>; 2]), ExpError> {
     let cal = calibration_of(&sem);
     let fw = Tracker::new(cfg.tracker.clone(), cal, sem.total_lag_samples())?;
     // w = Sigma^-1 J / I per axis.
@@ -436,6 +502,7 @@ fn oracle_run(
         let mut est: [[Vec<f64>; 2]; 2] = Default::default();
         let mut seen = c.pixels().len();
         let mut line: [Vec<u16>; 2] = [Vec::new(), Vec::new()];
+        let mut kept: [Vec<Vec<u16>>; 2] = [Vec::new(), Vec::new()];
         for (phase, shift) in [0.0, cfg.oracle_shift_nm].into_iter().enumerate() {
             let at = truth + nalgebra::Vector2::new(shift, shift);
             c.sem().set_pattern_position(sem_sim::PatternId(0), at.x, at.y)?;
@@ -459,6 +526,9 @@ fn oracle_run(
                             let r: f64 =
                                 (0..b.mu.len()).map(|i| weights[a][i] * (line[a][i] as f64 - b.mu[i] + 0.5)).sum();
                             est[phase][a].push(r);
+                            if phase == 0 {
+                                kept[a].push(line[a].clone());
+                            }
                         }
                         line[a].clear();
                     }
@@ -470,6 +540,198 @@ fn oracle_run(
         stats.add(c, wall, &report);
         let sd = [mean_std(&est[0][0]).1, mean_std(&est[0][1]).1];
         let gain = [0, 1].map(|a| (mean_std(&est[1][a]).0 - mean_std(&est[0][a]).0) / cfg.oracle_shift_nm);
-        Ok((sd, gain))
+        Ok((sd, gain, kept))
     })
+}
+
+// ----- pluggable line estimators ---------------------------------------------------------------------------
+
+/// The noise-free model of one line, as a template: the mean pixel vector for the pattern's centre at any
+/// position along the line's axis, and the pixel noise covariance ([`LineCrlb::cov`], from the model at the
+/// nominal position; it changes little over the few nm an estimator searches). An estimator that uses it knows
+/// the pattern's profile (as a matched filter or an ML fit would), not where the pattern is.
+pub struct LineModel<'a> {
+    sem: &'a Sem,
+    /// The bound at the truth: `cov`, `mu`, `dmu`, `crlb_nm`.
+    pub bound: &'a LineCrlb,
+    /// The line's exact geometry.
+    pub geometry: &'a LineGeometry,
+    pub calibration: &'a Calibration,
+    pub axis: Axis,
+    truth: Point2<f64>,
+}
+
+impl LineModel<'_> {
+    /// Mean pixel values (LSB) of this line with the pattern's centre at `centre_nm` along the axis (SEM frame nm;
+    /// the other coordinate as in the run).
+    pub fn profile(&self, centre_nm: f64) -> Vec<f64> {
+        let e = self.axis.unit();
+        let shift = centre_nm - self.truth[self.axis.index()];
+        let g = self.geometry;
+        let a = g.avg as u64;
+        (0..g.n as u64)
+            .map(|i| {
+                let mut s = 0.0;
+                for k in i * a..(i + 1) * a {
+                    let (cx, cy) = g.sample_code(k);
+                    let x = self.calibration.dac_to_nm(Point2::new(cx as f64, cy as f64));
+                    s += self.sem.expected_signal_at(x.x - e.x * shift, x.y - e.y * shift);
+                }
+                s / a as f64
+            })
+            .collect()
+    }
+}
+
+/// One line as an estimator sees it.
+pub struct LineInput<'a> {
+    /// The line's pixels as the core delivers them (`floor` of the pixel mean).
+    pub pixels: &'a [u16],
+    /// The CoG threshold for this line (from the previous line of the same axis, as the firmware computes it).
+    pub threshold: u16,
+    /// The line's model (template, geometry, calibration, axis).
+    pub model: &'a LineModel<'a>,
+    /// The tracker's record limits.
+    pub limits: RecordLimits,
+}
+
+/// A position estimator for one line: the pattern's centre along the line's axis (SEM frame nm) from its
+/// pixels, or `None` when it cannot give one (counted as failed, never a made-up number). `scangen crlb`
+/// reports sigma, bias and efficiency per estimator and point; an estimator is added by passing it to
+/// [`run_with`].
+pub trait LineEstimator: Sync {
+    /// Short name for reports and JSON keys (`cog`, `ml`, ...).
+    fn name(&self) -> &str;
+    fn estimate(&self, line: &LineInput) -> Option<f64>;
+}
+
+/// The thresholded CoG of the firmware ([`record_of_pixels`], [`checked_cog`]) mapped through the geometry.
+pub struct CogEstimator;
+
+impl LineEstimator for CogEstimator {
+    fn name(&self) -> &str {
+        "cog"
+    }
+    fn estimate(&self, l: &LineInput) -> Option<f64> {
+        let m = l.model;
+        let rec = record_of_pixels(l.pixels, l.threshold, 0);
+        let c = checked_cog(&rec, l.threshold, m.axis, l.limits).ok()?;
+        Some(m.geometry.pixel_to_nm(c, m.calibration)[m.axis.index()])
+    }
+}
+
+/// Maximum-likelihood fit of the known line profile under the Gaussian pixel model N(mu(c), Sigma): a coarse
+/// search of `r^T Sigma^-1 r` (r = p + 1/2 - mu(c)) over centres within +-`search_nm` of the thresholded CoG in
+/// half-pixel steps (the CoG can be tens of nm off on a noisy line, farther than the bright walls' width, where
+/// Gauss-Newton alone would settle on a side minimum), then Gauss-Newton steps
+/// `c += J^T Sigma^-1 r / (J^T Sigma^-1 J)`, `J = d mu / d c` by central differences (0.5 nm), at most
+/// `iterations` steps, stopping when a step is below 1e-3 nm.
+/// The +1/2 undoes the mean of the hardware's floor. Under the model this is the efficient estimator whose
+/// variance reaches the CRLB at high SNR; `scangen crlb` uses it to check the bound on the co-simulated data
+/// (it knows the profile, not the position). `None` if the CoG fails or a step leaves +-`max_step_nm`.
+pub struct MlFitEstimator {
+    pub iterations: usize,
+    pub max_step_nm: f64,
+    pub search_nm: f64,
+}
+
+impl Default for MlFitEstimator {
+    fn default() -> Self {
+        MlFitEstimator { iterations: 6, max_step_nm: 200.0, search_nm: 160.0 }
+    }
+}
+
+impl LineEstimator for MlFitEstimator {
+    fn name(&self) -> &str {
+        "ml"
+    }
+    fn estimate(&self, l: &LineInput) -> Option<f64> {
+        let m = l.model;
+        let mut c = CogEstimator.estimate(l)?;
+        let ch = m.bound.cov.clone().cholesky()?;
+        let p = DVector::from_iterator(l.pixels.len(), l.pixels.iter().map(|&v| v as f64 + 0.5));
+        let step = 0.5 * m.bound.pixel_nm;
+        let k = (self.search_nm / step).ceil() as i64;
+        let chi2 = |c: f64| {
+            let r = &p - DVector::from_vec(m.profile(c));
+            r.dot(&ch.solve(&r))
+        };
+        let c0 = c;
+        let mut best = (chi2(c0), c0);
+        for i in -k..=k {
+            let ci = c0 + i as f64 * step;
+            let v = chi2(ci);
+            if v < best.0 {
+                best = (v, ci);
+            }
+        }
+        c = best.1;
+        let h = 0.5;
+        for _ in 0..self.iterations {
+            let mu = DVector::from_vec(m.profile(c));
+            let j = (DVector::from_vec(m.profile(c + h)) - DVector::from_vec(m.profile(c - h))) / (2.0 * h);
+            let w = ch.solve(&j);
+            let info = j.dot(&w);
+            if !(info.is_finite() && info > 0.0) {
+                return None;
+            }
+            let step = w.dot(&(&p - mu)) / info;
+            if !(step.is_finite() && step.abs() <= self.max_step_nm) {
+                return None;
+            }
+            c += step;
+            if step.abs() < 1e-3 {
+                break;
+            }
+        }
+        Some(c)
+    }
+}
+
+/// The built-in estimators: [`CogEstimator`], [`MlFitEstimator`].
+pub fn default_estimators() -> Vec<Box<dyn LineEstimator>> {
+    vec![Box::new(CogEstimator), Box::new(MlFitEstimator::default())]
+}
+
+/// Applies `e` to every kept line (thresholds from the previous line of the same axis; the first line primes).
+fn evaluate(
+    e: &dyn LineEstimator,
+    models: &[LineModel],
+    lines: &[Vec<Vec<u16>>; 2],
+    tracker: &TrackerConfig,
+    truth: Point2<f64>,
+) -> EstimatorPoint {
+    let lim = RecordLimits { min_contrast: tracker.min_contrast_lsb, min_above: tracker.min_above };
+    let mut sigma = [f64::NAN; 2];
+    let mut bias = [f64::NAN; 2];
+    let mut eff = [f64::NAN; 2];
+    let mut failed = [0usize; 2];
+    for a in 0..2 {
+        let mut out = Vec::new();
+        let mut thr: Option<u16> = None;
+        for px in &lines[a] {
+            let rec = record_of_pixels(px, thr.unwrap_or(0), 0);
+            if let Some(t) = thr {
+                match e.estimate(&LineInput { pixels: px, threshold: t, model: &models[a], limits: lim }) {
+                    Some(v) => out.push(v),
+                    None => failed[a] += 1,
+                }
+            }
+            thr = Some(next_threshold(rec.pmin, rec.pmax, tracker.alpha));
+        }
+        if out.len() >= 2 {
+            let (m, s) = mean_std(&out);
+            sigma[a] = s;
+            bias[a] = m - truth[a];
+            eff[a] = (models[a].bound.crlb_nm / s).powi(2);
+        }
+    }
+    EstimatorPoint {
+        name: e.name().to_string(),
+        sigma_nm: sigma,
+        bias_nm: bias,
+        efficiency: eff,
+        failed,
+        lines: lines[0].len().saturating_sub(1),
+    }
 }

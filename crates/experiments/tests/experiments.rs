@@ -72,39 +72,56 @@ fn crlb_is_attained_by_the_oracle_and_the_cog_noise_lies_between_the_bound_and_i
     cfg.currents_pa = vec![50.0];
     let r = crlb::run(&cfg).unwrap();
     assert_eq!(r.stats.mismatching_cycles, 0);
-    let p = &r.points[0];
-    assert_eq!(p.lost, 0);
-    for a in 0..2 {
-        let crlb = p.crlb_nm[a];
-        // The oracle's variance under the model is exactly the bound: its sample sd over the pairs must match.
-        let tol = four_se(cfg.oracle_pairs);
-        let q = p.oracle_nm[a] / crlb;
-        assert!(
-            (1.0 - tol..=1.0 + tol).contains(&q),
-            "axis {a}: oracle {} vs CRLB {crlb} (ratio {q}, tol {tol})",
-            p.oracle_nm[a]
-        );
-        // ... and its response to a known displacement has the model's scale: the gain's standard error is
-        // sqrt(2 / pairs) sigma / shift.
-        let se = (2.0 / cfg.oracle_pairs as f64).sqrt() * p.oracle_nm[a] / cfg.oracle_shift_nm;
-        assert!((p.oracle_gain[a] - 1.0).abs() < 4.0 * se, "axis {a}: oracle gain {} (se {se})", p.oracle_gain[a]);
-        // Measured noise within [1, k] x CRLB, k = (CoG Monte Carlo / CRLB) widened by the statistics of both
-        // estimates; and close to the Monte Carlo itself.
-        let tol = (four_se(cfg.updates).powi(2) + four_se(cfg.mc_draws).powi(2)).sqrt();
-        let k = p.cog_mc_nm[a] / crlb * (1.0 + tol);
-        let m = p.measured_nm[a];
-        assert!(m >= crlb, "axis {a}: measured {m} below the bound {crlb}");
-        assert!(m <= k * crlb, "axis {a}: measured {m} above k = {k} x CRLB {crlb}");
-        let q = m / p.cog_mc_nm[a];
-        assert!(
-            (1.0 - tol..=1.0 + tol).contains(&q),
-            "axis {a}: measured {m} vs CoG MC {} (tol {tol})",
-            p.cog_mc_nm[a]
-        );
-        // Unbiased up to the noise of the mean.
-        assert!(p.bias_nm[a].abs() < 4.0 * m / (cfg.updates as f64).sqrt(), "axis {a}: bias {}", p.bias_nm[a]);
-        // Efficiency is the bound over the measured variance (the thresholded CoG is far from efficient).
-        assert!((p.efficiency[a] - (crlb / m).powi(2)).abs() < 1e-12 && p.efficiency[a] < 1.0);
+    // Both detector models: the default cascade (compound statistics) and the ideal Poisson detector.
+    let names: Vec<&str> = r.points.iter().map(|p| p.detector.as_str()).collect();
+    assert_eq!(names, ["et", "ideal"]);
+    for p in &r.points {
+        assert_eq!(p.lost, 0);
+        for a in 0..2 {
+            let crlb = p.crlb_nm[a];
+            // The ML fit of the known profile (not told the position) on the co-simulated lines reaches the bound
+            // computed from the model's mean and (compound) variance: its sd over the lines within 4 standard errors.
+            let ml = p.estimators.iter().find(|e| e.name == "ml").expect("the ML estimator ran");
+            assert_eq!(ml.failed[a], 0, "{}: ML fit failed on some lines", p.detector);
+            let tol = four_se(ml.lines);
+            let q = ml.sigma_nm[a] / crlb;
+            assert!(
+                (1.0 - tol..=1.0 + tol).contains(&q),
+                "{} axis {a}: ML fit {} vs CRLB {crlb} (ratio {q}, tol {tol})",
+                p.detector,
+                ml.sigma_nm[a]
+            );
+            assert!(ml.bias_nm[a].abs() < 4.0 * ml.sigma_nm[a] / (ml.lines as f64).sqrt(), "ML bias {}", ml.bias_nm[a]);
+            // The oracle's variance under the model is exactly the bound: its sample sd over the pairs must match.
+            let tol = four_se(cfg.oracle_pairs);
+            let q = p.oracle_nm[a] / crlb;
+            assert!(
+                (1.0 - tol..=1.0 + tol).contains(&q),
+                "axis {a}: oracle {} vs CRLB {crlb} (ratio {q}, tol {tol})",
+                p.oracle_nm[a]
+            );
+            // ... and its response to a known displacement has the model's scale: the gain's standard error is
+            // sqrt(2 / pairs) sigma / shift.
+            let se = (2.0 / cfg.oracle_pairs as f64).sqrt() * p.oracle_nm[a] / cfg.oracle_shift_nm;
+            assert!((p.oracle_gain[a] - 1.0).abs() < 4.0 * se, "axis {a}: oracle gain {} (se {se})", p.oracle_gain[a]);
+            // Measured noise within [1, k] x CRLB, k = (CoG Monte Carlo / CRLB) widened by the statistics of both
+            // estimates; and close to the Monte Carlo itself.
+            let tol = (four_se(cfg.updates).powi(2) + four_se(cfg.mc_draws).powi(2)).sqrt();
+            let k = p.cog_mc_nm[a] / crlb * (1.0 + tol);
+            let m = p.measured_nm[a];
+            assert!(m >= crlb, "axis {a}: measured {m} below the bound {crlb}");
+            assert!(m <= k * crlb, "axis {a}: measured {m} above k = {k} x CRLB {crlb}");
+            let q = m / p.cog_mc_nm[a];
+            assert!(
+                (1.0 - tol..=1.0 + tol).contains(&q),
+                "axis {a}: measured {m} vs CoG MC {} (tol {tol})",
+                p.cog_mc_nm[a]
+            );
+            // Unbiased up to the noise of the mean.
+            assert!(p.bias_nm[a].abs() < 4.0 * m / (cfg.updates as f64).sqrt(), "axis {a}: bias {}", p.bias_nm[a]);
+            // Efficiency is the bound over the measured variance (the thresholded CoG is far from efficient).
+            assert!((p.efficiency[a] - (crlb / m).powi(2)).abs() < 1e-12 && p.efficiency[a] < 1.0);
+        }
     }
 }
 
@@ -294,9 +311,10 @@ fn errmap_smoke_centre_error_is_noise_and_the_deviation_biases_y_towards_it() {
     // Every offset inside the box is measured within the tracking range.
     assert!(r.max_err_inside_nm < 600.0, "{}", r.max_err_inside_nm);
 
-    // The default particle's 200 nm bulge towards -y: the y line's lower rim sits 200 nm further out, so the
-    // CoG at zero offset moves towards -y by about half of it, and never beyond the bulge's height.
+    // The earlier default particle's 200 nm bulge towards -y: the y line's lower rim sits 200 nm further out, so
+    // the CoG at zero offset moves towards -y by about half of it, and never beyond the bulge's height.
     let mut cfg = ErrmapConfig::new(Preset::Tungsten, 4);
+    cfg.particle = sem_sim::ParticlePattern::bulge_down();
     cfg.golden_only = true;
     cfg.grid = 1;
     cfg.repeats = 8;

@@ -38,6 +38,13 @@ pub fn run(a: CrlbArgs) -> Result<i32, Box<dyn Error>> {
         return Err("--currents: give at least one current".into());
     }
     let mut cfg = CrlbConfig::new(c.preset(), c.seed);
+    // The chosen detector, then the ideal one for comparison (unless it is the chosen one).
+    cfg.sem = cfg.sem.clone().with_detector(c.detector);
+    cfg.detectors = if c.detector == sem_sim::Detector::Ideal {
+        vec![c.detector]
+    } else {
+        vec![c.detector, sem_sim::Detector::Ideal]
+    };
     cfg.golden_only = c.golden_only;
     cfg.tracker = c.tracker(cfg.tracker)?;
     cfg.currents_pa = a.currents.0.clone();
@@ -52,6 +59,7 @@ pub fn run(a: CrlbArgs) -> Result<i32, Box<dyn Error>> {
     write_csv(
         &csv,
         &[
+            "detector",
             "current_pa",
             "primaries_per_sample",
             "contrast",
@@ -80,9 +88,15 @@ pub fn run(a: CrlbArgs) -> Result<i32, Box<dyn Error>> {
             "threshold_y",
             "updates",
             "lost",
+            "ml_x_nm",
+            "ml_y_nm",
+            "efficiency_ml_x",
+            "efficiency_ml_y",
         ],
         r.points.iter().map(|p| {
+            let ml = est(p, "ml");
             vec![
+                p.detector.clone(),
                 cell(p.current_pa),
                 cell(p.primaries_per_sample),
                 cell(p.contrast),
@@ -111,6 +125,10 @@ pub fn run(a: CrlbArgs) -> Result<i32, Box<dyn Error>> {
                 cell(p.mean_threshold[1]),
                 p.updates.to_string(),
                 p.lost.to_string(),
+                cell(ml.0[0]),
+                cell(ml.0[1]),
+                format!("{:.4e}", ml.1[0]),
+                format!("{:.4e}", ml.1[1]),
             ]
         }),
     )?;
@@ -118,7 +136,12 @@ pub fn run(a: CrlbArgs) -> Result<i32, Box<dyn Error>> {
         &png,
         &r,
         &cfg,
-        &format!("Cramer-Rao bound vs measured noise of one line scan: {} preset, seed {}", c.preset().name(), c.seed),
+        &format!(
+            "Cramer-Rao bound vs measured noise of one line scan: {} preset, {} detector, seed {}",
+            c.preset().name(),
+            c.detector.name(),
+            c.seed
+        ),
     )?;
     if c.json {
         let pts: Vec<_> = r
@@ -126,7 +149,15 @@ pub fn run(a: CrlbArgs) -> Result<i32, Box<dyn Error>> {
             .iter()
             .map(|p| {
                 let v = |a: [f64; 2]| [num(a[0]), num(a[1])];
-                serde_json::json!({"current_pa": p.current_pa, "primaries_per_sample": p.primaries_per_sample,
+                let est: serde_json::Map<String, serde_json::Value> = p
+                    .estimators
+                    .iter()
+                    .map(|e| {
+                        (e.name.clone(), serde_json::json!({"sigma_nm": v(e.sigma_nm), "bias_nm": v(e.bias_nm),
+                            "efficiency": v(e.efficiency), "failed": e.failed, "lines": e.lines}))
+                    })
+                    .collect();
+                serde_json::json!({"detector": p.detector, "current_pa": p.current_pa, "estimators": est, "primaries_per_sample": p.primaries_per_sample,
                     "contrast": p.contrast, "crlb_nm": v(p.crlb_nm), "crlb_diag_nm": v(p.crlb_diag_nm), "oracle_nm": v(p.oracle_nm), "oracle_gain": v(p.oracle_gain),
                     "cog_mc_nm": v(p.cog_mc_nm), "cog_linearised_nm": v(p.cog_linearised_nm), "measured_nm": v(p.measured_nm),
                     "bias_nm": v(p.bias_nm), "efficiency": v(p.efficiency), "closed_loop_nm": v(p.closed_loop_nm),
@@ -134,7 +165,7 @@ pub fn run(a: CrlbArgs) -> Result<i32, Box<dyn Error>> {
                     "updates": p.updates, "lost": p.lost})
             })
             .collect();
-        let j = serde_json::json!({"command": "crlb", "seed": c.seed, "preset": c.preset().name(), "pixel_nm": r.pixel_nm,
+        let j = serde_json::json!({"command": "crlb", "seed": c.seed, "preset": c.preset().name(), "detectors": cfg.detectors.iter().map(|d| d.name()).collect::<Vec<_>>(), "pixel_nm": r.pixel_nm,
             "samples_per_pixel": r.samples_per_pixel, "points": pts, "csv": csv, "png": png, "stats": stats_json(&r.stats)});
         println!("{}", serde_json::to_string_pretty(&j)?);
     } else {
@@ -149,7 +180,8 @@ pub fn run(a: CrlbArgs) -> Result<i32, Box<dyn Error>> {
         );
         println!("  (x line; y in the CSV)  sigma in nm; efficiency = CRLB / measured variance");
         println!(
-            "  {:>7} {:>6} {:>8} {:>8} {:>6} {:>8} {:>9} {:>9} {:>10} {:>9} {:>10} {:>5}",
+            "  {:>8} {:>7} {:>6} {:>8} {:>8} {:>6} {:>8} {:>9} {:>9} {:>10} {:>9} {:>10} {:>5} {:>8} {:>7}",
+            "detector",
             "I (pA)",
             "e/smp",
             "CRLB",
@@ -161,11 +193,14 @@ pub fn run(a: CrlbArgs) -> Result<i32, Box<dyn Error>> {
             "efficiency",
             "closed",
             "eff closed",
-            "lost"
+            "lost",
+            "ML fit",
+            "eff ML"
         );
         for p in &r.points {
             println!(
-                "  {:>7.1} {:>6.2} {:>8.3} {:>8.3} {:>6.3} {:>8.2} {:>9.2} {:>+9.2} {:>10.2e} {:>9.2} {:>10.2e} {:>5}",
+                "  {:>8} {:>7.1} {:>6.2} {:>8.3} {:>8.3} {:>6.3} {:>8.2} {:>9.2} {:>+9.2} {:>10.2e} {:>9.2} {:>10.2e} {:>5} {:>8.3} {:>7.3}",
+                p.detector,
                 p.current_pa,
                 p.primaries_per_sample,
                 p.crlb_nm[0],
@@ -177,7 +212,9 @@ pub fn run(a: CrlbArgs) -> Result<i32, Box<dyn Error>> {
                 p.efficiency[0],
                 p.closed_loop_nm[0],
                 p.efficiency_closed_loop[0],
-                p.lost
+                p.lost,
+                est(p, "ml").0[0],
+                est(p, "ml").1[0]
             );
         }
         println!(
@@ -186,7 +223,10 @@ pub fn run(a: CrlbArgs) -> Result<i32, Box<dyn Error>> {
         println!(
             "  (attains the bound if the model describes the data; gain: its response to a 2 nm move, 1 if the model's"
         );
-        println!("  slope is right); CoG MC: the thresholded CoG on the Gaussian model;");
+        println!(
+            "  slope is right); CoG MC: the thresholded CoG on the Gaussian model; ML fit: Gauss-Newton fit of the"
+        );
+        println!("  known profile from the CoG on the oracle run's lines (efficiency ~ 1 checks the bound);");
         println!(
             "  measured: repeated scans centred on the truth; closed: tracking (lines follow the last measurement)."
         );
@@ -196,8 +236,16 @@ pub fn run(a: CrlbArgs) -> Result<i32, Box<dyn Error>> {
     Ok(lockstep_exit(&r.stats))
 }
 
+/// (sigma, efficiency) of the estimator `name` at `p` (NaN if it did not run).
+fn est(p: &crlb::CrlbPoint, name: &str) -> ([f64; 2], [f64; 2]) {
+    p.estimators.iter().find(|e| e.name == name).map_or(([f64::NAN; 2], [f64::NAN; 2]), |e| (e.sigma_nm, e.efficiency))
+}
+
 fn plot(path: &std::path::Path, r: &CrlbResult, cfg: &CrlbConfig, title: &str) -> Result<(), Box<dyn Error>> {
     init_fonts();
+    // The figure shows the first detector model (the chosen one); the CSV and JSON have all.
+    let first = r.points.first().map(|p| p.detector.clone()).unwrap_or_default();
+    let r = &CrlbResult { points: r.points.iter().filter(|p| p.detector == first).cloned().collect(), ..r.clone() };
     let root = BitMapBackend::new(path, (1100, 1100)).into_drawing_area();
     root.fill(&WHITE)?;
     let (top, rest) = root.split_vertically(70);

@@ -63,7 +63,11 @@ pub struct ErrmapArgs {
     /// Half-width of the square the maximum error is taken over (nm).
     #[arg(long, default_value_t = 600.0, value_parser = positive_f64)]
     pub box_nm: f64,
-    /// Height of the particle's shape deviation (nm, -500 ..= 1000; default: the experiment's particle).
+    /// The particle: fig4 (the default: 50 nm bulge at -150 degrees, the shape the paper's Fig. 4 implies) or
+    /// bulge-down (the earlier default: 200 nm straight down); the --deviation-* options change it further.
+    #[arg(long, default_value = "fig4", value_parser = sem_sim::ParticlePattern::by_name)]
+    pub particle: sem_sim::ParticlePattern,
+    /// Height of the particle's shape deviation (nm, -500 ..= 1000; default: the chosen particle's).
     #[arg(long, value_parser = deviation, allow_hyphen_values = true)]
     pub deviation_nm: Option<f64>,
     /// Direction of the shape deviation in the particle frame (degrees, -180 ..= 180; 0 = +x, -90 = -y).
@@ -80,6 +84,8 @@ pub struct ErrmapArgs {
 pub fn run(a: ErrmapArgs) -> Result<i32, Box<dyn Error>> {
     let c = &a.common;
     let mut cfg = ErrmapConfig::new(c.preset(), c.seed);
+    cfg.sem = cfg.sem.clone().with_detector(c.detector);
+    cfg.particle = a.particle;
     cfg.golden_only = c.golden_only;
     cfg.tracker = c.tracker(cfg.tracker)?;
     cfg.tracker.tracking_range_nm = cfg.tracker.line_length_nm / 2.0;
@@ -138,7 +144,7 @@ pub fn run(a: ErrmapArgs) -> Result<i32, Box<dyn Error>> {
     let (ex, ey, e0) = r.err_at_centre_nm;
     if c.json {
         let j = serde_json::json!({
-            "command": "errmap", "seed": c.seed, "preset": c.preset().name(), "grid": cfg.grid, "step_nm": cfg.step_nm,
+            "command": "errmap", "seed": c.seed, "preset": c.preset().name(), "detector": c.detector.name(), "grid": cfg.grid, "step_nm": cfg.step_nm,
             "repeats": cfg.repeats, "box_nm": cfg.box_nm, "deviation_nm": cfg.particle.deviation_nm,
             "max_err_inside_nm": num(r.max_err_inside_nm), "worst_inside_offset_nm": [r.worst_inside.0, r.worst_inside.1],
             "max_err_centroid_inside_nm": num(r.max_err_centroid_inside_nm), "centroid_nm": [r.centroid_nm.0, r.centroid_nm.1],

@@ -44,6 +44,11 @@ impl From<PresetArg> for Preset {
     }
 }
 
+/// `--detector NAME`: one of [`sem_sim::DETECTOR_NAMES`].
+pub fn parse_detector(s: &str) -> Result<sem_sim::Detector, String> {
+    sem_sim::Detector::by_name(s)
+}
+
 fn parse_alpha(s: &str) -> Result<f64, String> {
     let v: f64 = s.parse().map_err(|e| format!("`{s}`: {e}"))?;
     if (0.0..1.0).contains(&v) {
@@ -99,6 +104,10 @@ pub struct CommonArgs {
     /// Run the golden model alone (about 3x faster) instead of the RTL in lockstep with it.
     #[arg(long)]
     pub golden_only: bool,
+    /// SE detector model: et (cascade + Everhart-Thornley gain noise, the default), et-poor, or ideal (the
+    /// earlier Poisson model); the contrast is readjusted so that the background keeps its level.
+    #[arg(long, default_value = "et", value_parser = parse_detector)]
+    pub detector: sem_sim::Detector,
     /// Output folder for the CSV and PNG (default out/<command>/).
     #[arg(long)]
     pub out: Option<PathBuf>,

@@ -35,6 +35,7 @@ pub struct TrackArgs {
 pub fn run(a: TrackArgs) -> Result<i32, Box<dyn Error>> {
     let c = &a.common;
     let mut cfg = TrackConfig::new(c.preset(), c.seed);
+    cfg.sem = cfg.sem.clone().with_detector(c.detector);
     cfg.golden_only = c.golden_only;
     cfg.tracker = c.tracker(cfg.tracker)?;
     cfg.duration_ms = a.duration_ms;
