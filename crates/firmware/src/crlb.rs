@@ -25,6 +25,20 @@
 //! * **Fisher information** `I = J^T Sigma^-1 J`, `J_i = d mu_i / d theta` by central differences with step h
 //!   (Cholesky solve, nalgebra); its diagonal version `sum J_i^2 / Sigma_ii` is reported beside it.
 //!   `CRLB = 1/I` (nm^2); the bound on the standard deviation is `1/sqrt(I)`.
+//! * **Compound detector statistics.** The bound needs only the mean and the covariance function of single
+//!   samples, which the detector model supplies. For the simulated SEM's cascade detector (primaries Poisson,
+//!   SE per primary Poisson with mean m, pulse heights with excess noise factor F) the per-sample signal is not
+//!   Poisson: its variance is lambda (F + m), lambda = n_p m (`sem_sim::Sem::noise_variance`), 1.3 to 2.2 times
+//!   the Poisson value on the ring, and it is that variance, a function of the position through the mean,
+//!   that enters Sigma. This is the Gaussian approximation of the pixel likelihood with exact first and second
+//!   moments. Its validity: each pixel is the mean of A samples (32 by default), i.e. of about A * lambda = 37
+//!   (flat) to 100 (walls) detected electrons at 50 pA. The compound count's skewness per sample,
+//!   (1 + 3m + m^2) / sqrt(n_p m (1 + m)^3) (cumulants n_p E[X^r] of a compound Poisson sum; gain noise left
+//!   out), is 1.05 on the flat surface at 50 pA (m = 0.092, n_p = 12.5); the pixel mean divides it by about
+//!   sqrt(A), to 0.2, and it falls as 1/sqrt(I). The approximation is therefore for pixel means of tens of
+//!   electrons or more (A * lambda >~ 20); at a few electrons per pixel (A = 1, or currents below ~5 pA) the
+//!   exact pmf would be needed (`sem_sim::detector::compound_pmf` computes it). Checked: a maximum-likelihood fit of the profile on co-simulated lines reaches
+//!   this bound within Monte Carlo error for both detector models (`scan-experiments`, crlb test).
 //! * **Neglected:** the theta-dependence of Sigma (for Gaussian data it adds `1/2 tr((Sigma^-1 dSigma)^2)`,
 //!   here `~1/(2 A lambda)` relative to the mean term, lambda the detected electrons per sample: < 1 %), and the
 //!   non-Gaussian shape of shot noise at a few electrons per sample (pixel averages of 32 samples are close to

@@ -23,10 +23,15 @@
 //!      the flat surface, delta = delta1 (1 + beta eta). The Poisson law per primary is the usual model for
 //!      low yields (Reimer 1998, sec. 4.3; Seiler 1983 sec. IV); the compound count D has mean n_p m and
 //!      variance n_p m (1 + m), i.e. (1 + m) times that of a Poisson count with the same mean.
-//!   3. pulse heights: each detected electron gives a scintillator/photomultiplier pulse of random height G_j,
-//!      Gamma distributed with mean 1 and shape k = 1 / (F - 1), F the excess noise factor of the chain
-//!      (E[G^2] / E[G]^2). The sum of D such pulses is Gamma(D k, 1/k): one gamma draw per sample with D > 0.
-//!      The signal per sample S then has mean n_p m and variance n_p m (F + m).
+//!   3. pulse heights: each detected electron gives a scintillator/photomultiplier pulse of random height G_j
+//!      with mean 1 and E[G^2] = F (F the excess noise factor of the chain; a Gamma law of shape 1/(F - 1) is
+//!      the usual model). The sum of D pulses is drawn moment-matched, D + sqrt(D (F - 1)) z with z standard
+//!      normal ([`PulseSum`] explains why not the exact Gamma draw). The signal per sample S then has mean
+//!      n_p m and variance n_p m (F + m).
+//!
+//!   Speed: steps 1 and 2 are one draw from precomputed alias tables of the compound pmf (Panjer's recursion,
+//!   [`compound_pmf`]) on a grid of m for the SEM's n_p (`CompoundTable`), with the two-stage draw (Poisson
+//!   primaries, then Poisson detected electrons) beyond the table's range.
 //!
 //! Everything downstream (detector low-pass, law (4), amplifier noise, ADC) is common to both models.
 //!
@@ -227,14 +232,14 @@ const SQRT_TABLE: usize = 128;
 /// probability 3 % at F = 1.4 (a negative excursion of one sample, never visible after the filter as anything
 /// but noise).
 #[derive(Clone, Debug)]
-pub(crate) struct PulseSum {
+pub struct PulseSum {
     /// sqrt(d (F - 1)) for d < SQRT_TABLE; empty if F = 1.
     sd: Vec<f64>,
     f_minus_1: f64,
 }
 
 impl PulseSum {
-    pub(crate) fn new(excess_noise_factor: f64) -> Self {
+    pub fn new(excess_noise_factor: f64) -> Self {
         let f1 = (excess_noise_factor - 1.0).max(0.0);
         if f1 == 0.0 {
             return PulseSum { sd: Vec::new(), f_minus_1: 0.0 };
@@ -244,7 +249,7 @@ impl PulseSum {
 
     /// The summed pulse heights of `d` detected electrons (mean d, variance d (F - 1)).
     #[inline]
-    pub(crate) fn sample<R: rand::Rng + ?Sized>(&self, rng: &mut R, d: u32) -> f64 {
+    pub fn sample<R: rand::Rng + ?Sized>(&self, rng: &mut R, d: u32) -> f64 {
         if d == 0 || self.sd.is_empty() {
             return d as f64;
         }
