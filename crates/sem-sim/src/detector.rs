@@ -239,6 +239,7 @@ pub struct PulseSum {
 }
 
 impl PulseSum {
+    /// The pulse sum for excess noise factor F (F <= 1: no gain noise, the sum is D).
     pub fn new(excess_noise_factor: f64) -> Self {
         let f1 = (excess_noise_factor - 1.0).max(0.0);
         if f1 == 0.0 {
