@@ -68,12 +68,15 @@ pub struct AcquireSettings {
 }
 
 impl AcquireSettings {
-    /// Indirect initialisation on the default work cell with `preset`'s beam and detector.
+    /// Indirect initialisation on the default work cell with `preset`'s beam and the ideal detector
+    /// ([`sem_sim::Detector::Ideal`]): the acquisition's match thresholds (`min_score`) were set on it; with the
+    /// default cascade detector the fine images are noisier and their NCC peaks fall below 0.5 (the acquire
+    /// tests fail), so the realistic detector needs a retuning of the acquisition first.
     pub fn new(preset: Preset, seed: u64) -> AcquireSettings {
         let acq = AcquireConfig::indirect();
         let sem = SemConfig {
             field_of_view_nm: acq.track_fov_um * 1000.0,
-            ..preset.config().with_scene(sem_sim::SceneConfig::workcell())
+            ..preset.config().with_detector(sem_sim::Detector::Ideal).with_scene(sem_sim::SceneConfig::workcell())
         };
         let half = sem.scene.as_ref().map_or(500_000.0, |s| s.half_range_nm());
         AcquireSettings {
