@@ -108,8 +108,9 @@
 //! the same seed, configuration and call sequence give the same codes bit for bit (on the same platform and
 //! math library, since table construction uses `exp`/`ln`, and with the `rand_distr` version of `Cargo.lock`,
 //! whose ziggurat draws the amplifier noise and the exponential variates). The per-sample path has no allocation, no square root for
-//! the ring, two or three random draws, and runs at well over 25 M samples/s on one core for the default
-//! specimen; `cargo bench -p sem-sim --bench throughput` measures it.
+//! the ring, two to four random draws; `cargo bench -p sem-sim --bench throughput` measures it (README: 19.8 M
+//! samples/s per CPU second for the default cascade detector on the shared machine, 0.77 of the ideal
+//! detector's rate in the same run).
 //!
 //! ```
 //! use scan_iface::AdcSource;
