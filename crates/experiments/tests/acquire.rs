@@ -138,6 +138,7 @@ fn a_forced_slip_is_recovered_by_images_and_the_path_finishes() {
     // A 4 um square at 200 um/s (20 ms per edge), image initialisation, a 2 um slip across the first edge at
     // 10 ms path time (mid-edge), towards the field's centre.
     let mut cfg = SquareConfig::new(Preset::Tungsten, 3);
+    cfg.sem = cfg.sem.clone().with_detector(sem_sim::Detector::Ideal);
     cfg.golden_only = true;
     cfg.path = PathSpec::Square { origin_nm: None, side_nm: 4000.0, edge_s: 0.020 };
     cfg.init = Init::image();
@@ -168,6 +169,7 @@ fn a_forced_slip_is_recovered_by_images_and_the_path_finishes() {
 fn truth_runs_do_not_recover() {
     // Without a scene there is nothing to image: a lost pattern ends the run as before.
     let mut cfg = SquareConfig::new(Preset::Tungsten, 3);
+    cfg.sem = cfg.sem.clone().with_detector(sem_sim::Detector::Ideal);
     cfg.golden_only = true;
     cfg.path = PathSpec::Square { origin_nm: None, side_nm: 4000.0, edge_s: 0.020 };
     cfg.slip = Some(Slip { at_s: 0.010, dx_nm: 0.0, dy_nm: 2000.0 });

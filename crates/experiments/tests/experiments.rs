@@ -128,6 +128,7 @@ fn crlb_is_attained_by_the_oracle_and_the_cog_noise_lies_between_the_bound_and_i
 #[test]
 fn closed_loop_tracking_noise_is_the_model_noise_plus_at_most_the_pixel_phase_error() {
     let mut cfg = TrackConfig::new(Preset::Tungsten, 5);
+    cfg.sem = cfg.sem.clone().with_detector(sem_sim::Detector::Ideal);
     cfg.golden_only = true;
     cfg.velocity_um_s = 0.0;
     cfg.sweep_um_s = vec![];
@@ -156,6 +157,7 @@ fn closed_loop_tracking_noise_is_the_model_noise_plus_at_most_the_pixel_phase_er
 #[test]
 fn tracking_through_the_rtl_in_lockstep() {
     let mut cfg = TrackConfig::new(Preset::Tungsten, 3);
+    cfg.sem = cfg.sem.clone().with_detector(sem_sim::Detector::Ideal);
     cfg.duration_ms = 40.0;
     cfg.sweep_um_s = vec![300.0];
     cfg.sweep_refine_steps = 0;
@@ -176,6 +178,7 @@ fn velocity_sweep_limit_lies_below_the_jump_limit() {
     // At 1 kHz a pattern moving at v jumps v * 1 ms per update along each axis; beyond range / cos(30 deg)
     // the jump check must fire, so the highest tracked velocity lies below 600 / 0.866 = 693 um/s.
     let mut cfg = TrackConfig::new(Preset::Tungsten, 9);
+    cfg.sem = cfg.sem.clone().with_detector(sem_sim::Detector::Ideal);
     cfg.golden_only = true;
     cfg.duration_ms = 5.0;
     cfg.sweep_um_s = vec![100.0, 750.0];
@@ -188,7 +191,7 @@ fn velocity_sweep_limit_lies_below_the_jump_limit() {
 
 /// Run a single-ring closed loop; after `before` positions call `disturb`, then collect the events.
 fn run_and_disturb(tcfg: TrackerConfig, before: usize, disturb: impl Fn(&mut Sem)) -> (usize, Vec<Event>) {
-    let sem = ring_sem(SemConfig::tungsten(), (0.0, 0.0), 21);
+    let sem = ring_sem(SemConfig::ideal(), (0.0, 0.0), 21);
     let fw = Tracker::new(tcfg, calibration_of(&sem), sem.total_lag_samples()).unwrap();
     let info = RunInfo { name: "lost".into(), seed: 21, replay: String::new() };
     with_core(sem, true, info, |c| {
@@ -270,10 +273,12 @@ fn bad_experiment_settings_name_their_field() {
     e.repeats = 0;
     assert_eq!(field_of(errmap::run(&e).unwrap_err()), "repeats");
     let mut t = TrackConfig::new(Preset::Tungsten, 1);
+    t.sem = t.sem.clone().with_detector(sem_sim::Detector::Ideal);
     t.sweep_um_s = vec![300.0, 200.0];
     let msg = track::run(&t).unwrap_err().to_string();
     assert!(msg.contains("`sweep_um_s`") && msg.contains("allowed"), "{msg}");
     let mut t = TrackConfig::new(Preset::Tungsten, 1);
+    t.sem = t.sem.clone().with_detector(sem_sim::Detector::Ideal);
     t.tracker.alpha = 1.0;
     assert_eq!(field_of(track::run(&t).unwrap_err()), "alpha");
     let mut c = CrlbConfig::new(Preset::Tungsten, 1);

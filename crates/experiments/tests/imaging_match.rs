@@ -15,7 +15,7 @@ fn rendered_tool_template_is_found_at_the_tool_in_an_acquired_image() {
     // shot noise, about 250 LSB per pixel against the tool top's 590 LSB above the substrate, and the 1 um rim
     // hit or missed by a single row keep the peak NCC at 0.41, below the matcher's default 0.6). The tool (100 x 40 um, about 27 x 11 pixels) at (-180, 140) um; the gripper-like
     // decoy (one jaw, turned 1 rad), the ring-like distractor and 60 clutter particles are in the field too.
-    let mut sem = Sem::new(SemConfig::workcell(), 3).unwrap();
+    let mut sem = Sem::new(SemConfig::ideal().with_scene(sem_sim::SceneConfig::workcell()), 3).unwrap();
     let (tx, ty) = (-180_000.0, 140_000.0);
     sem.set_tool_pose(tx, ty, 0.0).unwrap();
     let avg = 4;

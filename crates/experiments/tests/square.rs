@@ -212,6 +212,7 @@ fn derive_bound(cfg: &SquareConfig, r: &SquareResult) -> Bound {
 
 fn small_square(seed: u64) -> SquareConfig {
     let mut cfg = SquareConfig::new(Preset::Tungsten, seed);
+    cfg.sem = cfg.sem.clone().with_detector(sem_sim::Detector::Ideal);
     cfg.golden_only = true;
     // 4 um at the paper's 320 um/s: 12.5 ms per edge.
     cfg.path = PathSpec::Square { origin_nm: None, side_nm: 4000.0, edge_s: 0.0125 };
@@ -293,6 +294,7 @@ fn line_placement_keeps_the_pattern_at_320_um_s() {
     let mut lost_without = 0;
     for seed in 2..5 {
         let mut cfg = SquareConfig::new(Preset::Tungsten, seed);
+        cfg.sem = cfg.sem.clone().with_detector(sem_sim::Detector::Ideal);
         cfg.tracker.alpha = 0.5;
         cfg.golden_only = true;
         cfg.path = PathSpec::Square { origin_nm: None, side_nm: 16_000.0, edge_s: 0.05 };
@@ -330,6 +332,7 @@ fn brightness_and_contrast_recover_after_a_step_within_the_derived_number_of_upd
     let (db, dc) = (0.02, -0.01);
     let step_ms = 10.0;
     let mut cfg = SquareConfig::new(Preset::Tungsten, 21);
+    cfg.sem = cfg.sem.clone().with_detector(sem_sim::Detector::Ideal);
     cfg.golden_only = true;
     cfg.path = PathSpec::Waypoints { start_nm: (0.0, 0.0), waypoints: vec![((0.0, 0.0), 0.110)] };
     cfg.settle_ms = 0.0;
@@ -529,14 +532,17 @@ fn scenario_keys_reach_the_config() {
 #[test]
 fn bad_settings_name_their_field() {
     let mut cfg = SquareConfig::new(Preset::Tungsten, 1);
+    cfg.sem = cfg.sem.clone().with_detector(sem_sim::Detector::Ideal);
     cfg.path = PathSpec::Square { origin_nm: None, side_nm: 17_000.0, edge_s: 0.05 };
     let e = square::run(&cfg).unwrap_err().to_string();
     assert!(e.contains("`side_nm` = 17000: allowed > 0 ..= 16200 nm"), "{e}");
     let mut cfg = SquareConfig::new(Preset::Tungsten, 1);
+    cfg.sem = cfg.sem.clone().with_detector(sem_sim::Detector::Ideal);
     cfg.path = PathSpec::Waypoints { start_nm: (0.0, 0.0), waypoints: vec![((8500.0, 0.0), 0.01)] };
     let e = square::run(&cfg).unwrap_err().to_string();
     assert!(e.contains("`path` = vertex 1 at (8500.0, 0.0) nm: allowed every vertex within +-8100 nm"), "{e}");
     let mut cfg = SquareConfig::new(Preset::Tungsten, 1);
+    cfg.sem = cfg.sem.clone().with_detector(sem_sim::Detector::Ideal);
     cfg.robot.step_noise_rel = -1.0;
     let e = square::run(&cfg).unwrap_err().to_string();
     assert!(e.contains("step_noise_rel"), "{e}");

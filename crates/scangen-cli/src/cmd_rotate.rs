@@ -39,6 +39,9 @@ pub struct RotateArgs {
     /// SEM conditions.
     #[arg(long, value_enum, default_value_t = PresetArg::Tungsten)]
     pub preset: PresetArg,
+    /// SE detector model: et (the default), et-poor or ideal (contrast readjusted to keep the background level).
+    #[arg(long, default_value = "et", value_parser = crate::cmd_plot::parse_detector)]
+    pub detector: sem_sim::Detector,
     /// Run the golden model alone (faster) instead of the RTL in lockstep with it.
     #[arg(long)]
     pub golden_only: bool,
@@ -101,6 +104,7 @@ pub struct RotateArgs {
 impl RotateArgs {
     fn config(&self) -> Result<RotateConfig, String> {
         let mut cfg = RotateConfig::new(self.preset.into(), self.seed);
+        cfg.sem = cfg.sem.clone().with_detector(self.detector);
         cfg.golden_only = self.golden_only;
         cfg.rate_dps = self.rate_dps;
         cfg.turns = self.turns;

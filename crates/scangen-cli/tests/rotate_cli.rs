@@ -31,6 +31,9 @@ fn a_short_rotation_writes_json_csv_and_png() {
         "--out",
         d,
         "--json",
+        // The rotation tracker's figures below were set on the ideal detector.
+        "--detector",
+        "ideal",
     ]);
     assert!(o.status.success(), "{}", text(&o));
     let j: serde_json::Value = serde_json::from_slice(&o.stdout).expect("valid JSON");
