@@ -466,6 +466,7 @@ pub fn cog_monte_carlo(
 /// Open-loop pairs at the truth with the pixel stream, the oracle one-step ML estimate per line; then as many
 /// with the ring moved by the shift. Returns the estimate's standard deviation at the truth, the gain, and the
 /// complete lines at the truth per axis (in scan order) for the line estimators.
+#[allow(clippy::type_complexity)]
 fn oracle_run(
     sem: Sem,
     cfg: &CrlbConfig,

@@ -49,7 +49,7 @@
 //! | excess noise factor F of the ET chain | 1.4 | Reimer 1998 sec. 5.3 / the 1.2-1.6 (scintillator photon statistics and first-dynode gain fluctuations) |
 //!
 //! Derived: delta1 = 0.15 / (1 + 2.5 * 0.17) = 0.105; per primary on the flat surface m = 0.5 * 0.105 (SE1)
-//! + 0.5 * 0.105 * 0.425 (SE2) + 0.017 (SE3) = 0.0526 + 0.0224 + 0.017 = 0.092 detected electrons, 1.15 per
+//! plus 0.5 * 0.105 * 0.425 (SE2) plus 0.017 (SE3) = 0.0526 + 0.0224 + 0.017 = 0.092 detected electrons, 1.15 per
 //! 40 ns sample at 50 pA (the ideal model: 0.30 and 3.75). The SE1 share of the flat signal is 57 %, so a wall
 //! that emits 4 times the SE1 of the flat surface gives 2.7 times the flat signal instead of 4.
 //!
@@ -418,9 +418,9 @@ mod tests {
         // Direct: P(D = k) = sum_n Poisson(n; n_p) Poisson(k; n m).
         let (np, m) = (12.48, 0.3);
         let f = compound_pmf(np, m, 30);
-        for k in 0..=30usize {
+        for (k, &fk) in f.iter().enumerate() {
             let mut direct = 0.0;
-            let mut pn = (-np as f64).exp();
+            let mut pn = (-np).exp();
             for n in 0..200usize {
                 if n > 0 {
                     pn *= np / n as f64;
@@ -432,7 +432,7 @@ mod tests {
                 }
                 direct += pn * pk;
             }
-            assert!((f[k] - direct).abs() < 1e-12 * direct.max(1e-30) + 1e-300, "k {k}: {} vs {direct}", f[k]);
+            assert!((fk - direct).abs() < 1e-12 * direct.max(1e-30) + 1e-300, "k {k}: {fk} vs {direct}");
         }
         // Mean n_p m, variance n_p m (1 + m).
         let f = compound_pmf(np, m, 80);
