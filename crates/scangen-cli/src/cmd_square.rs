@@ -59,6 +59,9 @@ pub struct SquareArgs {
     /// SEM conditions (default tungsten).
     #[arg(long, value_enum)]
     pub preset: Option<PresetArg>,
+    /// SE detector model (default: the preset's, et): et, et-poor or ideal (background level kept).
+    #[arg(long, value_parser = crate::cmd_plot::parse_detector)]
+    pub detector: Option<sem_sim::Detector>,
     /// Seed of the SEM's noise and of the robot's disturbances (default 1).
     #[arg(long)]
     pub seed: Option<u64>,
@@ -107,6 +110,9 @@ pub fn config_of(a: &SquareArgs) -> Result<SquareConfig, Box<dyn Error>> {
     };
     if let Some(p) = a.preset {
         cfg.set_preset(p.into());
+    }
+    if let Some(d) = a.detector {
+        cfg.sem = cfg.sem.clone().with_detector(d);
     }
     if let Some(s) = a.seed {
         cfg.seed = s;
