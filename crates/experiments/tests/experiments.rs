@@ -72,45 +72,63 @@ fn crlb_is_attained_by_the_oracle_and_the_cog_noise_lies_between_the_bound_and_i
     cfg.currents_pa = vec![50.0];
     let r = crlb::run(&cfg).unwrap();
     assert_eq!(r.stats.mismatching_cycles, 0);
-    let p = &r.points[0];
-    assert_eq!(p.lost, 0);
-    for a in 0..2 {
-        let crlb = p.crlb_nm[a];
-        // The oracle's variance under the model is exactly the bound: its sample sd over the pairs must match.
-        let tol = four_se(cfg.oracle_pairs);
-        let q = p.oracle_nm[a] / crlb;
-        assert!(
-            (1.0 - tol..=1.0 + tol).contains(&q),
-            "axis {a}: oracle {} vs CRLB {crlb} (ratio {q}, tol {tol})",
-            p.oracle_nm[a]
-        );
-        // ... and its response to a known displacement has the model's scale: the gain's standard error is
-        // sqrt(2 / pairs) sigma / shift.
-        let se = (2.0 / cfg.oracle_pairs as f64).sqrt() * p.oracle_nm[a] / cfg.oracle_shift_nm;
-        assert!((p.oracle_gain[a] - 1.0).abs() < 4.0 * se, "axis {a}: oracle gain {} (se {se})", p.oracle_gain[a]);
-        // Measured noise within [1, k] x CRLB, k = (CoG Monte Carlo / CRLB) widened by the statistics of both
-        // estimates; and close to the Monte Carlo itself.
-        let tol = (four_se(cfg.updates).powi(2) + four_se(cfg.mc_draws).powi(2)).sqrt();
-        let k = p.cog_mc_nm[a] / crlb * (1.0 + tol);
-        let m = p.measured_nm[a];
-        assert!(m >= crlb, "axis {a}: measured {m} below the bound {crlb}");
-        assert!(m <= k * crlb, "axis {a}: measured {m} above k = {k} x CRLB {crlb}");
-        let q = m / p.cog_mc_nm[a];
-        assert!(
-            (1.0 - tol..=1.0 + tol).contains(&q),
-            "axis {a}: measured {m} vs CoG MC {} (tol {tol})",
-            p.cog_mc_nm[a]
-        );
-        // Unbiased up to the noise of the mean.
-        assert!(p.bias_nm[a].abs() < 4.0 * m / (cfg.updates as f64).sqrt(), "axis {a}: bias {}", p.bias_nm[a]);
-        // Efficiency is the bound over the measured variance (the thresholded CoG is far from efficient).
-        assert!((p.efficiency[a] - (crlb / m).powi(2)).abs() < 1e-12 && p.efficiency[a] < 1.0);
+    // Both detector models: the default cascade (compound statistics) and the ideal Poisson detector.
+    let names: Vec<&str> = r.points.iter().map(|p| p.detector.as_str()).collect();
+    assert_eq!(names, ["et", "ideal"]);
+    for p in &r.points {
+        assert_eq!(p.lost, 0);
+        for a in 0..2 {
+            let crlb = p.crlb_nm[a];
+            // The ML fit of the known profile (not told the position) on the co-simulated lines reaches the bound
+            // computed from the model's mean and (compound) variance: its sd over the lines within 4 standard errors.
+            let ml = p.estimators.iter().find(|e| e.name == "ml").expect("the ML estimator ran");
+            assert_eq!(ml.failed[a], 0, "{}: ML fit failed on some lines", p.detector);
+            let tol = four_se(ml.lines);
+            let q = ml.sigma_nm[a] / crlb;
+            assert!(
+                (1.0 - tol..=1.0 + tol).contains(&q),
+                "{} axis {a}: ML fit {} vs CRLB {crlb} (ratio {q}, tol {tol})",
+                p.detector,
+                ml.sigma_nm[a]
+            );
+            assert!(ml.bias_nm[a].abs() < 4.0 * ml.sigma_nm[a] / (ml.lines as f64).sqrt(), "ML bias {}", ml.bias_nm[a]);
+            // The oracle's variance under the model is exactly the bound: its sample sd over the pairs must match.
+            let tol = four_se(cfg.oracle_pairs);
+            let q = p.oracle_nm[a] / crlb;
+            assert!(
+                (1.0 - tol..=1.0 + tol).contains(&q),
+                "axis {a}: oracle {} vs CRLB {crlb} (ratio {q}, tol {tol})",
+                p.oracle_nm[a]
+            );
+            // ... and its response to a known displacement has the model's scale: the gain's standard error is
+            // sqrt(2 / pairs) sigma / shift.
+            let se = (2.0 / cfg.oracle_pairs as f64).sqrt() * p.oracle_nm[a] / cfg.oracle_shift_nm;
+            assert!((p.oracle_gain[a] - 1.0).abs() < 4.0 * se, "axis {a}: oracle gain {} (se {se})", p.oracle_gain[a]);
+            // Measured noise within [1, k] x CRLB, k = (CoG Monte Carlo / CRLB) widened by the statistics of both
+            // estimates; and close to the Monte Carlo itself.
+            let tol = (four_se(cfg.updates).powi(2) + four_se(cfg.mc_draws).powi(2)).sqrt();
+            let k = p.cog_mc_nm[a] / crlb * (1.0 + tol);
+            let m = p.measured_nm[a];
+            assert!(m >= crlb, "axis {a}: measured {m} below the bound {crlb}");
+            assert!(m <= k * crlb, "axis {a}: measured {m} above k = {k} x CRLB {crlb}");
+            let q = m / p.cog_mc_nm[a];
+            assert!(
+                (1.0 - tol..=1.0 + tol).contains(&q),
+                "axis {a}: measured {m} vs CoG MC {} (tol {tol})",
+                p.cog_mc_nm[a]
+            );
+            // Unbiased up to the noise of the mean.
+            assert!(p.bias_nm[a].abs() < 4.0 * m / (cfg.updates as f64).sqrt(), "axis {a}: bias {}", p.bias_nm[a]);
+            // Efficiency is the bound over the measured variance (the thresholded CoG is far from efficient).
+            assert!((p.efficiency[a] - (crlb / m).powi(2)).abs() < 1e-12 && p.efficiency[a] < 1.0);
+        }
     }
 }
 
 #[test]
 fn closed_loop_tracking_noise_is_the_model_noise_plus_at_most_the_pixel_phase_error() {
     let mut cfg = TrackConfig::new(Preset::Tungsten, 5);
+    cfg.sem = cfg.sem.clone().with_detector(sem_sim::Detector::Ideal);
     cfg.golden_only = true;
     // The CoG's own model is checked here (the refined estimator has its test below).
     cfg.estimator = scan_experiments::refine::Estimator::Cog;
@@ -141,6 +159,7 @@ fn closed_loop_tracking_noise_is_the_model_noise_plus_at_most_the_pixel_phase_er
 #[test]
 fn tracking_through_the_rtl_in_lockstep() {
     let mut cfg = TrackConfig::new(Preset::Tungsten, 3);
+    cfg.sem = cfg.sem.clone().with_detector(sem_sim::Detector::Ideal);
     cfg.duration_ms = 40.0;
     cfg.sweep_um_s = vec![300.0];
     cfg.sweep_refine_steps = 0;
@@ -161,6 +180,7 @@ fn velocity_sweep_limit_lies_below_the_jump_limit() {
     // At 1 kHz a pattern moving at v jumps v * 1 ms per update along each axis; beyond range / cos(30 deg)
     // the jump check must fire, so the highest tracked velocity lies below 600 / 0.866 = 693 um/s.
     let mut cfg = TrackConfig::new(Preset::Tungsten, 9);
+    cfg.sem = cfg.sem.clone().with_detector(sem_sim::Detector::Ideal);
     cfg.golden_only = true;
     cfg.duration_ms = 5.0;
     cfg.sweep_um_s = vec![100.0, 750.0];
@@ -173,7 +193,7 @@ fn velocity_sweep_limit_lies_below_the_jump_limit() {
 
 /// Run a single-ring closed loop; after `before` positions call `disturb`, then collect the events.
 fn run_and_disturb(tcfg: TrackerConfig, before: usize, disturb: impl Fn(&mut Sem)) -> (usize, Vec<Event>) {
-    let sem = ring_sem(SemConfig::tungsten(), (0.0, 0.0), 21);
+    let sem = ring_sem(SemConfig::ideal(), (0.0, 0.0), 21);
     let fw = Tracker::new(tcfg, calibration_of(&sem), sem.total_lag_samples()).unwrap();
     let info = RunInfo { name: "lost".into(), seed: 21, replay: String::new() };
     with_core(sem, true, info, |c| {
@@ -255,10 +275,12 @@ fn bad_experiment_settings_name_their_field() {
     e.repeats = 0;
     assert_eq!(field_of(errmap::run(&e).unwrap_err()), "repeats");
     let mut t = TrackConfig::new(Preset::Tungsten, 1);
+    t.sem = t.sem.clone().with_detector(sem_sim::Detector::Ideal);
     t.sweep_um_s = vec![300.0, 200.0];
     let msg = track::run(&t).unwrap_err().to_string();
     assert!(msg.contains("`sweep_um_s`") && msg.contains("allowed"), "{msg}");
     let mut t = TrackConfig::new(Preset::Tungsten, 1);
+    t.sem = t.sem.clone().with_detector(sem_sim::Detector::Ideal);
     t.tracker.alpha = 1.0;
     assert_eq!(field_of(track::run(&t).unwrap_err()), "alpha");
     let mut c = CrlbConfig::new(Preset::Tungsten, 1);
@@ -296,9 +318,10 @@ fn errmap_smoke_centre_error_is_noise_and_the_deviation_biases_y_towards_it() {
     // Every offset inside the box is measured within the tracking range.
     assert!(r.max_err_inside_nm < 600.0, "{}", r.max_err_inside_nm);
 
-    // The default particle's 200 nm bulge towards -y: the y line's lower rim sits 200 nm further out, so the
-    // CoG at zero offset moves towards -y by about half of it, and never beyond the bulge's height.
+    // The earlier default particle's 200 nm bulge towards -y: the y line's lower rim sits 200 nm further out, so
+    // the CoG at zero offset moves towards -y by about half of it, and never beyond the bulge's height.
     let mut cfg = ErrmapConfig::new(Preset::Tungsten, 4);
+    cfg.particle = sem_sim::ParticlePattern::bulge_down();
     cfg.golden_only = true;
     cfg.grid = 1;
     cfg.repeats = 8;

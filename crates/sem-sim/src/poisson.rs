@@ -22,7 +22,7 @@ use std::sync::{Arc, OnceLock};
 
 use rand_distr::{Distribution, Exp1};
 
-use crate::rng::Xoshiro256pp;
+use crate::rng::{RngCore, Uniform53, Xoshiro256pp};
 
 /// Grid step h of the tabulated means (electrons).
 pub const LEVEL_STEP: f64 = 0.125;
@@ -31,9 +31,9 @@ pub const TABLE_MAX_MEAN: f64 = 64.0;
 
 /// One entry of an alias table: keep the column with probability `keep / 2^32`, else take `alias`.
 #[derive(Clone, Copy, Debug)]
-struct AliasEntry {
-    keep: u32,
-    alias: u32,
+pub(crate) struct AliasEntry {
+    pub(crate) keep: u32,
+    pub(crate) alias: u32,
 }
 
 #[derive(Debug)]
@@ -56,7 +56,7 @@ pub struct PoissonSampler {
 
 /// Walker's alias table (Vose's stable construction) for the probabilities `p` (summing to one); the keep
 /// probabilities are rounded to multiples of 2^-32.
-fn alias_table(p: &[f64], out: &mut Vec<AliasEntry>) {
+pub(crate) fn alias_table(p: &[f64], out: &mut Vec<AliasEntry>) {
     let n = p.len();
     let base = out.len();
     let mut scaled: Vec<f64> = p.iter().map(|&x| x * n as f64).collect();
@@ -149,7 +149,7 @@ impl PoissonSampler {
     #[inline(always)]
     fn table_sample(&self, rng: &mut Xoshiro256pp, j: usize) -> u32 {
         let (off, len) = self.t.levels[j];
-        let r = rng.gen_u64();
+        let r = rng.next_u64();
         let i = (((r >> 32) * len as u64) >> 32) as usize;
         let e = self.t.entries[off as usize + i];
         if (r as u32) < e.keep {
@@ -204,6 +204,7 @@ impl PoissonSampler {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::rng::SeedableRng;
 
     /// Mean and variance of `n` variates; both must equal lambda within 5 standard errors. The standard error of
     /// the sample variance of a Poisson variable is sqrt((mu4 - sigma^4)/n) = sqrt((lambda + 2 lambda^2)/n).
