@@ -39,6 +39,7 @@ pub mod crlb;
 pub mod errmap;
 pub mod imaging;
 pub mod progress;
+pub mod refine;
 pub mod rig;
 pub mod rotate;
 pub mod square;

@@ -62,12 +62,19 @@ pub struct SquareArgs {
     /// SEM conditions (default tungsten).
     #[arg(long, value_enum)]
     pub preset: Option<PresetArg>,
+    /// SE detector model (default: the preset's, et): et, et-poor or ideal (background level kept).
+    #[arg(long, value_parser = crate::cmd_plot::parse_detector)]
+    pub detector: Option<sem_sim::Detector>,
     /// Seed of the SEM's noise and of the robot's disturbances (default 1).
     #[arg(long)]
     pub seed: Option<u64>,
     /// Run the golden model alone (about 2x faster) instead of the RTL in lockstep with it.
     #[arg(long)]
     pub golden_only: bool,
+    /// Position estimator: `refined` (template fit from the refinement unit's sums, SPEC section 14; the CoG for
+    /// capture and fallback) or `cog` (the thresholded CoG alone).
+    #[arg(long, default_value = "refined", value_parser = ["refined", "cog"])]
+    pub estimator: String,
     /// No drift of the SEM's brightness, contrast and gain.
     #[arg(long)]
     pub no_drift: bool,
@@ -126,10 +133,14 @@ pub fn config_of(a: &SquareArgs) -> Result<SquareConfig, Box<dyn Error>> {
     if let Some(p) = a.preset {
         cfg.set_preset(p.into());
     }
+    if let Some(d) = a.detector {
+        cfg.sem = cfg.sem.clone().with_detector(d);
+    }
     if let Some(s) = a.seed {
         cfg.seed = s;
     }
     cfg.golden_only |= a.golden_only;
+    cfg.estimator = scan_experiments::refine::Estimator::parse(&a.estimator)?;
     if a.no_drift {
         cfg.drift = square::Drift::none();
     }
