@@ -6,7 +6,7 @@ use std::collections::VecDeque;
 use crate::frame::Frame;
 use crate::timing::BitTiming;
 
-/// Inputs of one clock edge (CAN_SPEC section 6). `repr(C)`: the Verilator shim reads the same layout.
+/// Inputs of one clock edge (CAN_SPEC section 6).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct CanInputs {
