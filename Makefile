@@ -47,7 +47,8 @@ ECP5_PART ?= 85k
 
 HW_BUILD   := build/hw
 RTL_CORE   := $(sort $(wildcard rtl/*.v))
-RTL_BOARD  := $(sort $(wildcard rtl/board/*.v))
+# The XEM3010 top holds the CAN node (rtl/can/can_tx.v, issue 13 part 5).
+RTL_BOARD  := $(sort $(wildcard rtl/board/*.v)) $(sort $(wildcard rtl/can/*.v))
 LINT_VLT   := rtl/lint.vlt
 BOARD_TB   := $(sort $(wildcard testbenches/verilog/board/*.v))
 CORE_TB    := testbenches/verilog/tb_smoke.v
@@ -99,7 +100,7 @@ lint: | $(HW_BUILD)
 	$(VERILATOR) --lint-only -Wall --top-module ulx3s_top $(LINT_VLT) $(RTL_CORE) $(RTL_SHARED) $(RTL_ECP5)
 	$(VERILATOR) --lint-only -Wall --top-module can_tx $(LINT_VLT) $(RTL_CAN)
 	@if command -v $(IVERILOG) >/dev/null 2>&1; then \
-	    echo "$(IVERILOG) -g2005 -s xem3010_top -o $(HW_BUILD)/elab.vvp rtl/*.v rtl/board/*.v" && \
+	    echo "$(IVERILOG) -g2005 -s xem3010_top -o $(HW_BUILD)/elab.vvp rtl/*.v rtl/board/*.v rtl/can/*.v" && \
 	    $(IVERILOG) -g2005 -s xem3010_top -o $(HW_BUILD)/elab.vvp $(RTL_CORE) $(RTL_BOARD) && \
 	    echo "$(IVERILOG) -g2005 -s ulx3s_top -o $(HW_BUILD)/elab_ulx3s.vvp rtl/*.v <shared rtl/board> rtl/board_ecp5/*.v" && \
 	    $(IVERILOG) -g2005 -s ulx3s_top -o $(HW_BUILD)/elab_ulx3s.vvp $(RTL_CORE) $(RTL_SHARED) $(RTL_ECP5); \

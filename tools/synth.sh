@@ -41,7 +41,7 @@ esac
 # --- synthesis ---------------------------------------------------------------------------------------------
 mkdir -p "$OUT"
 [ -f "$ROOT/build/.gitignore" ] || printf '*\n' > "$ROOT/build/.gitignore"   # build outputs stay out of git
-SRCS="$(ls rtl/*.v rtl/board/*.v | tr '\n' ' ')"
+SRCS="$(ls rtl/*.v rtl/board/*.v rtl/can/*.v | tr '\n' ' ')"
 echo "synth: $YOSYS_VERSION, part $PART"
 echo "synth: yosys: read_verilog -D XEM3010_PRIMS $SRCS; script tools/synth.ys  (log: build/hw/yosys.log)"
 if ! "$YOSYS" -q -l "$OUT/yosys.log" -p "read_verilog -D XEM3010_PRIMS $SRCS; script tools/synth.ys" \

@@ -8,7 +8,9 @@
 // valid header.
 //
 // Header word: [15:12] 4'hA, [11:8] opcode, [7:0] payload length in words (must match the opcode).
-// TASK (op 1, 12 payload words), REG_WRITE (op 2, 3 words), STATUS_REQ (op 3, 0 words), NOP (op 0, 0 words).
+// TASK (op 1, 12 payload words), REG_WRITE (op 2, 3 words), STATUS_REQ (op 3, 0 words), NOP (op 0, 0 words),
+// CAN_FRAME (op 4, 5 words: a frame for the CAN node's transmit queue, held until the queue has room) and
+// CAN_STATUS_REQ (op 5, 0 words: like STATUS_REQ, answered with a CAN_STATUS packet).
 `default_nettype none
 `timescale 1ns/1ps
 
@@ -45,7 +47,15 @@ module host_rx (
     output wire        status_req_o,
     input  wire        status_ack_i,     // host_tx takes the request at this edge
 
-    output wire [15:0] err_cnt_o         // discarded words (bad headers), saturating at 65535
+    output wire [15:0] err_cnt_o,        // discarded words (bad headers), saturating at 65535
+
+    // CAN_FRAME / CAN_STATUS_REQ (rtl/CAN_SPEC.md queue port; fields stable while can_valid_o).
+    output wire        can_valid_o,      // a frame is offered to the CAN transmit queue
+    input  wire        can_ready_i,      // the queue takes it at this edge (it has room)
+    output wire [10:0] can_id_o,
+    output wire [3:0]  can_dlc_o,
+    output wire [63:0] can_data_o,       // byte 0 in [63:56]
+    output wire        status_can_o      // with status_req_o: the request is a CAN_STATUS_REQ
 );
 
     localparam [3:0] MAGIC      = 4'hA;
@@ -53,20 +63,25 @@ module host_rx (
     localparam [3:0] OP_TASK    = 4'h1;
     localparam [3:0] OP_REG     = 4'h2;
     localparam [3:0] OP_STATUS  = 4'h3;
+    localparam [3:0] OP_CAN     = 4'h4;
+    localparam [3:0] OP_CANST   = 4'h5;
+    localparam [7:0] LEN_CAN    = 8'd5;
     localparam [7:0] LEN_TASK   = 8'd12;
     localparam [7:0] LEN_REG    = 8'd3;
     localparam [7:0] LEN_NONE   = 8'd0;
 
-    localparam [1:0] ST_HDR     = 2'd0;   // waiting for a header word
-    localparam [1:0] ST_PAY     = 2'd1;   // collecting payload words
-    localparam [1:0] ST_TASK    = 2'd2;   // a task is offered to the core
-    localparam [1:0] ST_STATUS  = 2'd3;   // a status request is offered to host_tx
+    localparam [2:0] ST_HDR     = 3'd0;   // waiting for a header word
+    localparam [2:0] ST_PAY     = 3'd1;   // collecting payload words
+    localparam [2:0] ST_TASK    = 3'd2;   // a task is offered to the core
+    localparam [2:0] ST_STATUS  = 3'd3;   // a status request is offered to host_tx
+    localparam [2:0] ST_CAN     = 3'd4;   // a CAN frame is offered to the CAN transmit queue
 
     localparam [3:0]  CNT_ONE   = 4'd1;
     localparam [15:0] ERR_ONE   = 16'd1;
 
-    reg [1:0]   state_q, state_d;   // ST_*
-    reg [3:0]   op_q,    op_d;      // opcode of the packet being collected (OP_TASK or OP_REG)
+    reg [2:0]   state_q, state_d;   // ST_*
+    reg [3:0]   op_q,    op_d;      // opcode of the packet being collected (OP_TASK, OP_REG, OP_CAN), or of the
+                                    // status request in ST_STATUS (OP_STATUS, OP_CANST)
     reg [3:0]   left_q,  left_d;    // payload words still to come, 1 .. 12 in ST_PAY
     reg [191:0] pay_q,   pay_d;     // payload shift register, first word ends up in [191:176] (TASK)
     reg         we_q,    we_d;      // register write strobe
@@ -100,6 +115,14 @@ module host_rx (
                         left_d  = LEN_REG[3:0];
                     end else if (h_mag == MAGIC && h_op == OP_STATUS && h_len == LEN_NONE) begin
                         state_d = ST_STATUS;
+                        op_d    = OP_STATUS;
+                    end else if (h_mag == MAGIC && h_op == OP_CAN && h_len == LEN_CAN) begin
+                        state_d = ST_PAY;
+                        op_d    = OP_CAN;
+                        left_d  = LEN_CAN[3:0];
+                    end else if (h_mag == MAGIC && h_op == OP_CANST && h_len == LEN_NONE) begin
+                        state_d = ST_STATUS;
+                        op_d    = OP_CANST;
                     end else if (h_mag == MAGIC && h_op == OP_NOP && h_len == LEN_NONE) begin
                         state_d = ST_HDR;
                     end else if (err_q != 16'hFFFF) begin
@@ -114,6 +137,8 @@ module host_rx (
                     if (left_q == CNT_ONE) begin
                         if (op_q == OP_TASK) begin
                             state_d = ST_TASK;
+                        end else if (op_q == OP_CAN) begin
+                            state_d = ST_CAN;
                         end else begin
                             state_d = ST_HDR;
                             we_d    = 1'b1;
@@ -128,6 +153,11 @@ module host_rx (
             end
             ST_STATUS: begin
                 if (status_ack_i) begin
+                    state_d = ST_HDR;
+                end
+            end
+            ST_CAN: begin
+                if (can_ready_i) begin
                     state_d = ST_HDR;
                 end
             end
@@ -186,6 +216,14 @@ module host_rx (
 
     assign status_req_o  = (state_q == ST_STATUS);
     assign err_cnt_o     = err_q;
+
+    // CAN_FRAME payload (in pay_q[79:0]): p0 = {ign, dlc[3:0], id[10:0]}, p1..p4 = data[63:0], most significant
+    // word first (byte 0 of the frame in p1[15:8]). A DLC above 8 reaches the node, which refuses and counts it.
+    assign can_valid_o   = (state_q == ST_CAN);
+    assign can_id_o      = pay_q[74:64];
+    assign can_dlc_o     = pay_q[78:75];
+    assign can_data_o    = pay_q[63:0];
+    assign status_can_o  = (op_q == OP_CANST);
 
     // Payload bits no field uses (TASK; REG_WRITE reuses pay_q[47:0]): documented as ignored, "send 0".
     wire unused_ign = &{1'b0, pay_q[191:188], pay_q[159:156], pay_q[127:124], pay_q[95:92], pay_q[63],

@@ -8,7 +8,8 @@
 // the core's own rule (a counted, flagged PIXDROP event, SPEC.md section 6).
 //
 // Header word: [15:12] 4'hA, [11:8] type, [7:0] tag. RESULT (type 1, tag = task id, 10 payload words),
-// PIXEL (type 2, tag = task id, 2 words), STATUS (type 3, tag = reply sequence number, 8 words).
+// PIXEL (type 2, tag = task id, 2 words), STATUS (type 3, tag = reply sequence number, 8 words), CAN_STATUS
+// (type 4, tag = reply sequence number, shared with STATUS, 9 words: the CAN node's state and counters).
 `default_nettype none
 `timescale 1ns/1ps
 
@@ -53,6 +54,26 @@ module host_tx #(
     input  wire [5:0]  delay_i,
     input  wire [15:0] rx_err_i,         // host_rx bad-header counter
 
+    // CAN node snapshot (rtl/CAN_SPEC.md section 6), sent instead of STATUS when status_can_i.
+    input  wire        status_can_i,     // the pending request is a CAN_STATUS_REQ
+    input  wire [1:0]  can_state_i,
+    input  wire [8:0]  can_tec_i,
+    input  wire [7:0]  can_rec_i,
+    input  wire [3:0]  can_q_level_i,
+    input  wire [2:0]  can_flags_i,
+    input  wire [3:0]  can_mode_i,
+    input  wire [15:0] can_txok_i,
+    input  wire [15:0] can_rxok_i,
+    input  wire [7:0]  can_ovf_i,
+    input  wire [7:0]  can_rej_i,
+    input  wire [7:0]  can_arb_i,
+    input  wire [7:0]  can_bit_i,
+    input  wire [7:0]  can_ack_i,
+    input  wire [7:0]  can_stuff_i,
+    input  wire [7:0]  can_form_i,
+    input  wire [7:0]  can_crc_i,
+    input  wire [7:0]  can_busoff_i,
+
     // Word stream to the FX2 PHY.
     output wire        tx_valid_o,
     input  wire        tx_ready_i,
@@ -72,9 +93,11 @@ module host_tx #(
     localparam [3:0] TY_RESULT  = 4'h1;
     localparam [3:0] TY_PIXEL   = 4'h2;
     localparam [3:0] TY_STATUS  = 4'h3;
+    localparam [3:0] TY_CANST   = 4'h4;
     localparam [3:0] WORDS_RES  = 4'd11;   // header + 10
     localparam [3:0] WORDS_PIX  = 4'd3;    // header + 2
     localparam [3:0] WORDS_STAT = 4'd9;    // header + 8
+    localparam [3:0] WORDS_CAN  = 4'd10;   // header + 9
     localparam [7:0] PROTO_VERSION = 8'd1;
     localparam [7:0] PIN_LAT    = PIN_LATENCY;
 
@@ -108,6 +131,21 @@ module host_tx #(
                 left_d = left_q - CNT_ONE;
                 send_d = (left_q != CNT_ONE);
             end
+        end else if (pick_status && status_can_i) begin
+            send_d = 1'b1;
+            left_d = WORDS_CAN;
+            seq_d  = seq_q + SEQ_ONE;
+            sr_d   = {MAGIC, TY_CANST, seq_q,
+                      can_state_i, 1'b0, can_tec_i, can_q_level_i,
+                      can_rec_i, 1'b0, can_flags_i, can_mode_i,
+                      can_txok_i,
+                      can_rxok_i,
+                      can_ovf_i, can_rej_i,
+                      can_arb_i, can_bit_i,
+                      can_ack_i, can_stuff_i,
+                      can_form_i, can_crc_i,
+                      can_busoff_i, 8'h00,
+                      16'h0};
         end else if (pick_status) begin
             send_d = 1'b1;
             left_d = WORDS_STAT;

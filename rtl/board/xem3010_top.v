@@ -17,8 +17,11 @@
 //   status). This needs FX2 firmware of our own (slave FIFO, EP2 OUT / EP6 IN, external IFCLK); the Opal Kelly
 //   FrontPanel firmware and its FPGA-side HDL (okHost & co.) are proprietary netlists that cannot be used in this
 //   open flow, so the FrontPanel API does not talk to this design.
-// * No CAN: the scan core has no CAN controller (CAN is the microcontroller's job, DESIGN.md); no CAN pin is
-//   driven or reserved.
+// * CAN (issue 13 part 5): the CAN 2.0A position transmitter can_tx (rtl/can/can_tx.v, rtl/CAN_SPEC.md) at its
+//   default bit timing (1 Mbit/s at 25 MHz). Its transmit queue is fed by the host's CAN_FRAME packets (host_rx
+//   holds a frame until the queue has room: nothing is lost), its state and counters go to the host in a
+//   CAN_STATUS packet (on CAN_STATUS_REQ; reading clears the sticky flags). can_tx_o / can_rx_i go to a CAN
+//   transceiver (TXD / RXD); can_rx_i is synchronised by two registers.
 // * LEDs (active low): 0 heartbeat, 1 clock locked, 2 busy, 3 reset, 7..4 err[3:0] (err[4] XFSAT: STATUS only).
 `default_nettype none
 `timescale 1ns/1ps
@@ -59,7 +62,11 @@ module xem3010_top #(
     output wire        fx2_pktend_n_o,    // PKTEND#
     input  wire        fx2_flaga_i,       // FLAGA = EP2 empty flag, active low
     input  wire        fx2_flagb_i,       // FLAGB = EP6 full flag, active low
-    output wire        hi_muxsel_o        // XEM3010 host-bus mux select: held 0, as in Opal Kelly's designs
+    output wire        hi_muxsel_o,       // XEM3010 host-bus mux select: held 0, as in Opal Kelly's designs
+
+    // CAN transceiver (pins assumed, see xem3010.ucf).
+    output wire        can_tx_o,          // TXD, 1 = recessive
+    input  wire        can_rx_i           // RXD, 1 = recessive
 );
 
 `ifndef SYNTHESIS
@@ -194,7 +201,13 @@ module xem3010_top #(
         .reg_wdata_o   (reg_wdata),
         .status_req_o  (status_req),
         .status_ack_i  (status_ack),
-        .err_cnt_o     (rx_err)
+        .err_cnt_o     (rx_err),
+        .can_valid_o   (can_valid),
+        .can_ready_i   (can_ready),
+        .can_id_o      (can_id),
+        .can_dlc_o     (can_dlc),
+        .can_data_o    (can_data),
+        .status_can_o  (status_can)
     );
 
     // ---------------------------------------------------------------- scan core
@@ -298,9 +311,80 @@ module xem3010_top #(
         .cnt_xfsat_i   (cnt_xfsat),
         .delay_i       (delay),
         .rx_err_i      (rx_err),
+        .status_can_i  (status_can),
+        .can_state_i   (can_state),
+        .can_tec_i     (can_tec),
+        .can_rec_i     (can_rec),
+        .can_q_level_i (can_q_level),
+        .can_flags_i   (can_flags),
+        .can_mode_i    (can_mode),
+        .can_txok_i    (can_txok),
+        .can_rxok_i    (can_rxok),
+        .can_ovf_i     (can_ovf),
+        .can_rej_i     (can_rej),
+        .can_arb_i     (can_arb),
+        .can_bit_i     (can_bit),
+        .can_ack_i     (can_ack),
+        .can_stuff_i   (can_stuff),
+        .can_form_i    (can_form),
+        .can_crc_i     (can_crc),
+        .can_busoff_i  (can_busoff),
         .tx_valid_o    (tx_valid),
         .tx_ready_i    (tx_ready),
         .tx_data_o     (tx_data)
+    );
+
+    // ---------------------------------------------------------------- CAN node (issue 13 part 5)
+    wire        can_valid, can_ready, status_can;
+    wire [10:0] can_id;
+    wire [3:0]  can_dlc;
+    wire [63:0] can_data;
+    wire [1:0]  can_state;
+    wire [8:0]  can_tec;
+    wire [7:0]  can_rec;
+    wire [3:0]  can_q_level;
+    wire [2:0]  can_flags;
+    wire [3:0]  can_mode;
+    wire [15:0] can_txok, can_rxok;
+    wire [7:0]  can_ovf, can_rej, can_arb, can_bit, can_ack, can_stuff, can_form, can_crc, can_busoff;
+    reg  [1:0]  can_rx_s;   // RXD synchroniser (the transceiver is asynchronous to clk)
+
+    always @(posedge clk) begin
+        can_rx_s <= {can_rx_s[0], can_rx_i};
+    end
+
+    // The queue holds 8 frames (q_level 0 .. 8): a frame is offered until there is room, so q_we never overflows.
+    assign can_ready = (can_q_level != 4'd8);
+
+    can_tx u_can (
+        .clk_i        (clk),
+        .rst_i        (rst),
+        .rx_i         (can_rx_s[1]),
+        .cfg_we_i     (1'b0),
+        .cfg_i        (17'd0),
+        .q_we_i       (can_valid & can_ready),
+        .q_id_i       (can_id),
+        .q_dlc_i      (can_dlc),
+        .q_data_i     (can_data),
+        .flags_clr_i  (status_req & status_ack & status_can),
+        .tx_o         (can_tx_o),
+        .state_o      (can_state),
+        .tec_o        (can_tec),
+        .rec_o        (can_rec),
+        .q_level_o    (can_q_level),
+        .flags_o      (can_flags),
+        .ovf_cnt_o    (can_ovf),
+        .rej_cnt_o    (can_rej),
+        .txok_cnt_o   (can_txok),
+        .rxok_cnt_o   (can_rxok),
+        .arb_cnt_o    (can_arb),
+        .bit_cnt_o    (can_bit),
+        .ack_cnt_o    (can_ack),
+        .stuff_cnt_o  (can_stuff),
+        .form_cnt_o   (can_form),
+        .crc_cnt_o    (can_crc),
+        .busoff_cnt_o (can_busoff),
+        .mode_o       (can_mode)
     );
 
     // ---------------------------------------------------------------- LEDs

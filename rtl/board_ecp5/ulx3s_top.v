@@ -149,8 +149,22 @@ module ulx3s_top #(
         .reg_wdata_o   (reg_wdata),
         .status_req_o  (status_req),
         .status_ack_i  (status_ack),
-        .err_cnt_o     (host_rx_err)
+        .err_cnt_o     (host_rx_err),
+        .can_valid_o   (can_valid),
+        .can_ready_i   (1'b1),
+        .can_id_o      (can_id),
+        .can_dlc_o     (can_dlc),
+        .can_data_o    (can_data),
+        .status_can_o  (status_can)
     );
+
+    // No CAN node on this board (issue 13 part 5 puts it on the XEM3010 only): a CAN_FRAME packet is consumed
+    // and dropped, a CAN_STATUS_REQ is answered with an all-zero CAN_STATUS packet (txok 0: nothing was sent).
+    wire        can_valid, status_can;
+    wire [10:0] can_id;
+    wire [3:0]  can_dlc;
+    wire [63:0] can_data;
+    wire        unused_can = &{1'b0, can_valid, can_id, can_dlc, can_data};
 
     // ---------------------------------------------------------------- scan core
     wire        res_valid, res_ready;
@@ -253,6 +267,24 @@ module ulx3s_top #(
         .cnt_xfsat_i   (cnt_xfsat),
         .delay_i       (delay),
         .rx_err_i      (link_err_q),
+        .status_can_i  (status_can),
+        .can_state_i   (2'd0),
+        .can_tec_i     (9'd0),
+        .can_rec_i     (8'd0),
+        .can_q_level_i (4'd0),
+        .can_flags_i   (3'd0),
+        .can_mode_i    (4'd0),
+        .can_txok_i    (16'd0),
+        .can_rxok_i    (16'd0),
+        .can_ovf_i     (8'd0),
+        .can_rej_i     (8'd0),
+        .can_arb_i     (8'd0),
+        .can_bit_i     (8'd0),
+        .can_ack_i     (8'd0),
+        .can_stuff_i   (8'd0),
+        .can_form_i    (8'd0),
+        .can_crc_i     (8'd0),
+        .can_busoff_i  (8'd0),
         .tx_valid_o    (tx_valid),
         .tx_ready_i    (tx_ready),
         .tx_data_o     (tx_data)

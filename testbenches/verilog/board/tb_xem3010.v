@@ -46,8 +46,11 @@ module tb_xem3010;
         .fx2_pktend_n_o (pktend_n),
         .fx2_flaga_i    (flaga),
         .fx2_flagb_i    (flagb),
-        .hi_muxsel_o    (muxsel)
+        .hi_muxsel_o    (muxsel),
+        .can_tx_o       (can_tx),
+        .can_rx_i       (can_tx)      // transceiver loopback, no other node on the bus (nobody ACKs)
     );
+    wire can_tx;
 
     fx2_model #(.PKT_WORDS(8), .NBUF(2), .FX2_DELAY(8)) fx (
         .ifclk       (ifclk),
@@ -102,6 +105,14 @@ module tb_xem3010;
         fx.ep2_push(16'hA300);
     endtask
 
+    task send_can(input [10:0] id, input [3:0] dlc, input [63:0] data);
+        begin
+            fx.ep2_push(16'hA405);
+            fx.ep2_push({1'b0, dlc, id});
+            fx.ep2_push(data[63:48]); fx.ep2_push(data[47:32]); fx.ep2_push(data[31:16]); fx.ep2_push(data[15:0]);
+        end
+    endtask
+
     // ------------------------------------------------------------------------------------------ FPGA -> host
     reg         drain = 1'b0;           // the host reads EP6
     reg  [15:0] pkt [0:10];   // longest packet: RESULT, 11 words
@@ -118,6 +129,8 @@ module tb_xem3010;
     reg  [13:0] p_index [0:1023], p_value [0:1023];
     reg         p_last [0:1023];
     reg  [15:0] s_word [0:8];            // last STATUS packet, header included
+    reg  [15:0] c_word [0:9];            // last CAN_STATUS packet, header included
+    integer     n_cstat = 0;
 
     task take_word(input [15:0] w);
         integer k;
@@ -132,6 +145,7 @@ module tb_xem3010;
                         4'h1: pneed = 11;
                         4'h2: pneed = 3;
                         4'h3: pneed = 9;
+                        4'h4: pneed = 10;
                         default: begin
                             pneed = 0;
                             fails = fails + 1;
@@ -167,6 +181,10 @@ module tb_xem3010;
                         p_index[n_pix] = pkt[1][13:0];
                         p_value[n_pix] = pkt[2][13:0];
                         n_pix = n_pix + 1;
+                    end
+                    4'h4: begin
+                        for (k = 0; k < 10; k = k + 1) c_word[k] = pkt[k];
+                        n_cstat = n_cstat + 1;
                     end
                     default: begin
                         for (k = 0; k < 9; k = k + 1) s_word[k] = pkt[k];
@@ -419,6 +437,52 @@ module tb_xem3010;
         check(s_word[2] == 16'd0 && s_word[3] == 16'd0 && s_word[4] == 16'd0 && s_word[5] == 16'd0 &&
               s_word[6] == 16'd0, "STATUS error counters 0");
         check(s_word[7] == 1 + NJUNK, "STATUS 1 + NJUNK bad headers counted");
+
+        // 9. CAN: a CAN_FRAME packet comes out on CAN_TX (SOF, identifier, RTR, IDE, r0, DLC after destuffing,
+        //    25 clocks per bit at the default 1 Mbit/s); with nobody to ACK, CAN_STATUS shows the frame still
+        //    queued, ACK errors counted, nothing sent.
+        send_can(11'h123, 4'd8, 64'h0011_2233_4455_6677);
+        begin : can_check
+            integer c, nb, run;
+            reg [18:0] bits;
+            reg last;
+            c = 0;
+            while (can_tx !== 1'b0 && c < 4000) begin
+                @(posedge clk1);
+                c = c + 1;
+            end
+            check(c < 4000, "CAN: SOF on CAN_TX after a CAN_FRAME packet");
+            repeat (12) @(posedge clk1);
+            nb = 0; run = 0; last = 1'b1;
+            while (nb < 19) begin
+                if (run == 5) begin
+                    check(can_tx != last, "CAN: stuff bit after 5 equal bits");
+                    run = 1;
+                    last = can_tx;
+                end else begin
+                    bits = {bits[17:0], can_tx};
+                    run = (nb != 0 && can_tx == last) ? run + 1 : 1;
+                    last = can_tx;
+                    nb = nb + 1;
+                end
+                repeat (25) @(posedge clk1);
+            end
+            check(bits[18] == 1'b0 && bits[17:7] == 11'h123 && bits[6:4] == 3'b000 && bits[3:0] == 4'd8,
+                  "CAN: SOF, id 0x123, RTR/IDE/r0 dominant, DLC 8 on CAN_TX");
+        end
+        repeat (4000) @(posedge clk1);   // past the ACK slot of the first attempt (~130 bits of 25 clocks)
+        fx.ep2_push(16'hA500);   // CAN_STATUS_REQ
+        begin : can_status_wait
+            integer c;
+            c = 0;
+            while (n_cstat < 1 && c < 2000) begin
+                @(posedge clk1);
+                c = c + 1;
+            end
+        end
+        check(n_cstat == 1 && c_word[0] == 16'hA402, "CAN_STATUS packet, sequence 2 (shared with STATUS)");
+        check(c_word[1][3:0] == 4'd1 && c_word[3] == 16'd0, "CAN_STATUS: the frame is still queued, txok 0");
+        check(c_word[7][15:8] != 8'd0, "CAN_STATUS: ACK errors counted (nobody ACKs)");
 
         repeat (400) @(posedge clk1);   // let the PHY commit the last short packet
         check(fx.errors == 0, "no FX2 protocol violation");
