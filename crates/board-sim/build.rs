@@ -1,5 +1,6 @@
 //! Verilates the XEM3010 board top (`rtl/board/xem3010_top.v` with `rtl/*.v`) inside the simulation wrapper
-//! `rtl/xem3010_sim.v` (it resolves the FX2 data bus, see there) through vl-bind. One model at C++ -O1 (the board
+//! `rtl/xem3010_sim.v` (it resolves the FX2 data bus, see there) through vl-bind; the top holds the CAN node
+//! `rtl/can/can_tx.v`. One model at C++ -O1 (the board
 //! runs protocol tests, not long experiments: -O1 halves the build time of -O3), untraced unless the `trace`
 //! feature is on.
 
@@ -29,6 +30,7 @@ fn main() {
     let mut files = vec![rtl.join("lint.vlt")];
     files.extend(vfiles(&rtl));
     files.extend(vfiles(&rtl.join("board")));
+    files.extend(vfiles(&rtl.join("can")));
     files.push(manifest.join("rtl/xem3010_sim.v"));
     let board = |name: &str| {
         Model::new("xem3010_sim", name)

@@ -33,7 +33,9 @@ module xem3010_sim #(
     output wire        fx2_pktend_n_o,
     input  wire        fx2_flaga_i,
     input  wire        fx2_flagb_i,
-    output wire        hi_muxsel_o
+    output wire        hi_muxsel_o,
+    output wire        can_tx_o,       // CAN transceiver TXD / RXD (the bus model is the caller's)
+    input  wire        can_rx_i
 );
     wire [15:0] fd;
     assign fd = ~fx2_sloe_n_o ? fx2_fd_i : 16'bz;
@@ -58,7 +60,9 @@ module xem3010_sim #(
         .fx2_pktend_n_o (fx2_pktend_n_o),
         .fx2_flaga_i    (fx2_flaga_i),
         .fx2_flagb_i    (fx2_flagb_i),
-        .hi_muxsel_o    (hi_muxsel_o)
+        .hi_muxsel_o    (hi_muxsel_o),
+        .can_tx_o       (can_tx_o),
+        .can_rx_i       (can_rx_i)
     );
 
     assign fpga_fd_o    = u_top.fd_out;

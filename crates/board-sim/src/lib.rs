@@ -14,8 +14,9 @@
 //!   or with nothing to commit, two drivers on FD).
 //! * [`Board`]: the two wired together with an ADC source (a function of the DAC pins), stepped N cycles at a
 //!   time, with a byte-free word view of the FIFOs: [`Board::host_write`] queues words into EP2,
-//!   [`Board::host_read`] takes the committed EP6 words; [`proto`] encodes TASK / REG_WRITE / STATUS_REQ packets
-//!   and decodes RESULT / PIXEL / STATUS packets.
+//!   [`Board::host_read`] takes the committed EP6 words; [`proto`] encodes TASK / REG_WRITE / STATUS_REQ /
+//!   CAN_FRAME / CAN_STATUS_REQ packets and decodes RESULT / PIXEL / STATUS / CAN_STATUS packets. The CAN pins
+//!   are [`Board::can_tx`] / [`Board::set_can_rx`] (idle recessive): the bus model is the caller's.
 //!
 //! ```no_run
 //! use board_sim::{proto, Board};
@@ -247,6 +248,7 @@ impl Board {
         let last = *model.outputs();
         let mut inputs = pins::Inputs::default();
         inputs.set_reset(false);
+        inputs.can_rx_i = 1; // CAN bus recessive (idle) until a caller drives it
         Ok(Board {
             model,
             fx2: Fx2::new(PKT_WORDS, 2)?,
@@ -266,6 +268,17 @@ impl Board {
     /// Hold the push button (reset) down or release it.
     pub fn set_button(&mut self, pressed: bool) {
         self.inputs.set_reset(pressed);
+    }
+
+    /// The CAN transceiver's RXD before the next edge (`true` = recessive, the default). The board top
+    /// synchronises it with two registers; a bus model sets it each edge from `can_tx()` and the other nodes.
+    pub fn set_can_rx(&mut self, recessive: bool) {
+        self.inputs.can_rx_i = recessive as u8;
+    }
+
+    /// The CAN TXD pin after the last edge (`true` = recessive).
+    pub fn can_tx(&self) -> bool {
+        self.last.can_tx_o & 1 != 0
     }
 
     /// Whether the host keeps reading EP6 (default): off, EP6 fills and the FPGA must stop writing.

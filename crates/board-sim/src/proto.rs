@@ -43,6 +43,25 @@ pub fn status_req() -> [u16; 1] {
     [header(0x3, 0)]
 }
 
+/// CAN_FRAME packet (6 words): a frame for the CAN node's transmit queue. `id` 11 bits, `dlc` 4 bits (the node
+/// refuses and counts a DLC above 8), `data` byte 0 in bits 63..56 (rtl/CAN_SPEC.md queue port).
+pub fn can_frame(id: u16, dlc: u8, data: u64) -> [u16; 6] {
+    [
+        header(0x4, 5),
+        (((dlc & 0xF) as u16) << 11) | (id & 0x7FF),
+        (data >> 48) as u16,
+        (data >> 32) as u16,
+        (data >> 16) as u16,
+        data as u16,
+    ]
+}
+
+/// CAN_STATUS_REQ packet (1 word): the FPGA answers with one CAN_STATUS packet (and clears the node's sticky
+/// flags).
+pub fn can_status_req() -> [u16; 1] {
+    [header(0x5, 0)]
+}
+
 /// NOP packet (1 word).
 pub fn nop() -> [u16; 1] {
     [header(0x0, 0)]
@@ -66,12 +85,38 @@ pub struct Status {
     pub proto_version: u8,
 }
 
+/// A CAN_STATUS packet's fields (the CAN node's outputs, rtl/CAN_SPEC.md section 6).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct CanStatus {
+    /// Reply sequence number, shared with STATUS.
+    pub seq: u8,
+    /// 0 error-active, 1 error-passive, 2 bus-off.
+    pub state: u8,
+    pub tec: u16,
+    pub rec: u8,
+    pub q_level: u8,
+    pub flags: u8,
+    pub mode: u8,
+    pub txok: u16,
+    pub rxok: u16,
+    pub ovf: u8,
+    pub rej: u8,
+    pub arb: u8,
+    pub bit: u8,
+    pub ack: u8,
+    pub stuff: u8,
+    pub form: u8,
+    pub crc: u8,
+    pub busoff: u8,
+}
+
 /// One FPGA -> host packet.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Packet {
     Result(ResultRecord),
     Pixel(Pixel),
     Status(Status),
+    CanStatus(CanStatus),
 }
 
 /// A word where a header was expected.
@@ -80,7 +125,11 @@ pub struct BadHeader(pub u16);
 
 impl std::fmt::Display for BadHeader {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "EP6 word {:#06x} is not a RESULT (0xA1..), PIXEL (0xA2..) or STATUS (0xA3..) header", self.0)
+        write!(
+            f,
+            "EP6 word {:#06x} is not a RESULT (0xA1..), PIXEL (0xA2..), STATUS (0xA3..) or CAN_STATUS (0xA4..) header",
+            self.0
+        )
     }
 }
 
@@ -105,6 +154,7 @@ impl Decoder {
             (SYNC, 1) => 11,
             (SYNC, 2) => 3,
             (SYNC, 3) => 9,
+            (SYNC, 4) => 10,
             _ => {
                 self.buf.pop_front();
                 return Some(Err(BadHeader(h)));
@@ -126,6 +176,26 @@ impl Decoder {
                 nabove: w[10] & 0x7FFF,
             }),
             2 => Packet::Pixel(Pixel { id: tag, last: w[1] & 0x8000 != 0, index: w[1] & 0x3FFF, value: w[2] & 0x3FFF }),
+            4 => Packet::CanStatus(CanStatus {
+                seq: tag,
+                state: (w[1] >> 14) as u8,
+                tec: (w[1] >> 4) & 0x1FF,
+                q_level: (w[1] & 0xF) as u8,
+                rec: (w[2] >> 8) as u8,
+                flags: ((w[2] >> 4) & 7) as u8,
+                mode: (w[2] & 0xF) as u8,
+                txok: w[3],
+                rxok: w[4],
+                ovf: (w[5] >> 8) as u8,
+                rej: w[5] as u8,
+                arb: (w[6] >> 8) as u8,
+                bit: w[6] as u8,
+                ack: (w[7] >> 8) as u8,
+                stuff: w[7] as u8,
+                form: (w[8] >> 8) as u8,
+                crc: w[8] as u8,
+                busoff: (w[9] >> 8) as u8,
+            }),
             _ => Packet::Status(Status {
                 seq: tag,
                 busy: w[1] & 0x8000 != 0,
@@ -174,6 +244,39 @@ mod tests {
         assert_eq!(&p[9..13], &[0x7FFF, 0xBEEF, 0x3FFF, 0x4237]);
         assert_eq!(reg_write(0x1F, 0x1234_5678), [0xA203, 0x000F, 0x1234, 0x5678]);
         assert_eq!(status_req(), [0xA300]);
+        assert_eq!(can_frame(0x7A5, 8, 0x0011_2233_4455_6677), [0xA405, 0x47A5, 0x0011, 0x2233, 0x4455, 0x6677]);
+        assert_eq!(can_status_req(), [0xA500]);
+    }
+
+    #[test]
+    fn can_status_fields_as_the_readme_table() {
+        // p0 {state 2, -, tec 0x1A5, q_level 7}, p1 {rec 0x81, -, flags 5, mode 8}, then the counters.
+        let w = [0xA4_09, 0x9A57, 0x8158, 0x1234, 0x5678, 0x0102, 0x0304, 0x0506, 0x0708, 0x0900];
+        let mut d = Decoder::default();
+        d.push(&w[..9]);
+        assert_eq!(d.next_packet(), None, "CAN_STATUS incomplete");
+        d.push(&w[9..]);
+        let want = CanStatus {
+            seq: 9,
+            state: 2,
+            tec: 0x1A5,
+            rec: 0x81,
+            q_level: 7,
+            flags: 5,
+            mode: 8,
+            txok: 0x1234,
+            rxok: 0x5678,
+            ovf: 1,
+            rej: 2,
+            arb: 3,
+            bit: 4,
+            ack: 5,
+            stuff: 6,
+            form: 7,
+            crc: 8,
+            busoff: 9,
+        };
+        assert_eq!(d.next_packet(), Some(Ok(Packet::CanStatus(want))));
     }
 
     #[test]

@@ -99,6 +99,7 @@ fn collect(b: &mut Board, max: u64, want: usize) -> (Vec<ResultRecord>, Vec<Pixe
                 Packet::Result(r) => res.push(r),
                 Packet::Pixel(p) => pix.push(p),
                 Packet::Status(s) => st.push(s),
+                Packet::CanStatus(c) => panic!("CAN_STATUS nobody asked for: {c:?}"),
             }
         }
         // Done: every result in, and 20 us without a word (PKTEND fires after 10 us idle).
