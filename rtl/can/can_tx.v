@@ -92,8 +92,12 @@ module can_tx (
     wire passive = (tec > 9'd127) || (rec > 8'd127);
 
     // ---------------------------------------------------------------- frame geometry (section 3)
-    wire [3:0] dlc_min = (dlc > 4'd8) ? 4'd8 : dlc;
-    wire [6:0] d_end = rtr ? 7'd19 : (7'd19 + {dlc_min, 3'b000});
+    // d_end = rtr ? 19 : 19 + 8 * min(dlc, 8), kept in a register loaded from the next rtr / dlc at every edge
+    // they are loaded (so it always equals that function of rtr and dlc): the adder is off the critical path
+    // (dlc -> d_end -> comparisons -> tx_q, make synth's depth estimate).
+    reg  [6:0] d_end;
+    // A transmitter's d: from the queue head's DLC (the queue holds DLC 0..8 only, min kept for safety).
+    wire [6:0] d_tx = 7'd19 + {((h_dlc > 4'd8) ? 4'd8 : h_dlc), 3'b000};
 
     // Frame bit of the head at destuffed index k (transmitter), from the frame layout and the running CRC.
     function frame_bit;
@@ -149,7 +153,6 @@ module can_tx (
     reg        pop, tick, sample, newbit, edge_seen, do_normal, b, t, take, err;
     reg        e_bit, e_ack, e_stuff, e_form, e_crc, e_arb, e_txok, e_rxok, e_busoff, start, start_tx;
     reg [6:0]  early;
-    reg [6:0]  d_n;
     reg [3:0]  crc_ix;
     reg [8:0]  tec_tmp;
 
@@ -160,7 +163,7 @@ module can_tx (
         pop = 1'b0; sample = 1'b0; newbit = 1'b0; do_normal = 1'b1; b = rx_i; t = 1'b1; take = 1'b0;
         err = 1'b0; e_bit = 1'b0; e_ack = 1'b0; e_stuff = 1'b0; e_form = 1'b0; e_crc = 1'b0; e_arb = 1'b0;
         e_txok = 1'b0; e_rxok = 1'b0; e_busoff = 1'b0; start = 1'b0; start_tx = 1'b0;
-        early = 7'd0; d_n = 7'd0; tec_tmp = 9'd0; crc_ix = 4'd0;
+        early = 7'd0; tec_tmp = 9'd0; crc_ix = 4'd0;
 
         // Time quanta and bit timing (section 2).
         tick = ({1'b0, presc} == brp - 7'd1);
@@ -325,15 +328,18 @@ module can_tx (
         // The driven bit at a new bit (section 5), from the state after this tick's sample (if any).
         if (newbit) begin
             pos_n = 6'd0; ext_n = 3'd0; shr_n = 3'd0;
-            d_n = rtr_n ? 7'd19 : (7'd19 + {((dlc_n > 4'd8) ? 4'd8 : dlc_n), 3'b000});
             case (mode_n)
                 M_EFLAG: tx_n = !efd_n;
                 M_IDLE: tx_n = !q_ne;
                 M_FRAME: begin
+                    // The d of the next rtr / dlc (rtr_n ? 19 : 19 + 8 * min(dlc_n, 8)) where it matters, from shorter paths (timing, see d_end): a transmitter's
+                    // received RTR / DLC equal the head's (RTR dominant, h_dlc <= 8) or a bit error has left
+                    // M_FRAME, and d only matters from index 19 on; a receiver's differs from d_end only at a
+                    // tick sampling index 12 or 15..18, where idx_n <= 19 < d + 16.
                     if (txing_n) begin
-                        if (run_n == 3'd5 && idx_n <= d_n + 7'd15) tx_n = !last_n;
-                        else tx_n = frame_bit(idx_n, d_n, crc_n, h_id, h_dlc, h_data);
-                    end else tx_n = !(idx_n == d_n + 7'd16 && crcok_n);
+                        if (run_n == 3'd5 && idx_n <= d_tx + 7'd15) tx_n = !last_n;
+                        else tx_n = frame_bit(idx_n, d_tx, crc_n, h_id, h_dlc, h_data);
+                    end else tx_n = !(idx_n == d_end + 7'd16 && crcok_n);
                 end
                 default: tx_n = 1'b1;
             endcase
@@ -350,6 +356,7 @@ module can_tx (
             presc <= 6'd0; pos <= 6'd0; ext <= 3'd0; shr <= 3'd0; sync_done <= 1'b0; prev_rx <= 1'b1;
             tx_q <= 1'b1; mode <= M_INTEG; cnt <= 5'd0; boc <= 7'd0; txing <= 1'b0; idx <= 7'd0; run <= 3'd0;
             last <= 1'b0; crc <= 15'd0; crc_ok <= 1'b0; rtr <= 1'b0; eflag_dom <= 1'b0; dlc <= 4'd0;
+            d_end <= 7'd19;
             tec <= 9'd0; rec <= 8'd0; qwp <= 3'd0; qrp <= 3'd0; qlevel <= 4'd0; flags <= 3'd0;
             ovf_cnt <= 8'd0; rej_cnt <= 8'd0; arb_cnt <= 8'd0; bit_cnt <= 8'd0; ack_cnt <= 8'd0;
             stuff_cnt <= 8'd0; form_cnt <= 8'd0; crc_cnt <= 8'd0; busoff_cnt <= 8'd0;
@@ -364,6 +371,7 @@ module can_tx (
                 prev_rx <= prev_n; tx_q <= tx_n; mode <= mode_n; cnt <= cnt_n; boc <= boc_n; txing <= txing_n;
                 idx <= idx_n; run <= run_n; last <= last_n; crc <= crc_n; crc_ok <= crcok_n; rtr <= rtr_n;
                 dlc <= dlc_n; eflag_dom <= efd_n; tec <= tec_n; rec <= rec_n;
+                d_end <= rtr_n ? 7'd19 : (7'd19 + {((dlc_n > 4'd8) ? 4'd8 : dlc_n), 3'b000});
                 if (e_arb) arb_cnt <= sat8(arb_cnt);
                 if (e_bit) bit_cnt <= sat8(bit_cnt);
                 if (e_ack) ack_cnt <= sat8(ack_cnt);

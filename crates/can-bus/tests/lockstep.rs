@@ -44,6 +44,18 @@ fn lockstep_with_faults_arbitration_and_busoff() {
     let t = BitTiming { brp: 3, tseg1: 5, tseg2: 4, sjw: 2 };
     let faults = Faults { p_bit_error: 0.5, p_compete: 0.2, compete_ids: vec![0x0FF], seed: 3, ..Default::default() };
     run(t, faults, 600_000, 5_000);
+    // SJW = TSEG2 (legal, CAN_SPEC section 2): after an early edge the sample point and the bit end can fall on
+    // one tick, where the next RTR / DLC differ from the registered ones (the case can_tx's d_tx / d_end rely on).
+    let t = BitTiming { brp: 1, tseg1: 5, tseg2: 2, sjw: 2 };
+    let faults = Faults {
+        p_bit_error: 0.4,
+        p_no_ack: 0.1,
+        p_compete: 0.3,
+        compete_ids: vec![0x0FF, 0x050],
+        seed: 9,
+        ..Default::default()
+    };
+    run(t, faults, 600_000, 1_500);
 }
 
 #[test]
@@ -83,4 +95,33 @@ fn lockstep_busoff_and_recovery() {
     }
     assert!(ls.mismatch.is_none(), "{:?}", ls.mismatch);
     assert_eq!(ls.golden.step(&CanInputs::idle(true)).rej_cnt, 3);
+}
+
+#[test]
+fn lockstep_every_dlc_with_faults() {
+    // DLC 0..=8 in turn (position frames are all DLC 8): the frame geometry (data end, CRC, ACK slot) moves with
+    // the DLC, in the transmitter and in the receiver of the second node's frames.
+    let faults = Faults {
+        p_bit_error: 0.2,
+        p_no_ack: 0.1,
+        p_compete: 0.3,
+        compete_ids: vec![0x050, 0x300],
+        seed: 21,
+        ..Default::default()
+    };
+    let mut bus = Bus::new(Lockstep::new(), BitTiming::default(), faults);
+    let mut n = 0usize;
+    for k in 0..600_000u64 {
+        if k % 1_500 == 0 && bus.dut_outputs().q_level < 8 {
+            let data: Vec<u8> = (0..(n % 9) as u8).map(|b| b.wrapping_mul(37) ^ n as u8).collect();
+            bus.queue(&Frame::new(0x120 + (n % 16) as u16, &data).unwrap());
+            n += 1;
+        }
+        bus.step();
+        if let Some(m) = &bus.dut.mismatch {
+            panic!("RTL and golden model differ at cycle {}: {m:?}", m.cycle);
+        }
+    }
+    let o = bus.dut_outputs();
+    assert!(o.txok_cnt >= 100 && o.rxok_cnt > 0, "{o:?}");
 }
