@@ -348,6 +348,7 @@ module xem3010_top #(
     wire [15:0] can_txok, can_rxok;
     wire [7:0]  can_ovf, can_rej, can_arb, can_bit, can_ack, can_stuff, can_form, can_crc, can_busoff;
     reg  [1:0]  can_rx_s;   // RXD synchroniser (the transceiver is asynchronous to clk)
+    initial can_rx_s = 2'b11;   // power-up (configuration) value: recessive
 
     always @(posedge clk) begin
         can_rx_s <= {can_rx_s[0], can_rx_i};

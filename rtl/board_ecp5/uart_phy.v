@@ -60,8 +60,14 @@ module uart_phy #(
     localparam [15:0] HALF_LAST = CLKS_PER_BIT / 2 - 1;     // start bit: to its middle
 
     // ---------------------------------------------------------------- synchronisers
-    reg [1:0] rxd_s = 2'b11;    // power-up idle (high)
-    reg [1:0] cts_s = 2'b11;    // power-up "host not ready"
+    // Power-up (configuration) values in an initial block, not on the declarations (Verilator >= 5.04x flags a
+    // declaration initialiser of a register an always block writes: PROCASSINIT; ARCHITECTURE.md, rtl/board).
+    reg [1:0] rxd_s;
+    reg [1:0] cts_s;
+    initial begin
+        rxd_s = 2'b11;    // idle (high)
+        cts_s = 2'b11;    // "host not ready"
+    end
     always @(posedge clk_i) begin
         rxd_s <= {rxd_s[0], rxd_i};
         cts_s <= {cts_s[0], cts_n_i};
