@@ -267,7 +267,9 @@ class Worker:
         return sorted(glob.glob(os.path.join(self.rtl, "*.v")))
 
     def board_files(self):
-        return sorted(glob.glob(os.path.join(self.rtl, "board", "*.v")))
+        # The XEM3010 top instantiates the CAN node (rtl/can/can_tx.v, issue 13 part 5).
+        return (sorted(glob.glob(os.path.join(self.rtl, "board", "*.v"))) +
+                sorted(glob.glob(os.path.join(self.rtl, "can", "*.v"))))
 
     def lint(self, board):
         vlt = os.path.join(self.rtl, LINT_VLT)
