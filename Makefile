@@ -131,14 +131,14 @@ sim-core: | $(HW_BUILD)
 sim-board: | $(HW_BUILD)
 	@command -v $(IVERILOG) >/dev/null 2>&1 || { \
 	    echo "sim-board: error: Icarus Verilog not found (Debian/Ubuntu: apt-get install iverilog)" >&2; exit 1; }
-	$(IVERILOG) -g2005 -Wall -s tb_xem3010 -o $(HW_BUILD)/tb_xem3010.vvp $(RTL_CORE) $(RTL_BOARD) $(BOARD_TB)
+	$(IVERILOG) -g2005 -Wall -I testbenches/verilog/common -s tb_xem3010 -o $(HW_BUILD)/tb_xem3010.vvp $(RTL_CORE) $(RTL_BOARD) $(BOARD_TB)
 	sh tools/vvp_run.sh $(VVP) $(HW_BUILD)/tb_xem3010.vvp tb_xem3010
 
 ECP5_TB := $(sort $(wildcard testbenches/verilog/board_ecp5/*.v))
 sim-ulx3s: | $(HW_BUILD)
 	@command -v $(IVERILOG) >/dev/null 2>&1 || { \
 	    echo "sim-ulx3s: error: Icarus Verilog not found (Debian/Ubuntu: apt-get install iverilog)" >&2; exit 1; }
-	$(IVERILOG) -g2005 -Wall -s tb_ulx3s -o $(HW_BUILD)/tb_ulx3s.vvp $(RTL_CORE) $(RTL_SHARED) $(RTL_ECP5) $(ECP5_TB)
+	$(IVERILOG) -g2005 -Wall -I testbenches/verilog/common -s tb_ulx3s -o $(HW_BUILD)/tb_ulx3s.vvp $(RTL_CORE) $(RTL_SHARED) $(RTL_ECP5) $(ECP5_TB)
 	sh tools/vvp_run.sh $(VVP) $(HW_BUILD)/tb_ulx3s.vvp tb_ulx3s
 
 clean-hw:

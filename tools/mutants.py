@@ -296,7 +296,10 @@ class Worker:
         times = {}
         for name, top, srcs in tbs:
             vvp = os.path.join(self.dir, top + ".vvp")
-            rc, out, t1 = run_proc(["iverilog", "-g2005", "-s", top, "-o", vvp] + srcs, self.dir, self.env(), 120)
+            # -I: the board testbenches' shared packet tasks (testbenches/verilog/common/host_packets.vh).
+            inc = os.path.join(ROOT, "testbenches", "verilog", "common")
+            rc, out, t1 = run_proc(["iverilog", "-g2005", "-I", inc, "-s", top, "-o", vvp] + srcs, self.dir,
+                                   self.env(), 120)
             if rc != 0:
                 return dict(status="STILLBORN", reason=f"iverilog {top}: " + out.strip()[:300]), times
             rc, out, t2 = run_proc(["vvp", "-n", vvp], self.dir, self.env(), self.timeouts.get(name, 300))

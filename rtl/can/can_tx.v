@@ -6,6 +6,7 @@
 // the protocol engine at the sample point, section 4; the driven bit at a new bit, section 5; the queue,
 // section 3), one clocked block registers it.
 `default_nettype none
+`timescale 1ns/1ps
 
 module can_tx (
     input  wire        clk_i,

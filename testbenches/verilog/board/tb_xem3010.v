@@ -28,6 +28,8 @@ module tb_xem3010;
     reg adc_from_y = 1'b0;   // step 7 wires the ADC to the DAC y pins instead
     assign adc_d = adc_from_y ? dac_y : dac_x;   // analog chain: ADC code = DAC code, zero delay
 
+    wire        can_tx;   // CAN TXD, looped back to RXD (step 9)
+
     xem3010_top #(.FX2_PKT_WORDS(8)) dut (
         .clk1_i         (clk1),
         .button_n_i     (1'b1),
@@ -50,7 +52,6 @@ module tb_xem3010;
         .can_tx_o       (can_tx),
         .can_rx_i       (can_tx)      // transceiver loopback, no other node on the bus (nobody ACKs)
     );
-    wire can_tx;
 
     fx2_model #(.PKT_WORDS(8), .NBUF(2), .FX2_DELAY(8)) fx (
         .ifclk       (ifclk),
@@ -75,126 +76,18 @@ module tb_xem3010;
         end
     endtask
 
-    // ------------------------------------------------------------------------------------------ host -> FPGA
-    task send_task(input [27:0] x, input [27:0] y, input [27:0] dx, input [27:0] dy, input [14:0] n,
-                   input [3:0] avg, input [15:0] settle, input [13:0] thr, input [7:0] id, input [1:0] mode,
-                   input cont);
-        begin
-            fx.ep2_push(16'hA10C);
-            fx.ep2_push({4'h0, x[27:16]});  fx.ep2_push(x[15:0]);
-            fx.ep2_push({4'h0, y[27:16]});  fx.ep2_push(y[15:0]);
-            fx.ep2_push({{4{dx[27]}}, dx[27:16]}); fx.ep2_push(dx[15:0]);
-            fx.ep2_push({{4{dy[27]}}, dy[27:16]}); fx.ep2_push(dy[15:0]);
-            fx.ep2_push({1'b0, n});
-            fx.ep2_push(settle);
-            fx.ep2_push({2'b00, thr});
-            fx.ep2_push({id, avg, 1'b0, cont, mode});
-        end
+    // ------------------------------------------------------------------------------------------ host link
+    // One host word into EP2; the packet tasks, the decoder and wait_for are shared with tb_ulx3s.
+    task send_word(input [15:0] w);
+        fx.ep2_push(w);
     endtask
-
-    task send_reg(input [3:0] addr, input [31:0] data);
-        begin
-            fx.ep2_push(16'hA203);
-            fx.ep2_push({12'h000, addr});
-            fx.ep2_push(data[31:16]);
-            fx.ep2_push(data[15:0]);
-        end
-    endtask
-
-    task send_status_req;
-        fx.ep2_push(16'hA300);
-    endtask
-
-    task send_can(input [10:0] id, input [3:0] dlc, input [63:0] data);
-        begin
-            fx.ep2_push(16'hA405);
-            fx.ep2_push({1'b0, dlc, id});
-            fx.ep2_push(data[63:48]); fx.ep2_push(data[47:32]); fx.ep2_push(data[31:16]); fx.ep2_push(data[15:0]);
-        end
-    endtask
+    wire hp_clk = clk1;
+    localparam HP_NRES = 64;
+    localparam HP_NPIX = 1024;
+`include "host_packets.vh"
 
     // ------------------------------------------------------------------------------------------ FPGA -> host
     reg         drain = 1'b0;           // the host reads EP6
-    reg  [15:0] pkt [0:10];   // longest packet: RESULT, 11 words
-    integer     plen = 0, pneed = 0;
-    integer     n_res = 0, n_pix = 0, n_stat = 0, n_bad = 0;
-    // decoded records
-    reg  [7:0]  r_id [0:63];
-    reg  [47:0] r_sw [0:63];
-    reg  [31:0] r_sv [0:63];
-    reg  [13:0] r_pmin [0:63], r_pmax [0:63];
-    reg  [14:0] r_count [0:63], r_nabove [0:63];
-    reg  [3:0]  r_flags [0:63];
-    reg  [7:0]  p_id [0:1023];
-    reg  [13:0] p_index [0:1023], p_value [0:1023];
-    reg         p_last [0:1023];
-    reg  [15:0] s_word [0:8];            // last STATUS packet, header included
-    reg  [15:0] c_word [0:9];            // last CAN_STATUS packet, header included
-    integer     n_cstat = 0;
-
-    task take_word(input [15:0] w);
-        integer k;
-        begin
-            if (plen == 0) begin
-                if (w[15:12] != 4'hA) begin
-                    n_bad = n_bad + 1;
-                    $display("%t FAIL: bad header word %h from the FPGA", $time, w);
-                    fails = fails + 1;
-                end else begin
-                    case (w[11:8])
-                        4'h1: pneed = 11;
-                        4'h2: pneed = 3;
-                        4'h3: pneed = 9;
-                        4'h4: pneed = 10;
-                        default: begin
-                            pneed = 0;
-                            fails = fails + 1;
-                            $display("%t FAIL: unknown packet type %h", $time, w);
-                        end
-                    endcase
-                    if (pneed != 0) begin
-                        pkt[0] = w;
-                        plen = 1;
-                    end
-                end
-            end else begin
-                pkt[plen] = w;
-                plen = plen + 1;
-            end
-            if (plen != 0 && plen == pneed) begin
-                plen = 0;
-                case (pkt[0][11:8])
-                    4'h1: begin
-                        r_id[n_res]     = pkt[0][7:0];
-                        r_flags[n_res]  = pkt[1][3:0];
-                        r_sw[n_res]     = {pkt[2], pkt[3], pkt[4]};
-                        r_sv[n_res]     = {pkt[5], pkt[6]};
-                        r_pmin[n_res]   = pkt[7][13:0];
-                        r_pmax[n_res]   = pkt[8][13:0];
-                        r_count[n_res]  = pkt[9][14:0];
-                        r_nabove[n_res] = pkt[10][14:0];
-                        n_res = n_res + 1;
-                    end
-                    4'h2: begin
-                        p_id[n_pix]    = pkt[0][7:0];
-                        p_last[n_pix]  = pkt[1][15];
-                        p_index[n_pix] = pkt[1][13:0];
-                        p_value[n_pix] = pkt[2][13:0];
-                        n_pix = n_pix + 1;
-                    end
-                    4'h4: begin
-                        for (k = 0; k < 10; k = k + 1) c_word[k] = pkt[k];
-                        n_cstat = n_cstat + 1;
-                    end
-                    default: begin
-                        for (k = 0; k < 9; k = k + 1) s_word[k] = pkt[k];
-                        n_stat = n_stat + 1;
-                    end
-                endcase
-            end
-        end
-    endtask
-
     reg [15:0] hw;
     reg        drain_rand = 1'b0;   // the host reads EP6 on a random half of the cycles only
     always @(posedge clk1) begin
@@ -204,21 +97,6 @@ module tb_xem3010;
         end
     end
 
-    task wait_for(input integer what, input integer count, input integer max_cycles);
-        integer c;
-        begin
-            c = 0;
-            while (((what == 0) ? n_res : (what == 1) ? n_pix : n_stat) < count && c < max_cycles) begin
-                @(posedge clk1);
-                c = c + 1;
-            end
-            if (c >= max_cycles) begin
-                fails = fails + 1;
-                $display("%t FAIL: timeout waiting for %0d %0s", $time, count,
-                         (what == 0) ? "results" : (what == 1) ? "pixels" : "status packets");
-            end
-        end
-    endtask
 
     // ------------------------------------------------------------------------------ FX2 bus monitors (pins)
     // Checked at every FX2 edge (posedge IFCLK, where the FX2 acts on the strobes), from the fx2_phy contract in
@@ -471,15 +349,8 @@ module tb_xem3010;
                   "CAN: SOF, id 0x123, RTR/IDE/r0 dominant, DLC 8 on CAN_TX");
         end
         repeat (4000) @(posedge clk1);   // past the ACK slot of the first attempt (~130 bits of 25 clocks)
-        fx.ep2_push(16'hA500);   // CAN_STATUS_REQ
-        begin : can_status_wait
-            integer c;
-            c = 0;
-            while (n_cstat < 1 && c < 2000) begin
-                @(posedge clk1);
-                c = c + 1;
-            end
-        end
+        send_can_status_req;
+        wait_for(3, 1, 2000);
         check(n_cstat == 1 && c_word[0] == 16'hA402, "CAN_STATUS packet, sequence 2 (shared with STATUS)");
         check(c_word[1][3:0] == 4'd1 && c_word[3] == 16'd0, "CAN_STATUS: the frame is still queued, txok 0");
         check(c_word[7][15:8] != 8'd0, "CAN_STATUS: ACK errors counted (nobody ACKs)");

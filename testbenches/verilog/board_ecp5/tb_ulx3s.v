@@ -80,83 +80,16 @@ module tb_ulx3s;
             #(bit_ns * 2);
         end
     endtask
-    task send_task(input [27:0] x, input [27:0] y, input [27:0] dx, input [27:0] dy, input [14:0] n,
-                   input [3:0] avg, input [15:0] settle, input [13:0] thr, input [7:0] id, input [1:0] mode,
-                   input cont);
-        begin
-            send_word(16'hA10C);
-            send_word({4'h0, x[27:16]});  send_word(x[15:0]);
-            send_word({4'h0, y[27:16]});  send_word(y[15:0]);
-            send_word({{4{dx[27]}}, dx[27:16]}); send_word(dx[15:0]);
-            send_word({{4{dy[27]}}, dy[27:16]}); send_word(dy[15:0]);
-            send_word({1'b0, n});
-            send_word(settle);
-            send_word({2'b00, thr});
-            send_word({id, avg, 1'b0, cont, mode});
-        end
-    endtask
+
+    // ------------------------------------------------------------------------------------------ shared
+    // The packet tasks, the decoder (results kept in a ring of 8, pixels of 64) and wait_for, as in tb_xem3010.
+    wire hp_clk = clk;
+    localparam HP_NRES = 8;
+    localparam HP_NPIX = 64;
+`include "host_packets.vh"
 
     // ------------------------------------------------------------------------------------------ FPGA -> host
-    reg  [15:0] pkt [0:10];
-    integer     plen = 0, pneed = 0;
-    integer     n_res = 0, n_pix = 0, n_stat = 0, n_bytes = 0, n_frame_err = 0;
-    reg  [7:0]  r_id [0:7];
-    reg  [47:0] r_sw [0:7];
-    reg  [31:0] r_sv [0:7];
-    reg  [13:0] r_pmin [0:7], r_pmax [0:7];
-    reg  [14:0] r_count [0:7], r_nabove [0:7];
-    reg  [3:0]  r_flags [0:7];
-    reg  [7:0]  p_id [0:63];
-    reg  [13:0] p_index [0:63], p_value [0:63];
-    reg         p_last [0:63];
-    reg  [15:0] s_word [0:8];       // last STATUS packet, header included
-
-    task take_word(input [15:0] w);
-        integer k;
-        begin
-            if (plen == 0) begin
-                pneed = (w[15:12] != 4'hA) ? 0 : (w[11:8] == 4'h1) ? 11 : (w[11:8] == 4'h2) ? 3 :
-                        (w[11:8] == 4'h3) ? 9 : 0;
-                if (pneed == 0) begin
-                    fails = fails + 1;
-                    $display("%t FAIL: bad header word %h from the FPGA", $time, w);
-                end else begin
-                    pkt[0] = w;
-                    plen = 1;
-                end
-            end else begin
-                pkt[plen] = w;
-                plen = plen + 1;
-            end
-            if (plen != 0 && plen == pneed) begin
-                plen = 0;
-                case (pkt[0][11:8])
-                    4'h1: begin
-                        r_id[n_res % 8]     = pkt[0][7:0];
-                        r_flags[n_res % 8]  = pkt[1][3:0];
-                        r_sw[n_res % 8]     = {pkt[2], pkt[3], pkt[4]};
-                        r_sv[n_res % 8]     = {pkt[5], pkt[6]};
-                        r_pmin[n_res % 8]   = pkt[7][13:0];
-                        r_pmax[n_res % 8]   = pkt[8][13:0];
-                        r_count[n_res % 8]  = pkt[9][14:0];
-                        r_nabove[n_res % 8] = pkt[10][14:0];
-                        n_res = n_res + 1;
-                    end
-                    4'h2: begin
-                        p_id[n_pix % 64]    = pkt[0][7:0];
-                        p_last[n_pix % 64]  = pkt[1][15];
-                        p_index[n_pix % 64] = pkt[1][13:0];
-                        p_value[n_pix % 64] = pkt[2][13:0];
-                        n_pix = n_pix + 1;
-                    end
-                    default: begin
-                        for (k = 0; k < 9; k = k + 1) s_word[k] = pkt[k];
-                        n_stat = n_stat + 1;
-                    end
-                endcase
-            end
-        end
-    endtask
+    integer     n_bytes = 0, n_frame_err = 0;
 
     // UART receiver of the host, at the FPGA's nominal bit time (the FPGA's bit time is exact).
     reg [7:0]  rb;
@@ -184,21 +117,6 @@ module tb_ulx3s;
         end
     end
 
-    task wait_for(input integer what, input integer count, input integer max_cycles);
-        integer c;
-        begin
-            c = 0;
-            while (((what == 0) ? n_res : (what == 1) ? n_pix : n_stat) < count && c < max_cycles) begin
-                @(posedge clk);
-                c = c + 1;
-            end
-            if (c >= max_cycles) begin
-                fails = fails + 1;
-                $display("%t FAIL: timeout waiting for %0d %0s", $time, count,
-                         (what == 0) ? "results" : (what == 1) ? "pixels" : "status packets");
-            end
-        end
-    endtask
 
     // ---------------------------------------------------------------------------------------------- sequence
     localparam NREQ = RXD + 8;      // STATUS requests sent while the FPGA cannot answer
