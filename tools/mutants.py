@@ -267,7 +267,9 @@ class Worker:
         return sorted(glob.glob(os.path.join(self.rtl, "*.v")))
 
     def board_files(self):
-        return sorted(glob.glob(os.path.join(self.rtl, "board", "*.v")))
+        # The XEM3010 top instantiates the CAN node (rtl/can/can_tx.v, issue 13 part 5).
+        return (sorted(glob.glob(os.path.join(self.rtl, "board", "*.v"))) +
+                sorted(glob.glob(os.path.join(self.rtl, "can", "*.v"))))
 
     def lint(self, board):
         vlt = os.path.join(self.rtl, LINT_VLT)
@@ -294,7 +296,10 @@ class Worker:
         times = {}
         for name, top, srcs in tbs:
             vvp = os.path.join(self.dir, top + ".vvp")
-            rc, out, t1 = run_proc(["iverilog", "-g2005", "-s", top, "-o", vvp] + srcs, self.dir, self.env(), 120)
+            # -I: the board testbenches' shared packet tasks (testbenches/verilog/common/host_packets.vh).
+            inc = os.path.join(ROOT, "testbenches", "verilog", "common")
+            rc, out, t1 = run_proc(["iverilog", "-g2005", "-I", inc, "-s", top, "-o", vvp] + srcs, self.dir,
+                                   self.env(), 120)
             if rc != 0:
                 return dict(status="STILLBORN", reason=f"iverilog {top}: " + out.strip()[:300]), times
             rc, out, t2 = run_proc(["vvp", "-n", vvp], self.dir, self.env(), self.timeouts.get(name, 300))
