@@ -225,6 +225,66 @@ impl Fx2 {
 
 type AdcFn = Box<dyn FnMut(u16, u16) -> u16 + Send>;
 
+/// The ports of the board's `scan_core` (`u_top.u_core`) in the given pins: its inputs as it sampled them at the
+/// edge and its outputs after it (the wrapper's `core_*` outputs, see `rtl/xem3010_sim.v`).
+pub fn core_ports_of(p: &pins::Outputs) -> (scan_iface::Inputs, scan_iface::Outputs) {
+    let i = scan_iface::Inputs {
+        rst: p.core_rst_i,
+        task_valid: p.core_task_valid_i,
+        task_x: p.core_task_x_i,
+        task_y: p.core_task_y_i,
+        task_dx: p.core_task_dx_i,
+        task_dy: p.core_task_dy_i,
+        task_n: p.core_task_n_i,
+        task_avg: p.core_task_avg_i,
+        task_settle: p.core_task_settle_i,
+        task_thresh: p.core_task_thresh_i,
+        task_id: p.core_task_id_i,
+        task_mode: p.core_task_mode_i,
+        task_cont: p.core_task_cont_i,
+        reg_we: p.core_reg_we_i,
+        reg_addr: p.core_reg_addr_i,
+        reg_wdata: p.core_reg_wdata_i,
+        adc: p.core_adc_i,
+        res_ready: p.core_res_ready_i,
+        pix_ready: p.core_pix_ready_i,
+        _pad: [0; 2],
+    };
+    let o = scan_iface::Outputs {
+        task_ready: p.core_task_ready_o,
+        dac_x: p.core_dac_x_o,
+        dac_y: p.core_dac_y_o,
+        res_valid: p.core_res_valid_o,
+        res_id: p.core_res_id_o,
+        res_sw: p.core_res_sw_o,
+        res_sv: p.core_res_sv_o,
+        res_pmin: p.core_res_pmin_o,
+        res_pmax: p.core_res_pmax_o,
+        res_count: p.core_res_count_o,
+        res_nabove: p.core_res_nabove_o,
+        res_flags: p.core_res_flags_o,
+        pix_valid: p.core_pix_valid_o,
+        pix_value: p.core_pix_value_o,
+        pix_index: p.core_pix_index_o,
+        pix_id: p.core_pix_id_o,
+        pix_last: p.core_pix_last_o,
+        busy: p.core_busy_o,
+        err: p.core_err_o,
+        cnt_sat: p.core_cnt_sat_o,
+        cnt_pixdrop: p.core_cnt_pixdrop_o,
+        cnt_badtask: p.core_cnt_badtask_o,
+        cnt_cfgerr: p.core_cnt_cfgerr_o,
+        cnt_xfsat: p.core_cnt_xfsat_o,
+        delay: p.core_delay_o,
+        res_rok: p.core_res_rok_o,
+        res_rk: p.core_res_rk_o,
+        res_rp: p.core_res_rp_o,
+        res_rf: p.core_res_rf_o,
+        res_rg: p.core_res_rg_o,
+    };
+    (i, o)
+}
+
 /// The board model wired to the FX2 model and an ADC source (see the crate docs).
 pub struct Board {
     model: pins::Model,
@@ -336,6 +396,11 @@ impl Board {
     /// The Verilated model itself (for example to trace it: the `trace` feature).
     pub fn model_mut(&mut self) -> &mut pins::Model {
         &mut self.model
+    }
+    /// The ports of the board's `scan_core` at the last edge: its inputs as sampled there and its outputs after
+    /// it ([`core_ports_of`] of [`Board::pins`]); what a lockstep check feeds to and compares with the golden model.
+    pub fn core_ports(&self) -> (scan_iface::Inputs, scan_iface::Outputs) {
+        core_ports_of(&self.last)
     }
     /// Edges so far.
     pub fn cycles(&self) -> u64 {

@@ -124,6 +124,8 @@ impl Decoder {
                 pmax: w[8] & 0x3FFF,
                 count: w[9] & 0x7FFF,
                 nabove: w[10] & 0x7FFF,
+                // Not carried by the host protocol (rtl/board/README.md): zero, as for an unrefined line.
+                refine: Default::default(),
             }),
             2 => Packet::Pixel(Pixel { id: tag, last: w[1] & 0x8000 != 0, index: w[1] & 0x3FFF, value: w[2] & 0x3FFF }),
             _ => Packet::Status(Status {

@@ -265,6 +265,8 @@ impl Decoder {
                 pmax: p[7],
                 count: p[8],
                 nabove: p[9],
+                // Not carried by the host protocol (rtl/board/README.md): zero, as for an unrefined line.
+                refine: Default::default(),
             }),
             TY_PIXEL => Packet::Pixel(Pixel { id: tag, last: p[0] & 0x8000 != 0, index: p[0] & 0x3fff, value: p[1] }),
             _ => {
