@@ -16,14 +16,16 @@
 //! [`CoreLoop::queued_tasks`] counts tasks submitted after the newest answered STATUS request.
 //!
 //! # Lockstep
-//! The Verilated board top (board-sim) does not show its core's ports, so the core inside it is not compared
-//! with the golden model cycle by cycle here ([`CoreLoop::compares`] is false). Its packets are: the host
-//! library's tests run the same tasks through this board and through the golden core and require identical
-//! records and pixel lines (crates/scan-host/tests).
+//! A board that shows its core's ports ([`BoardSim::core_ports`]: the Verilated board top through board-sim's
+//! `core_*` wrapper outputs, and the golden board) runs in lockstep: [`BoardTransport`] steps the core's golden
+//! model on the inputs of the core inside the board and compares every output port every clock
+//! ([`CoreLoop::compares`] is true). The first difference stops the run (the step panics with the cycle and
+//! the ports, see below), so [`CoreLoop::mismatching_cycles`] is 0 whenever it returns.
 //!
 //! # Panics
 //! Like [`rtl_sim::RtlCore`] on an RTL assertion, [`CoreLoop::step`] panics when the co-simulation itself
-//! fails (the board model reports an error, or a packet from the board is malformed) and `push_task` panics on a
+//! fails (the board model reports an error, the core in the board differs from the golden model, or a packet
+//! from the board is malformed) and `push_task` panics on a
 //! task that fails [`scan_host::proto::check_task`] (the firmware plans every task through a `BeamPlanner`, so
 //! that is a bug, and an invalid task must never reach the wire).
 
@@ -69,7 +71,8 @@ pub struct UsbCore {
 impl UsbCore {
     /// The host path over `board` with `sem` on its pins; the board's power-up reset is clocked out.
     pub fn new(board: Board, sem: Sem, info: RunInfo) -> Result<UsbCore, ExpError> {
-        let t = BoardTransport::new(board, sem, false).map_err(|e| setting("link", e, "a co-simulated board"))?;
+        let lockstep = board.core_ports().is_some();
+        let t = BoardTransport::new(board, sem, lockstep).map_err(|e| setting("link", e, "a co-simulated board"))?;
         let mut c = UsbCore {
             link: HostLink::new(t),
             info,
@@ -196,7 +199,7 @@ impl CoreLoop for UsbCore {
         &self.view
     }
     fn compares(&self) -> bool {
-        false
+        self.link.transport().lockstep().is_some()
     }
     fn finish(&mut self) -> Report {
         let mut r = Lockstep::new(Unchecked, Unchecked, self.info.clone()).finish();

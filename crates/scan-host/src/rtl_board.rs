@@ -5,12 +5,19 @@
 //! wait in the transport. The host sees EP6 words when the FX2 commits their packet (256 words, or the FPGA's
 //! PKTEND after 250 idle cycles), as on USB. Every FX2 bus-protocol violation the model detects (a read of an
 //! empty FIFO, a write into a full one, two drivers on FD, ...) fails the next clock with its message.
+//!
+//! The board shows its core's ports ([`BoardSim::core_ports`], from board-sim's `core_*` wrapper outputs: the
+//! inputs `u_top.u_core` sampled at the edge, its outputs after it), so a [`crate::BoardTransport`] made with
+//! `lockstep = true` runs the core's golden model beside the core inside the board top and compares every
+//! output port every clock.
 
 use std::collections::VecDeque;
 use std::sync::atomic::{AtomicU16, Ordering};
 use std::sync::Arc;
 
 use board_sim::Board;
+
+use scan_iface::{Inputs, Outputs};
 
 use crate::cosim::BoardSim;
 use crate::transport::TransportError;
@@ -86,6 +93,10 @@ impl BoardSim for RtlBoard {
             *b = v;
         }
         n
+    }
+
+    fn core_ports(&self) -> Option<(Inputs, Outputs)> {
+        Some(self.board.core_ports())
     }
 
     fn name(&self) -> &'static str {

@@ -1,6 +1,8 @@
 //! Target of issue 13 part 4: the host protocol round trip through the Verilated board top (xem3010_top with
-//! the FX2 slave-FIFO model): records and pixel lines bit-identical to the core's golden model driven directly
-//! with the same tasks; a corrupted byte in the transport is caught; the board agrees with the golden board.
+//! the FX2 slave-FIFO model) in lockstep (the core inside the board compared with its golden model every clock):
+//! records and pixel lines bit-identical to the core's golden model driven directly with the same tasks, 0
+//! mismatching cycles, and a lockstep check that does fail, at the cycle, on a tampered port; a corrupted byte
+//! in the transport is caught; the board agrees with the golden board.
 #![cfg(feature = "rtl")]
 
 mod common;
@@ -9,10 +11,11 @@ use std::time::Duration;
 
 use common::{direct, PositionSource};
 use scan_host::{BoardSim, BoardTransport, Corrupt, GoldenBoard, HostError, HostLink, RtlBoard, ScanOptions};
-use scan_iface::{BeamPlanner, HwTask, ScanTask};
+use scan_iface::{BeamPlanner, HwTask, Inputs, Outputs, ScanTask};
 
+/// The host link over the Verilated board in lockstep.
 fn rtl() -> HostLink<BoardTransport<RtlBoard, PositionSource>> {
-    HostLink::new(BoardTransport::new(RtlBoard::new().unwrap(), PositionSource, false).unwrap())
+    HostLink::new(BoardTransport::new(RtlBoard::new().unwrap(), PositionSource, true).unwrap())
 }
 
 /// Rows of a raster, TRACK|IMAGE (ids 0, 1, ...), planned from the parked beam.
@@ -49,6 +52,68 @@ fn round_trip_through_the_board_top_is_bit_identical_to_the_golden_core() {
         (s.seq, s.busy, s.delay, s.cnt_pixdrop, s.cnt_badtask, s.cnt_cfgerr, s.bad_headers),
         (1, false, 2, 0, 0, 0, 0)
     );
+    // Every board clock of the run compared the board's core with the golden model, none differed (a
+    // difference is an error of the transport and would have failed a call above).
+    let t = l.transport();
+    assert_eq!(t.lockstep(), Some(t.cycles()));
+    assert!(t.cycles() > 8 * 64 * 8, "{}", t.cycles());
+}
+
+/// The RTL board with one of its core's ports as shown to the lockstep check tampered with on one clock.
+struct Tamper {
+    board: RtlBoard,
+    clocks: u64,
+    at: u64,
+    what: fn(&mut Inputs, &mut Outputs),
+}
+
+impl BoardSim for Tamper {
+    fn clock(&mut self, adc: u16) -> Result<(u16, u16), scan_host::TransportError> {
+        self.clocks += 1;
+        self.board.clock(adc)
+    }
+    fn ep2_write(&mut self, bytes: &[u8]) -> usize {
+        self.board.ep2_write(bytes)
+    }
+    fn ep6_read(&mut self, buf: &mut [u8]) -> usize {
+        self.board.ep6_read(buf)
+    }
+    fn core_ports(&self) -> Option<(Inputs, Outputs)> {
+        let (mut i, mut o) = self.board.core_ports()?;
+        if self.clocks == self.at {
+            (self.what)(&mut i, &mut o);
+        }
+        Some((i, o))
+    }
+    fn name(&self) -> &'static str {
+        "tampered xem3010_top"
+    }
+}
+
+/// Run a 2-row raster in lockstep with `what` applied at board clock `at`; the error of the run.
+fn tampered(at: u64, what: fn(&mut Inputs, &mut Outputs)) -> String {
+    let b = Tamper { board: RtlBoard::new().unwrap(), clocks: 0, at, what };
+    let mut l = HostLink::new(BoardTransport::new(b, PositionSource, true).unwrap());
+    l.set_delay(2).unwrap();
+    let r = l.scan_lines(&raster(2, 64, 8), &ScanOptions::default()).map(|_| ());
+    let cycles = l.transport().cycles();
+    match r {
+        Err(e) => e.to_string(),
+        Ok(()) => panic!("a tampered lockstep passed ({cycles} clocks)"),
+    }
+}
+
+#[test]
+fn the_lockstep_check_fails_at_the_tampered_cycle() {
+    // An output bit of the core flipped on clock 900 (inside the first row): reported at that clock, that port.
+    let e = tampered(900, |_, o| o.dac_x ^= 1);
+    assert!(e.contains("after board clock 900: dac_x_o board"), "{e}");
+    // The golden model fed a different ADC code on one clock of the first row's averaging: it integrates it, and
+    // the difference shows on a later clock, in a pixel or record port.
+    let e = tampered(900, |i, _| i.adc ^= 0x100);
+    let at: u64 = e.split("after board clock ").nth(1).and_then(|r| r.split(':').next()).unwrap().parse().unwrap();
+    assert!(at > 900, "{e}");
+    assert!(e.contains("pix_value_o") || e.contains("res_sw_o") || e.contains("res_sv_o"), "{e}");
 }
 
 #[test]
