@@ -227,6 +227,9 @@ type AdcFn = Box<dyn FnMut(u16, u16) -> u16 + Send>;
 
 /// The ports of the board's `scan_core` (`u_top.u_core`) in the given pins: its inputs as it sampled them at the
 /// edge and its outputs after it (the wrapper's `core_*` outputs, see `rtl/xem3010_sim.v`).
+// `..Default::default()` fills only the structs' padding fields (`_pad`, present as the layout needs): every port
+// is named, and tests/core_ports.rs checks that the wrapper has exactly scan-iface's ports.
+#[allow(clippy::needless_update)]
 pub fn core_ports_of(p: &pins::Outputs) -> (scan_iface::Inputs, scan_iface::Outputs) {
     let i = scan_iface::Inputs {
         rst: p.core_rst_i,
@@ -248,7 +251,7 @@ pub fn core_ports_of(p: &pins::Outputs) -> (scan_iface::Inputs, scan_iface::Outp
         adc: p.core_adc_i,
         res_ready: p.core_res_ready_i,
         pix_ready: p.core_pix_ready_i,
-        _pad: [0; 2],
+        ..Default::default()
     };
     let o = scan_iface::Outputs {
         task_ready: p.core_task_ready_o,
@@ -281,6 +284,7 @@ pub fn core_ports_of(p: &pins::Outputs) -> (scan_iface::Inputs, scan_iface::Outp
         res_rp: p.core_res_rp_o,
         res_rf: p.core_res_rf_o,
         res_rg: p.core_res_rg_o,
+        ..Default::default()
     };
     (i, o)
 }
