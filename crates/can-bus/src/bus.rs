@@ -224,19 +224,19 @@ impl<M: CanNodeModel> Bus<M> {
         self.forced_bit = None;
         self.force = None;
         let f = &self.faults;
-        if f.p_bit_error > 0.0 && self.rng.gen_bool(f.p_bit_error) {
-            let last_eof = f.p_last_eof > 0.0 && self.rng.gen_bool(f.p_last_eof);
+        if f.p_bit_error > 0.0 && self.rng.random_bool(f.p_bit_error) {
+            let last_eof = f.p_last_eof > 0.0 && self.rng.random_bool(f.p_last_eof);
             // The last EOF bit of the frame the DUT is expected to send (its queue head); any bit 1..110 else.
             let k = match (last_eof, self.shadow.front()) {
                 (true, Some(head)) => encode(head, true).len() - 1,
-                _ => self.rng.gen_range(1..110),
+                _ => self.rng.random_range(1..110),
             };
             self.force = Some((k, last_eof));
             self.forced_bit = Some(k);
         }
-        self.peer.ack = !(f.p_no_ack > 0.0 && self.rng.gen_bool(f.p_no_ack));
-        if f.p_compete > 0.0 && self.rng.gen_bool(f.p_compete) && !f.compete_ids.is_empty() {
-            let id = f.compete_ids[self.rng.gen_range(0..f.compete_ids.len())];
+        self.peer.ack = !(f.p_no_ack > 0.0 && self.rng.random_bool(f.p_no_ack));
+        if f.p_compete > 0.0 && self.rng.random_bool(f.p_compete) && !f.compete_ids.is_empty() {
+            let id = f.compete_ids[self.rng.random_range(0..f.compete_ids.len())];
             if (self.peer_out.q_level as usize) < crate::node::QDEPTH {
                 self.peer_pending = Some(Frame { id, dlc: 2, data: [0xC0, 0xDE, 0, 0, 0, 0, 0, 0] });
                 self.peer_sent += 1;

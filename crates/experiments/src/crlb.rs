@@ -386,6 +386,7 @@ pub fn run_with(cfg: &CrlbConfig, estimators: &[&dyn LineEstimator]) -> Result<C
                 estimators: est_points,
             });
             crate::progress::advance((dk * cfg.currents_pa.len() + k) as u64 + 1);
+        }
     }
     Ok(CrlbResult { points, pixel_nm, samples_per_pixel: cfg.tracker.avg, stats })
 }
