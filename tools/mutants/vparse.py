@@ -415,10 +415,20 @@ class Parser:
             self.statement(ctx)
             return
         if x == "initial":
-            saved = len(self.sites)
+            # Initial blocks are simulation set-up (power-up contents): never mutated, so they are skipped, not
+            # parsed (they may hold statements the parser does not know, e.g. the `for` that zeroes a memory).
             self.eat()
-            self.statement("initial")
-            del self.sites[saved:]   # initial blocks are simulation set-up: not mutated
+            if self.peek() == "begin":
+                depth = 0
+                while True:
+                    y = self.t[self.eat()].text
+                    if y == "begin":
+                        depth += 1
+                    elif y == "end":
+                        depth -= 1
+                        if depth == 0:
+                            return
+            self.skip_to(";")
             return
         if x == "function":
             self.eat()
