@@ -54,15 +54,16 @@ LINT_VLT = "lint.vlt"
 # Test binaries in the order they are run inside a stage (measured fastest-killing first); binaries a stage builds
 # that are not listed here (new test files) run after these, sorted by name, so nothing is ever left out.
 STAGES = [
-    ("directed", ["-p", "scan-testbench", "--test", "directed", "--test", "mutants_kill"], ["directed", "mutants_kill"]),
+    ("directed", ["-p", "scan-testbench", "--test", "directed", "--test", "mutants_kill", "--test", "refine"],
+     ["directed", "mutants_kill", "refine"]),
     ("testbench", ["-p", "scan-testbench", "--tests"],
      ["props", "random", "props_xform", "harness", "scan_testbench", "icarus"]),
     ("rtl-sim", ["-p", "rtl-sim", "--tests"], ["binding", "rtl_sim"]),
-    ("apps", ["-p", "scan-experiments", "-p", "scangen", "--tests"],
+    ("apps", ["-p", "scan-experiments", "-p", "scangen", "-p", "can-bus", "--tests"],
      ["cli", "rotate_cli", "square_cli", "scangen", "scan_experiments", "rotate", "experiments", "square"]),
 ]
 # Packages whose tests run the RTL: checked against `cargo metadata` (every package that depends on rtl-sim).
-STAGE_PACKAGES = {"scan-testbench", "rtl-sim", "scan-experiments", "scangen"}
+STAGE_PACKAGES = {"scan-testbench", "rtl-sim", "scan-experiments", "scangen", "can-bus"}
 
 # The fixed CI subset (`make test`): chosen to span files and operators, each killed early (Icarus testbench or the
 # directed tests). Matched by file + hash (ids survive edits elsewhere in the file). CI fails if one survives, is
