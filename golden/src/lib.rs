@@ -483,6 +483,7 @@ impl Golden {
             busy: self.busy() as u8,
             err: self.err,
             delay: self.delay,
+            _pad: [0; 2],
         }
     }
 

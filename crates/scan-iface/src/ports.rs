@@ -102,7 +102,13 @@ pub struct Inputs {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct Outputs {
     pub res_sw: u64,
+    /// Refinement fields of the result FIFO head (SPEC section 14): `res_rf`/`res_rg` 40-bit two's complement
+    /// (raw bits, right-aligned), `res_rk` (below) 5-bit, `res_rok` 1-bit. The field order is the binding
+    /// generator's (crates/vl-bind: by storage size, then port order, padded with `_pad`).
+    pub res_rf: u64,
+    pub res_rg: u64,
     pub res_sv: u32,
+    pub res_rp: u32,
     pub dac_x: u16,
     pub dac_y: u16,
     pub res_pmin: u16,
@@ -120,19 +126,15 @@ pub struct Outputs {
     pub res_valid: u8,
     pub res_id: u8,
     pub res_flags: u8,
+    pub res_rok: u8,
+    pub res_rk: u8,
     pub pix_valid: u8,
     pub pix_id: u8,
     pub pix_last: u8,
     pub busy: u8,
     pub err: u8,
     pub delay: u8,
-    /// Refinement fields of the result FIFO head (SPEC section 14). `res_rk` is 5-bit, `res_rf`/`res_rg`
-    /// 40-bit two's complement (raw bits, right-aligned).
-    pub res_rok: u8,
-    pub res_rk: u8,
-    pub res_rp: u32,
-    pub res_rf: u64,
-    pub res_rg: u64,
+    pub _pad: [u8; 2],
 }
 
 /// One output port: its name, its width, and how to read it from [`Outputs`]. Used to compare and to trace.
