@@ -20,9 +20,11 @@
 
 use scan_golden::{Golden, Probe, ProbeState};
 use scan_iface::{
-    HwTask, Inputs, Outputs, AVG_LOG2_MAX, CODE_MAX, MODE_IMAGE, MODE_TRACK, N_MAX, POS_MAX_RAW, REG_DELAY,
-    REG_ERR_CLEAR, REG_XF_COMMIT, RFLAG_PIXDROP, RFLAG_RAIL, RFLAG_SAT, RFLAG_XFSAT, XF_ONE,
+    HwTask, Inputs, Outputs, AVG_LOG2_MAX, CODE_MAX, MODE_IMAGE, MODE_TRACK, N_MAX, POS_MAX_RAW, REF_TEMPLATE_LEN,
+    REG_DELAY, REG_ERR_CLEAR, REG_REF_CFG, REG_REF_TADDR, REG_REF_TDATA, REG_XF_COMMIT, RFLAG_PIXDROP, RFLAG_RAIL,
+    RFLAG_SAT, RFLAG_XFSAT, XF_ONE,
 };
+use std::collections::VecDeque;
 
 /// One named cover point.
 #[derive(Clone, Copy, Debug)]
@@ -174,6 +176,40 @@ cover_points! {
     ResetLinesInFlight = "reset.lines_in_flight", "1, 9", "reset while a popped line is not complete";
     ResetTasksQueued = "reset.tasks_queued", "1, 9", "reset with tasks in the task FIFO";
     ResetOutputsPending = "reset.outputs_pending", "1, 9", "reset with records or pixels in their FIFOs";
+    // Refinement unit (section 14; the paragraph in brackets). The monitor keeps a shadow of REF_CFG, TADDR and
+    // the template's f half from the accepted writes (the probe does not carry them) and checks each popped
+    // record's res_rok_o against it (a disagreement counts in `monitor_disagreements`).
+    RefCfgEnable = "ref.cfg.enable", "14", "[Registers] REF_CFG accepted with EN = 1";
+    RefCfgDisable = "ref.cfg.disable_after_enable", "14", "[Registers] REF_CFG accepted with EN = 0 while EN was 1 (EN toggled between tasks)";
+    RefCfgRefusedBusy = "ref.cfg.refused_busy", "14", "[Registers] REF_CFG refused because busy_o (CFGERR)";
+    RefCfgRefusedRange = "ref.cfg.refused_high_bits", "14", "[Registers] REF_CFG refused because wdata[31:19] != 0 while idle (CFGERR)";
+    RefTaddrAccepted = "ref.taddr.accepted", "14", "[Registers] REF_TADDR accepted";
+    RefTaddrRefusedBusy = "ref.taddr.refused_busy", "14", "[Registers] REF_TADDR refused because busy_o (CFGERR)";
+    RefTaddrRefusedRange = "ref.taddr.refused_over_255", "14", "[Registers] REF_TADDR refused because wdata >= 256 while idle (CFGERR)";
+    RefTdataIdle = "ref.tdata.written_idle", "14", "[Registers] REF_TDATA accepted (template written while idle)";
+    RefTdataRefusedBusy = "ref.tdata.refused_busy", "14", "[Registers] REF_TDATA refused because busy_o (CFGERR)";
+    RefTdataWrap = "ref.tdata.taddr_wraps", "14", "[Registers] REF_TDATA accepted at TADDR = 255 (TADDR wraps to 0)";
+    RefLineRefined = "ref.line.refined", "14", "[Which lines] a TRACK line popped with EN = 1 and A >= K";
+    RefLineFallback = "ref.line.a_below_k", "14", "[Which lines] a TRACK line popped with EN = 1 and A < K (CoG fallback)";
+    RefLineDisabled = "ref.line.disabled", "14", "[Which lines] a TRACK line popped with EN = 0 after a template write";
+    RefLineNoTrack = "ref.line.enabled_no_track", "14", "[Timing] an IMAGE-only or mode-0 line popped with EN = 1 (completes at f+4+K)";
+    RefH0 = "ref.line.refined_h_0", "14", "[Registers] a refined line with H = 0 (K = 1)";
+    RefHMax = "ref.line.refined_h_15", "14", "[Registers] a refined line with H = 15 (K = 31)";
+    RefA1K1 = "ref.line.refined_a_1", "14", "[Which lines] a refined line with A = 1 (needs K = 1)";
+    RefAEqK = "ref.line.refined_a_eq_k_rounded", "14", "[Which lines] a refined line with A the smallest power of 2 >= K, K > 1";
+    RefCont = "ref.line.refined_continue", "14", "[Which lines] a refined continue line";
+    RefWithImage = "ref.line.refined_with_image", "14", "[Timing] a refined TRACK|IMAGE line (pixels streamed as well)";
+    RefDelay = "ref.line.refined_delay_over_0", "14", "[Sums] a refined line with D > 0";
+    RefWindowEnd = "ref.line.template_end_inside", "14", "[Sums] a refined line whose pixels reach past j = 255 at k = -H";
+    RefWindowOutside = "ref.line.template_beyond_line", "14", "[Sums] a refined line with N + H <= B (no pixel meets the template: all F_k = 0)";
+    RefKLow = "ref.kstar.lowest", "14", "[Sums] a popped refined record with k* = -H, H > 0";
+    RefKMid = "ref.kstar.middle", "14", "[Sums] a popped refined record with -H < k* < H";
+    RefKHigh = "ref.kstar.highest", "14", "[Sums] a popped refined record with k* = H, H > 0";
+    RefTie = "ref.kstar.tie", "14", "[Sums] a refined line, H > 0, whose F_k are all equal (template f all 0, or N + H <= B): k* = -H by the tie rule";
+    RefRecRail = "ref.record.rail", "6, 14", "[Sums] a popped refined record with RAIL (rail codes in the sums)";
+    RefRecSat = "ref.record.sat", "5, 14", "[Sums] a popped refined record with SAT (saturated positions)";
+    RefRecFallback = "ref.record.not_refined_en", "14", "[Record fields] a popped record with res_rok_o = 0 of a line with EN = 1";
+    RefResetInFlight = "ref.reset.refined_line_in_flight", "1, 14", "[Registers] reset while a refined line is not complete";
 }
 
 const ERR_RAISED: [Cp; 5] = [Cp::SatRaised, Cp::PixdropRaised, Cp::BadtaskRaised, Cp::CfgerrRaised, Cp::XfsatRaised];
@@ -209,6 +245,41 @@ pub struct Coverage {
     inferred: u8,
     /// Edges where the inferred SAT or BADTASK event disagreed with the port counter (must stay 0).
     disagreements: u64,
+    /// Shadow of the refinement unit's registers and of the template's f half (section 14).
+    refu: RefShadow,
+    /// One entry per popped TRACK line whose record is not popped yet, oldest first: `Some(H)` if it is
+    /// refined, `None` if not, and whether EN was 1. Bounded: at most RES_DEPTH records and lines in flight.
+    track_lines: VecDeque<(Option<u8>, bool)>,
+}
+
+/// What the monitor knows of the refinement unit, from the accepted register writes (SPEC section 14).
+#[derive(Clone, Debug)]
+struct RefShadow {
+    en: bool,
+    h: u8,
+    b: u16,
+    taddr: u8,
+    f: Box<[i16; REF_TEMPLATE_LEN]>,
+    /// A REF_TDATA write has been accepted since power-up.
+    written: bool,
+}
+
+impl RefShadow {
+    fn power_up() -> RefShadow {
+        RefShadow { en: false, h: 0, b: 0, taddr: 0, f: Box::new([0; REF_TEMPLATE_LEN]), written: false }
+    }
+
+    /// Reset clears EN, H, B and TADDR and keeps the template.
+    fn reset(&mut self) {
+        self.en = false;
+        self.h = 0;
+        self.b = 0;
+        self.taddr = 0;
+    }
+
+    fn refines(&self, t: &HwTask) -> bool {
+        self.en && t.mode & MODE_TRACK != 0 && (1u32 << t.avg) > 2 * self.h as u32
+    }
 }
 
 impl Default for Coverage {
@@ -235,6 +306,8 @@ impl Coverage {
             last_line_delay: None,
             inferred: 0,
             disagreements: 0,
+            refu: RefShadow::power_up(),
+            track_lines: VecDeque::new(),
         }
     }
 
@@ -316,6 +389,12 @@ impl Coverage {
             if pre.res_len + pre.pix_len > 0 {
                 self.hit(Cp::ResetOutputsPending);
             }
+            // Lines behind the res_len records already in the FIFO are still in flight.
+            if self.track_lines.iter().skip(pre.res_len).any(|l| l.0.is_some()) {
+                self.hit(Cp::RefResetInFlight);
+            }
+            self.track_lines.clear();
+            self.refu.reset();
             self.last_line_delay = None;
             return;
         }
@@ -486,6 +565,96 @@ impl Coverage {
             self.hit(Cp::DelayChanged);
         }
         self.last_line_delay = Some(delay);
+        self.sample_refine_pop(t, delay);
+    }
+
+    /// A valid task popped: which refinement case its line is (section 14).
+    fn sample_refine_pop(&mut self, t: &HwTask, delay: u8) {
+        let (en, written, refined) = (self.refu.en, self.refu.written, self.refu.refines(t));
+        let (h, b, n) = (self.refu.h as i64, self.refu.b as i64, t.n as i64);
+        if t.mode & MODE_TRACK == 0 {
+            if en {
+                self.hit(Cp::RefLineNoTrack);
+            }
+            return;
+        }
+        self.track_lines.push_back((refined.then_some(h as u8), en));
+        if !en {
+            if written {
+                self.hit(Cp::RefLineDisabled);
+            }
+            return;
+        }
+        if !refined {
+            self.hit(Cp::RefLineFallback);
+            return;
+        }
+        self.hit(Cp::RefLineRefined);
+        if h == 0 {
+            self.hit(Cp::RefH0);
+        }
+        if h == 15 {
+            self.hit(Cp::RefHMax);
+        }
+        if t.avg == 0 {
+            self.hit(Cp::RefA1K1);
+        }
+        if h > 0 && (1u32 << t.avg) < 2 * (2 * h as u32 + 1) {
+            self.hit(Cp::RefAEqK);
+        }
+        if t.cont {
+            self.hit(Cp::RefCont);
+        }
+        if t.mode & MODE_IMAGE != 0 {
+            self.hit(Cp::RefWithImage);
+        }
+        if delay > 0 {
+            self.hit(Cp::RefDelay);
+        }
+        // Pixel N-1 at k = -H has j = N-1-B+H.
+        if n - 1 - b + h >= REF_TEMPLATE_LEN as i64 {
+            self.hit(Cp::RefWindowEnd);
+        }
+        if n + h <= b {
+            self.hit(Cp::RefWindowOutside);
+        }
+        if h > 0 && (n + h <= b || self.refu.f.iter().all(|&f| f == 0)) {
+            self.hit(Cp::RefTie);
+        }
+    }
+
+    /// A record popped: check res_rok_o against the shadow and place k* (section 14).
+    fn sample_refine_record(&mut self, o: &Outputs) {
+        let Some((line, en)) = self.track_lines.pop_front() else {
+            self.disagreements += 1;
+            return;
+        };
+        if (o.res_rok != 0) != line.is_some() {
+            self.disagreements += 1;
+        }
+        if o.res_rok == 0 {
+            if en {
+                self.hit(Cp::RefRecFallback);
+            }
+            return;
+        }
+        let h = line.unwrap_or(0) as i8;
+        let k = ((o.res_rk << 3) as i8) >> 3;
+        if h > 0 && k == -h {
+            self.hit(Cp::RefKLow);
+        }
+        if -h < k && k < h {
+            self.hit(Cp::RefKMid);
+        }
+        if h > 0 && k == h {
+            self.hit(Cp::RefKHigh);
+        }
+        if o.res_flags & RFLAG_RAIL != 0 {
+            self.hit(Cp::RefRecRail);
+        }
+        if o.res_flags & RFLAG_SAT != 0 {
+            self.hit(Cp::RefRecSat);
+        }
     }
 
     fn sample_status(&mut self, i: &Inputs, pre_o: &Outputs, post_o: &Outputs) {
@@ -560,6 +729,46 @@ impl Coverage {
                 }
             }
             0xB..=0xC => self.hit(Cp::ReservedAddr),
+            REG_REF_CFG => {
+                if pre_o.busy != 0 {
+                    self.hit(Cp::RefCfgRefusedBusy);
+                } else if d >> 19 != 0 {
+                    self.hit(Cp::RefCfgRefusedRange);
+                } else {
+                    let en = d & 1 != 0;
+                    if en {
+                        self.hit(Cp::RefCfgEnable);
+                    } else if self.refu.en {
+                        self.hit(Cp::RefCfgDisable);
+                    }
+                    self.refu.en = en;
+                    self.refu.h = ((d >> 1) & 0xf) as u8;
+                    self.refu.b = ((d >> 5) & 0x3fff) as u16;
+                }
+            }
+            REG_REF_TADDR => {
+                if pre_o.busy != 0 {
+                    self.hit(Cp::RefTaddrRefusedBusy);
+                } else if d >= REF_TEMPLATE_LEN as u32 {
+                    self.hit(Cp::RefTaddrRefusedRange);
+                } else {
+                    self.hit(Cp::RefTaddrAccepted);
+                    self.refu.taddr = d as u8;
+                }
+            }
+            REG_REF_TDATA => {
+                if pre_o.busy != 0 {
+                    self.hit(Cp::RefTdataRefusedBusy);
+                } else {
+                    self.hit(Cp::RefTdataIdle);
+                    if self.refu.taddr == 255 {
+                        self.hit(Cp::RefTdataWrap);
+                    }
+                    self.refu.f[self.refu.taddr as usize] = d as u16 as i16;
+                    self.refu.taddr = self.refu.taddr.wrapping_add(1);
+                    self.refu.written = true;
+                }
+            }
             _ => {}
         }
     }
@@ -588,6 +797,7 @@ impl Coverage {
             if pre_o.res_flags & RFLAG_XFSAT != 0 {
                 self.hit(Cp::RecXfsat);
             }
+            self.sample_refine_record(pre_o);
         }
         let pix_pop = pre_o.pix_valid != 0 && i.pix_ready != 0;
         if pre_o.pix_valid != 0 && i.pix_ready == 0 {
@@ -641,7 +851,7 @@ mod tests {
         assert_eq!(names.len(), POINTS.len(), "duplicate cover point name");
         for p in POINTS {
             assert!(
-                p.spec.split(", ").all(|s| s.parse::<u32>().is_ok_and(|n| (1..=12).contains(&n))),
+                p.spec.split(", ").all(|s| s.parse::<u32>().is_ok_and(|n| (1..=14).contains(&n))),
                 "{}: SPEC section list `{}`",
                 p.name,
                 p.spec

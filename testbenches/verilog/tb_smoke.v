@@ -765,9 +765,11 @@ module tb_smoke;
         write_bad(R_COMMIT, 32'd0);
         write_bad(R_COMMIT, 32'd2);
         write_bad(R_COMMIT, 32'h8000_0001);
-        for (i = 11; i <= 15; i = i + 1) begin
-            write_bad(i, 32'd0);             // 0xB .. 0xF reserved
-        end
+        write_bad(11, 32'd0);                // 0xB, 0xC reserved
+        write_bad(12, 32'd0);
+        write_bad(13, 32'h0008_0000);        // REF_CFG with wdata[31:19] != 0 (SPEC section 14)
+        write_bad(13, 32'h8000_0000);
+        write_bad(14, 32'd256);              // REF_TADDR >= 256 (REF_TDATA has no bad value)
         check("validation: refused commits changed nothing", dac_x, 1000);
         write_good(R_COMMIT, 32'd1);
         edge_; edge_; edge_;
