@@ -237,8 +237,11 @@ module refine_unit #(
     end
 
     reg [30:0] rtok_q, ltok_q;       // tokens: rtok_q[m] after edge f+4+m
+    // A token keeps shifting after its tap (bit 2H); an accepted REF_CFG write (busy_o = 0: every token has
+    // passed its tap) clears them, or a larger H would tap a used token again (a record popped from the empty
+    // delay FIFO and a second line completion).
     always @(posedge clk_i) begin
-        if (rst_i) begin
+        if (rst_i || (wr_cfg && cfg_ok)) begin
             rtok_q <= 31'd0;
             ltok_q <= 31'd0;
         end else begin

@@ -4,7 +4,8 @@
 
 use scan_iface::{
     enc28, AdcSource, BeamPlanner, HwTask, Incr, Outputs, Pos, ScanTask, Start, TaskSpec, XfRegs, MODE_IMAGE,
-    MODE_TRACK, POS_MAX_RAW, REG_DELAY, REG_ERR_CLEAR,
+    MODE_TRACK, POS_MAX_RAW, REF_H_MAX, REF_TEMPLATE_LEN, REG_DELAY, REG_ERR_CLEAR, REG_REF_CFG, REG_REF_TADDR,
+    REG_REF_TDATA,
 };
 
 use crate::driver::{Driver, ReadyPolicy, RegWrite};
@@ -48,6 +49,11 @@ pub struct StreamConfig {
     /// Share of transform programs with an arbitrary (non-similarity) matrix, centre and offset, per mille; the
     /// rest are scaled rotations about the middle of the range.
     pub general_transform_per_mille: u32,
+    /// Share of idle gaps that program the refinement unit (SPEC section 14) while the core is idle, per mille:
+    /// a REF_TADDR, a run of REF_TDATA writes (random entries, sometimes all zero, sometimes across the wrap at
+    /// 255), a REF_CFG with a random EN (mostly 1), H (0 ..= 15, 15 on one in four) and B, and now and then a refused REF_CFG or
+    /// REF_TADDR. With `max_avg_log2` >= 5 the lines that follow have A >= K and A < K.
+    pub refine_per_mille: u32,
     /// Resets per million cycles.
     pub resets_per_million: u32,
     pub policy: ReadyPolicy,
@@ -75,6 +81,7 @@ impl Default for StreamConfig {
             regwrite_per_mille: 2,
             transform_per_mille: 200,
             general_transform_per_mille: 500,
+            refine_per_mille: 0,
             resets_per_million: 5,
             policy: ReadyPolicy { res_ready_per_mille: 700, pix_ready_per_mille: 900 },
         }
@@ -110,6 +117,8 @@ pub struct RandomStream {
     /// Idle gaps taken, and DELAY writes issued at their start.
     pub n_gaps: u64,
     pub n_gap_delays: u64,
+    /// Idle gaps that programmed the refinement unit.
+    pub n_refine_programs: u64,
 }
 
 impl RandomStream {
@@ -127,6 +136,7 @@ impl RandomStream {
             n_overflow: 0,
             n_gaps: 0,
             n_gap_delays: 0,
+            n_refine_programs: 0,
         }
     }
 
@@ -389,6 +399,36 @@ impl RandomStream {
         vec![RegWrite { at_cycle: cycle, addr, data }]
     }
 
+    /// The register writes of one refinement program (see [`StreamConfig::refine_per_mille`]), from `cycle`.
+    fn refine_program(&mut self, cycle: u64) -> Vec<RegWrite> {
+        let mut w = Vec::new();
+        let mut reg = |addr, data| w.push(RegWrite { at_cycle: cycle, addr, data });
+        let taddr = self.rng.below(REF_TEMPLATE_LEN as u32);
+        reg(REG_REF_TADDR, taddr);
+        let count = match self.rng.below(4) {
+            0 => 0,
+            1 => REF_TEMPLATE_LEN as u32,
+            _ => 1 + self.rng.below(REF_TEMPLATE_LEN as u32),
+        };
+        let zero = self.rng.below(8) == 0;
+        for _ in 0..count {
+            let d = if zero { 0 } else { self.rng.next_u64() as u32 };
+            reg(REG_REF_TDATA, d);
+        }
+        match self.rng.below(8) {
+            0 => reg(REG_REF_TADDR, REF_TEMPLATE_LEN as u32 + self.rng.below(1 << 20)),
+            1 => reg(REG_REF_CFG, self.rng.next_u64() as u32 | 1 << (19 + self.rng.below(13))),
+            _ => {}
+        }
+        let en = self.rng.below(4) != 0;
+        // H: the largest (K = 31, refined only at A = 32) on one in four, else uniform.
+        let h = if self.rng.below(4) == 0 { REF_H_MAX as u32 } else { self.rng.below(REF_H_MAX as u32 + 1) };
+        // B: mostly near the start of a line (the template meets the pixels), sometimes far beyond it.
+        let b = if self.rng.below(8) == 0 { self.rng.below(1 << 14) } else { self.rng.below(64) };
+        reg(REG_REF_CFG, en as u32 | h << 1 | b << 5);
+        w
+    }
+
     /// Feed `drv` for its next edge without looking at the core (no idle gaps): see [`RandomStream::feed_after`].
     pub fn feed<S: AdcSource>(&mut self, drv: &mut Driver<S>) -> bool {
         self.feed_after(drv, None)
@@ -427,6 +467,15 @@ impl RandomStream {
                             _ => self.rng.below(64),
                         };
                         drv.push_reg(RegWrite { at_cycle: e, addr: REG_DELAY, data: d });
+                    }
+                    if self.chance(self.cfg.refine_per_mille) {
+                        let writes = self.refine_program(e);
+                        self.n_refine_programs += 1;
+                        // Hold the core idle until every write is issued (one per edge), so none is refused.
+                        self.gap = Gap::Hold(e + 2 + writes.len() as u64 + self.rng.below(20) as u64);
+                        for w in writes {
+                            drv.push_reg(w);
+                        }
                     }
                 }
             }

@@ -18,6 +18,8 @@ fn run(name: &str) {
         stats.cycles
     );
     assert!(stats.results > 0, "{name}: no results");
+    // The monitor's own inferences (SAT/BADTASK events, refined or not per record) agreed with the ports.
+    assert_eq!(cov.monitor_disagreements(), 0, "{name}: coverage monitor disagreed with the ports");
     let missed: Vec<_> = s.must_hit.iter().filter(|p| cov.count(p).expect("known cover point") == 0).collect();
     let summary = cov.summary();
     eprintln!(
@@ -70,6 +72,11 @@ fn random_transform_updates_and_positions() {
 #[test]
 fn random_idle_gaps_and_delay_changes() {
     run("random_idle_gaps_and_delay_changes");
+}
+
+#[test]
+fn random_refinement_programs() {
+    run("random_refinement_programs");
 }
 
 #[test]

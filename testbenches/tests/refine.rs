@@ -196,3 +196,26 @@ fn reset_keeps_the_template_and_clears_the_configuration() {
     assert_eq!(rec.refine, RefineSums { ok: true, k, p, f, g });
     tb.assert_lockstep();
 }
+
+#[test]
+fn a_larger_h_written_just_after_a_line_does_not_replay_its_record() {
+    // SPEC section 14: a REF_CFG write needs busy_o = 0 only. Written one edge after the last line completed,
+    // with H 0 -> 15: the record and completion of that line were handed on at f+4+1 and must not come again
+    // (found by the random_refinement_programs stream: the RTL tapped the spent token again at bit 2H).
+    let mut tb = Tb::new("larger_h_after_line", noisy(19));
+    let tpl = random_template(4);
+    load(&mut tb, &tpl, 0, 0, true);
+    tb.task(line(1, 10, 0));
+    tb.run(5);
+    tb.run_until_idle(100_000);
+    tb.reg(REG_REF_CFG, 1 | 15 << 1);
+    tb.step();
+    tb.run(40);
+    assert_eq!(tb.c.outputs().busy, 0);
+    let lines = run_lines(&mut tb, &[line(2, 40, 5)]);
+    assert_eq!(lines.len(), 2, "one record per line");
+    let (px, rec, _, _) = &lines[1];
+    let (k, p, f, g) = sums(px, &tpl, 15, 0);
+    assert_eq!(rec.refine, RefineSums { ok: true, k, p, f, g });
+    tb.assert_lockstep();
+}
