@@ -946,6 +946,51 @@ mod tests {
     }
 
     #[test]
+    fn refinement_points_follow_the_registers() {
+        // EN = 1, H = 2 (K = 5), B = 0, template never written (all 0): A = 8 is refined with every F_k = 0 (a
+        // tie, k* = -2), A = 2 falls back; then EN = 0 and a bad REF_TADDR.
+        let mut c = Cosim::golden_only(SequenceSource::new(vec![5000, 3000]), RunInfo::default());
+        let mut cov = Coverage::new();
+        let reg = |d: &mut crate::driver::Driver<SequenceSource>, addr: u8, data: u32| {
+            let e = d.cycle();
+            d.push_reg(crate::driver::RegWrite { at_cycle: e, addr, data });
+        };
+        reg(&mut c.drv, REG_REF_CFG, 1 | 2 << 1);
+        for _ in 0..3 {
+            c.step_covered(&mut cov);
+        }
+        c.drv.push_task(task(1000 << 14, 1 << 12, 3, 3, 0, false));
+        c.drv.push_task(task(1000 << 14, 1 << 12, 3, 1, 0, false));
+        for _ in 0..200 {
+            c.step_covered(&mut cov);
+        }
+        reg(&mut c.drv, REG_REF_CFG, 0);
+        reg(&mut c.drv, REG_REF_TADDR, 256);
+        for _ in 0..5 {
+            c.step_covered(&mut cov);
+        }
+        for (p, n) in [
+            ("ref.cfg.enable", 1),
+            ("ref.line.refined", 1),
+            ("ref.line.a_below_k", 1),
+            ("ref.kstar.tie", 1),
+            ("ref.kstar.lowest", 1),
+            ("ref.kstar.middle", 0),
+            ("ref.record.not_refined_en", 1),
+            ("ref.cfg.disable_after_enable", 1),
+            ("ref.taddr.refused_over_255", 1),
+            ("ref.line.disabled", 0),
+        ] {
+            assert_eq!(c_count(&cov, p), n, "{p}");
+        }
+        assert_eq!(cov.monitor_disagreements(), 0, "res_rok_o as the shadow predicts");
+    }
+
+    fn c_count(c: &Coverage, name: &str) -> u64 {
+        c.count(name).expect("known point")
+    }
+
+    #[test]
     fn merge_and_set_count() {
         let mut a = Coverage::new();
         assert_eq!(a.summary().hit, 0);
