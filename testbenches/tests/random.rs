@@ -1,4 +1,4 @@
-//! Seeded random task streams in lockstep (the streams of `scan_testbench::regression`): about 2.5 M cycles in
+//! Seeded random task streams in lockstep (the streams of `scan_testbench::regression`): about 2.9 M cycles in
 //! the default run, more with `SCAN_CYCLES_SCALE=k`; replay one with `SCAN_SEED=s`. Each stream must not only
 //! pass the lockstep but reach the cover points it exists for (its `must_hit` list, plus the engine paths).
 
