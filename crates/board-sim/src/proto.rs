@@ -124,6 +124,8 @@ impl Decoder {
                 pmax: w[8] & 0x3FFF,
                 count: w[9] & 0x7FFF,
                 nabove: w[10] & 0x7FFF,
+                // The board's host link carries no refinement fields (rtl/board/host_tx.v, SPEC section 14).
+                refine: Default::default(),
             }),
             2 => Packet::Pixel(Pixel { id: tag, last: w[1] & 0x8000 != 0, index: w[1] & 0x3FFF, value: w[2] & 0x3FFF }),
             _ => Packet::Status(Status {

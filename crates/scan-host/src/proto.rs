@@ -265,6 +265,8 @@ impl Decoder {
                 pmax: p[7],
                 count: p[8],
                 nabove: p[9],
+                // The host protocol carries no refinement fields (SPEC section 14 is not on the board path).
+                refine: Default::default(),
             }),
             TY_PIXEL => Packet::Pixel(Pixel { id: tag, last: p[0] & 0x8000 != 0, index: p[0] & 0x3fff, value: p[1] }),
             _ => {

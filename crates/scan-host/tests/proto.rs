@@ -66,7 +66,8 @@ fn result_pixel_status_decode_as_the_readme_says() {
             pmin: 0x111,
             pmax: 0x3FFF,
             count: 0x7FFF,
-            nabove: 5
+            nabove: 5,
+            refine: Default::default()
         }
     );
     match d.next_packet() {
@@ -151,7 +152,17 @@ fn packet() -> impl Strategy<Value = Packet> {
     prop_oneof![
         (any::<u8>(), 0u8..16, 0u64..1 << 48, any::<u32>(), 0u16..16384, 0u16..16384, 0u16..32768, 0u16..32768)
             .prop_map(|(id, flags, sw, sv, pmin, pmax, count, nabove)| {
-                Packet::Result(ResultRecord { id, flags, sw, sv, pmin, pmax, count, nabove })
+                Packet::Result(ResultRecord {
+                    id,
+                    flags,
+                    sw,
+                    sv,
+                    pmin,
+                    pmax,
+                    count,
+                    nabove,
+                    refine: Default::default(),
+                })
             }),
         (any::<u8>(), any::<bool>(), 0u16..16384, 0u16..16384)
             .prop_map(|(id, last, index, value)| Packet::Pixel(Pixel { id, last, index, value })),
