@@ -81,6 +81,8 @@ CI_MUTANTS = [
     "rtl/status_regs.v:64:50:rel:0:4a8fa93b",       # ERR_CLEAR decoded at every other address
     "rtl/sync_fifo.v:72:13:delete:0:378b97d1",      # write pointer never advances
     "rtl/board/host_tx.v:89:24:inv:0:f256693b",     # status packet picked while sending
+    "rtl/refine_unit.v:85:17:stuck0:0:aca5adf8",    # REF_CFG never taken: refinement never enabled
+    "rtl/refine_unit.v:92:22:stuck0:0:6ea0a01a",    # REF_TDATA does not advance TADDR: template all at entry 0
 ]
 
 
