@@ -54,15 +54,16 @@ LINT_VLT = "lint.vlt"
 # Test binaries in the order they are run inside a stage (measured fastest-killing first); binaries a stage builds
 # that are not listed here (new test files) run after these, sorted by name, so nothing is ever left out.
 STAGES = [
-    ("directed", ["-p", "scan-testbench", "--test", "directed", "--test", "mutants_kill"], ["directed", "mutants_kill"]),
+    ("directed", ["-p", "scan-testbench", "--test", "directed", "--test", "mutants_kill", "--test", "refine"],
+     ["directed", "mutants_kill", "refine"]),
     ("testbench", ["-p", "scan-testbench", "--tests"],
      ["props", "random", "props_xform", "harness", "scan_testbench", "icarus"]),
     ("rtl-sim", ["-p", "rtl-sim", "--tests"], ["binding", "rtl_sim"]),
-    ("apps", ["-p", "scan-experiments", "-p", "scangen", "--tests"],
+    ("apps", ["-p", "scan-experiments", "-p", "scangen", "-p", "can-bus", "--tests"],
      ["cli", "rotate_cli", "square_cli", "scangen", "scan_experiments", "rotate", "experiments", "square"]),
 ]
 # Packages whose tests run the RTL: checked against `cargo metadata` (every package that depends on rtl-sim).
-STAGE_PACKAGES = {"scan-testbench", "rtl-sim", "scan-experiments", "scangen"}
+STAGE_PACKAGES = {"scan-testbench", "rtl-sim", "scan-experiments", "scangen", "can-bus"}
 
 # The fixed CI subset (`make test`): chosen to span files and operators, each killed early (Icarus testbench or the
 # directed tests). Matched by file + hash (ids survive edits elsewhere in the file). CI fails if one survives, is
@@ -80,6 +81,8 @@ CI_MUTANTS = [
     "rtl/status_regs.v:64:50:rel:0:4a8fa93b",       # ERR_CLEAR decoded at every other address
     "rtl/sync_fifo.v:72:13:delete:0:378b97d1",      # write pointer never advances
     "rtl/board/host_tx.v:89:24:inv:0:f256693b",     # status packet picked while sending
+    "rtl/refine_unit.v:85:17:stuck0:0:aca5adf8",    # REF_CFG never taken: refinement never enabled
+    "rtl/refine_unit.v:92:22:stuck0:0:6ea0a01a",    # REF_TDATA does not advance TADDR: template all at entry 0
 ]
 
 

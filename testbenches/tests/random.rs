@@ -1,4 +1,4 @@
-//! Seeded random task streams in lockstep (the streams of `scan_testbench::regression`): about 2.5 M cycles in
+//! Seeded random task streams in lockstep (the streams of `scan_testbench::regression`): about 2.9 M cycles in
 //! the default run, more with `SCAN_CYCLES_SCALE=k`; replay one with `SCAN_SEED=s`. Each stream must not only
 //! pass the lockstep but reach the cover points it exists for (its `must_hit` list, plus the engine paths).
 
@@ -18,6 +18,8 @@ fn run(name: &str) {
         stats.cycles
     );
     assert!(stats.results > 0, "{name}: no results");
+    // The monitor's own inferences (SAT/BADTASK events, refined or not per record) agreed with the ports.
+    assert_eq!(cov.monitor_disagreements(), 0, "{name}: coverage monitor disagreed with the ports");
     let missed: Vec<_> = s.must_hit.iter().filter(|p| cov.count(p).expect("known cover point") == 0).collect();
     let summary = cov.summary();
     eprintln!(
@@ -70,6 +72,11 @@ fn random_transform_updates_and_positions() {
 #[test]
 fn random_idle_gaps_and_delay_changes() {
     run("random_idle_gaps_and_delay_changes");
+}
+
+#[test]
+fn random_refinement_programs() {
+    run("random_refinement_programs");
 }
 
 #[test]
