@@ -151,7 +151,7 @@ pub fn run(a: CrlbArgs) -> Result<i32, Box<dyn Error>> {
                     .iter()
                     .map(|e| {
                         (e.name.clone(), serde_json::json!({"sigma_nm": v(e.sigma_nm), "bias_nm": v(e.bias_nm),
-                            "efficiency": v(e.efficiency), "failed": e.failed, "lines": e.lines}))
+                            "efficiency": v(e.efficiency), "failed": {"x": e.failed[0], "y": e.failed[1]}, "lines": e.lines}))
                     })
                     .collect();
                 serde_json::json!({"detector": p.detector, "current_pa": p.current_pa, "estimators": est, "primaries_per_sample": p.primaries_per_sample,
