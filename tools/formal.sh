@@ -64,7 +64,7 @@ else
 fi
 echo "formal: $($YOSYS -V | cut -d' ' -f1-2), solver $solver"
 
-RTL_CORE="rtl/beam_engine.v rtl/beam_xform.v rtl/cog_unit.v rtl/sample_delay.v rtl/scan_core.v rtl/status_regs.v rtl/sync_fifo.v"
+RTL_CORE="rtl/beam_engine.v rtl/beam_xform.v rtl/cog_unit.v rtl/refine_unit.v rtl/sample_delay.v rtl/scan_core.v rtl/status_regs.v rtl/sync_fifo.v"
 : > "$OUT/summary.txt"
 fails=0
 
