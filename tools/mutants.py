@@ -59,11 +59,11 @@ STAGES = [
     ("testbench", ["-p", "scan-testbench", "--tests"],
      ["props", "random", "props_xform", "harness", "scan_testbench", "icarus"]),
     ("rtl-sim", ["-p", "rtl-sim", "--tests"], ["binding", "rtl_sim"]),
-    ("apps", ["-p", "scan-experiments", "-p", "scangen", "-p", "can-bus", "--tests"],
+    ("apps", ["-p", "scan-experiments", "-p", "scangen", "--tests"],
      ["cli", "rotate_cli", "square_cli", "scangen", "scan_experiments", "rotate", "experiments", "square"]),
 ]
 # Packages whose tests run the RTL: checked against `cargo metadata` (every package that depends on rtl-sim).
-STAGE_PACKAGES = {"scan-testbench", "rtl-sim", "scan-experiments", "scangen", "can-bus"}
+STAGE_PACKAGES = {"scan-testbench", "rtl-sim", "scan-experiments", "scangen"}
 
 # The fixed CI subset (`make test`): chosen to span files and operators, each killed early (Icarus testbench or the
 # directed tests). Matched by file + hash (ids survive edits elsewhere in the file). CI fails if one survives, is
