@@ -33,8 +33,14 @@ impl Estimator {
 
 /// Default candidate count K (2H+1): +-15 pixels around the line centre; needs A >= 31 (the default A is 32).
 pub const DEFAULT_CANDIDATES: u32 = 31;
-/// Default largest |refined - CoG| (pixels) before the firmware uses the CoG.
-pub const DEFAULT_MAX_DISAGREE_PX: f64 = 8.0;
+/// Default largest |refined - CoG| (pixels) before the firmware uses the CoG: one more than the search half-span
+/// H = 15. The refined position can only lie within +-H (+ < 1) pixels of the line centre, so this check catches a
+/// CoG that sees the pattern beyond the search (capture after a jump, a cut-off pattern), not the CoG's own noise.
+/// It was 8 pixels: on the realistic detector (`et`) the thresholded CoG's threshold lands on the ring's
+/// background level, its one-line noise is 3.3 pixels with a tail at 8-12 pixels, and 12 % of the lines of
+/// `scangen crlb --currents 50 --detector et` fell back to the worse estimator (refined sigma 17 / 27 nm, efficiency
+/// 0.006 / 0.002; with 16 pixels 1.4 / 1.6 nm, 0.87 / 0.69, 0 fallbacks).
+pub const DEFAULT_MAX_DISAGREE_PX: f64 = 16.0;
 
 /// The template for lines of `tcfg` through a pattern at `centre_nm`, from `sem`'s noise-free signal (the pattern
 /// where `sem` has it, every other object included as the model shows it): pixel means with the pattern on the

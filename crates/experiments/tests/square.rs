@@ -288,13 +288,17 @@ fn small_square_through_the_rtl_in_lockstep_equals_the_golden_run() {
 /// v x 1.33 ms = 0.43 um beside the ring's centre (module docs of `square`), and with the default robot the
 /// pattern is lost on the paper's square for most seeds; with it, never on the same seeds. Run with the
 /// threshold at alpha = 0.5, where only the ring's two bright walls pass it and a line beside the centre finds
-/// nothing (the default alpha = 0.25 also keeps the column and is more forgiving).
+/// nothing (the default alpha = 0.25 also keeps the column and is more forgiving). The estimator is the CoG
+/// alone, whose threshold this is about: with the refined default the template fit still finds the two walls
+/// on the misplaced y line, the tracker holds on, and the loss is a later one (a line leaving the DAC range at
+/// the square's lower edge, seed 2).
 #[test]
 fn line_placement_keeps_the_pattern_at_320_um_s() {
     let mut lost_without = 0;
     for seed in 2..5 {
         let mut cfg = SquareConfig::new(Preset::Tungsten, seed);
         cfg.sem = cfg.sem.clone().with_detector(sem_sim::Detector::Ideal);
+        cfg.estimator = scan_experiments::refine::Estimator::Cog;
         cfg.tracker.alpha = 0.5;
         cfg.golden_only = true;
         cfg.path = PathSpec::Square { origin_nm: None, side_nm: 16_000.0, edge_s: 0.05 };
