@@ -333,23 +333,42 @@ fn errmap_smoke_centre_error_is_noise_and_the_deviation_biases_y_towards_it() {
 }
 
 #[test]
-fn refined_tracking_noise_meets_the_3_nm_target_and_never_falls_back_on_a_clean_ring() {
-    // Issue 11 target: stationary tracking noise (1 sigma) <= 3 nm per axis at 50 pA, 1 kHz; the CoG gives ~10 nm
-    // on the same run (the test above), the bound is 0.34 nm per line. On the ideal (Poisson) detector the
-    // refinement was designed and measured on. On the realistic default (`et`) this same run gives about 43 nm:
-    // the target is not met there yet (issue 11 stays open), so this test does not claim it.
-    let mut cfg = TrackConfig::new(Preset::Tungsten, 5);
-    cfg.sem = cfg.sem.clone().with_detector(sem_sim::Detector::Ideal);
-    cfg.golden_only = true;
-    cfg.velocity_um_s = 0.0;
-    cfg.sweep_um_s = vec![];
-    cfg.duration_ms = 200.0;
-    let r = track::run(&cfg).unwrap();
-    assert!(r.lost.is_empty(), "{:?}", r.lost);
-    for st in [&r.stationary, &r.moving] {
-        assert!(st.updates >= 90, "{}", st.updates);
-        for n in [st.noise_nm.0, st.noise_nm.1] {
-            assert!(n > 0.1 && n <= 3.0, "refined tracking noise {n} nm");
+fn refined_tracking_noise_meets_the_3_nm_target_on_both_detectors() {
+    // Issue 11 target: stationary tracking noise (1 sigma) <= 3 nm per axis at 50 pA, 1 kHz, on the realistic
+    // detector (`et`, the default; about 1.6 nm); the CoG gives ~10 nm on the ideal detector (the test above) and
+    // ~60 nm on `et`. Both detector models; the bound is 0.34 nm (ideal) and 1.29 nm (et) per line.
+    for det in [sem_sim::Detector::default(), sem_sim::Detector::Ideal] {
+        let mut cfg = TrackConfig::new(Preset::Tungsten, 5);
+        cfg.sem = cfg.sem.clone().with_detector(det);
+        cfg.golden_only = true;
+        cfg.velocity_um_s = 0.0;
+        cfg.sweep_um_s = vec![];
+        cfg.duration_ms = 200.0;
+        let r = track::run(&cfg).unwrap();
+        assert!(r.lost.is_empty(), "{det:?}: {:?}", r.lost);
+        for st in [&r.stationary, &r.moving] {
+            assert!(st.updates >= 90, "{}", st.updates);
+            for n in [st.noise_nm.0, st.noise_nm.1] {
+                assert!(n > 0.1 && n <= 3.0, "{det:?}: refined tracking noise {n} nm");
+            }
         }
     }
+}
+
+/// On the realistic detector the pixel noise alone spans more than the CoG's minimum contrast, so the CoG's
+/// checks cannot see an empty line: the template fit's contrast must (`Fallback::NoMatch`). Beyond the highest
+/// tracked velocity every run ends with a reported loss, never with positions far from the pattern (before that
+/// check, the 187.5 um/s run of `scangen track` followed noise 3 um away without a word).
+#[test]
+fn on_the_realistic_detector_an_escaping_pattern_is_reported_lost_never_followed() {
+    // `scangen track --golden-only` (seed 1): the default sweep, the main run shortened.
+    let mut cfg = TrackConfig::new(Preset::Tungsten, 1);
+    cfg.golden_only = true;
+    cfg.duration_ms = 5.0;
+    let r = track::run(&cfg).unwrap();
+    assert!(r.sweep.len() >= 4 && r.sweep[0].tracked, "{:?}", r.sweep);
+    for p in &r.sweep {
+        assert!(p.tracked || p.lost.is_some(), "{} um/s: not tracked and not reported lost: {p:?}", p.velocity_um_s);
+    }
+    assert!(r.sweep.iter().any(|p| p.lost.as_deref().is_some_and(|l| l.contains("no pattern"))), "{:?}", r.sweep);
 }

@@ -38,6 +38,10 @@ pub enum LostReason {
     OutOfField(String),
     #[error("{axis:?} line: result record for a {count}-pixel line, planned {planned}")]
     BadRecord { axis: Axis, count: u16, planned: u32 },
+    #[error(
+        "{axis:?} line: the template fit's contrast {contrast_rel:.3} of the template's is below {min} (no pattern)"
+    )]
+    NoMatch { axis: Axis, contrast_rel: f64, min: f64 },
 }
 
 /// The threshold rule: `round(pmin + alpha (pmax - pmin))`, clamped to 0 ..= 16383.

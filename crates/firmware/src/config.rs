@@ -136,6 +136,10 @@ impl TrackerConfig {
             if !(d.is_finite() && d > 0.0) {
                 return Err(bad("refine.max_disagree_px", d, "> 0 pixels (finite)"));
             }
+            let m = t.min_match;
+            if !(m > 0.0 && m < 1.0) {
+                return Err(bad("refine.min_match", m, "0 < min_match < 1 (of the template's contrast)"));
+            }
         }
         Ok(())
     }
@@ -194,6 +198,18 @@ mod tests {
             (TrackerConfig { compute_cycles: 25_000_001, ..d() }, "compute_cycles"),
             (TrackerConfig { update_period_cycles: 0, ..d() }, "update_period_cycles"),
         ];
+        let step: Vec<f64> = (0..256).map(|i| if (100..150).contains(&i) { 1000.0 } else { 0.0 }).collect();
+        let t = crate::refine::RefineTemplate::from_profile(&step, &[1.0; 256], 5, 0, 128.0, 16.0).unwrap();
+        let mut cases = cases;
+        for (d_px, m, field) in [
+            (0.0, 0.3, "refine.max_disagree_px"),
+            (16.0, 0.0, "refine.min_match"),
+            (16.0, 1.0, "refine.min_match"),
+            (16.0, f64::NAN, "refine.min_match"),
+        ] {
+            let refine = Some(crate::refine::RefineTemplate { max_disagree_px: d_px, min_match: m, ..t.clone() });
+            cases.push((TrackerConfig { refine, ..d() }, field));
+        }
         for (c, field) in cases {
             let e = c.validate(&cal()).unwrap_err();
             let msg = e.to_string();

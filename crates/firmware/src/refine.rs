@@ -14,9 +14,18 @@
 //!
 //! # When the CoG is used instead ([`Fallback`])
 //! Not refined by the hardware (EN off, or A < K: "too short a dwell"), the best candidate at the edge of the
-//! search (the pattern may lie beyond it), a singular fit (too few pixels under the template), no positive
-//! contrast b, an offset outside the linear range (|delta| > 1 pixel), or the refined and the CoG positions more
+//! search (the pattern may lie beyond it), a singular fit (too few pixels under the template), an offset outside the linear range (|delta| > 1 pixel), or the refined and the CoG positions more
 //! than `max_disagree_px` apart (a deviating shape or a cut-off pattern that the template does not describe).
+//!
+//! # When the pattern is lost ([`Fallback::NoMatch`])
+//! The fitted contrast relative to the template's, `b sf` (1 when the line shows the pattern as the template was
+//! made, the brightness/contrast tracking keeps it near 1), is a matched filter's output: with no pattern under
+//! the line it is 0 within its noise (`scangen crlb --golden-only --detector et --updates 200`, seed 1, ring
+//! centred: 1.00 +- 0.034 at 50 pA, 0.98 +- 0.10 over 5 and 10 pA, pixel noise ~800 LSB at 50 pA against a template
+//! of ~1000 LSB over ~140 pixels). Below `min_match` (default 0.3, 20 sigma from 1 at 50 pA) the line
+//! does not show the pattern at all and the tracker reports the pattern lost: the CoG's own checks (contrast
+//! pmax - pmin, pixels above the threshold) cannot see that on a detector whose pixel noise alone spans more than
+//! the minimum contrast, and falling back to the CoG would return noise as a position.
 
 use nalgebra::{Matrix3, Point2, Vector2, Vector3};
 use scan_iface::{RefineConfig, RefineSums, TaskError, REF_TEMPLATE_LEN};
@@ -33,13 +42,18 @@ pub enum Fallback {
     AtSearchEdge { k: i8 },
     /// The normal equations are singular (too few pixels under the template).
     Singular,
-    /// The fitted contrast b is not positive.
-    NoContrast,
     /// The Gauss-Newton step is larger than one pixel.
     OutOfLinearRange { delta: f64 },
     /// The refined position is more than `max_disagree_px` from the CoG.
     Disagrees { refined: f64, cog: f64 },
+    /// The fitted contrast relative to the template's is below `min_match`: the line does not show the pattern.
+    /// Not a fallback: the tracker reports the pattern lost.
+    NoMatch { contrast_rel: f64 },
 }
+
+/// Default `min_match`: the smallest fitted contrast, relative to the template's, that counts as the pattern
+/// (module doc: 0 is no pattern, 1 the template's own).
+pub const DEFAULT_MIN_MATCH: f64 = 0.3;
 
 /// A template as loaded into the unit, with what the fit needs.
 #[derive(Clone, Debug, PartialEq)]
@@ -53,6 +67,9 @@ pub struct RefineTemplate {
     pub sg: f64,
     /// Largest accepted |refined - CoG| (pixels) before the CoG is used.
     pub max_disagree_px: f64,
+    /// Smallest fitted contrast relative to the template's (0 < min_match < 1) that counts as the pattern; below
+    /// it the pattern is lost ([`Fallback::NoMatch`]). [`DEFAULT_MIN_MATCH`] unless set.
+    pub min_match: f64,
 }
 
 /// Noise-free pixel means of a line and their derivative with respect to the pattern's displacement along `axis`
@@ -108,7 +125,7 @@ impl RefineTemplate {
         let q = |x: f64| x.round().clamp(-32768.0, 32767.0) as i16;
         let template = phi.iter().zip(&dphi).map(|(&f, &g)| (q(f * sf), q(g * sg))).collect();
         let config = RefineConfig::new(candidates, base, template)?;
-        Ok(RefineTemplate { config, c0, sf, sg, max_disagree_px })
+        Ok(RefineTemplate { config, c0, sf, sg, max_disagree_px, min_match: DEFAULT_MIN_MATCH })
     }
 
     /// The refined position (pixel coordinate, like the CoG's) of a line of `n` pixels from the unit's sums, or
@@ -117,6 +134,8 @@ impl RefineTemplate {
         if !rs.ok {
             return Err(Fallback::NotRefined);
         }
+        // At the edge of the search the pattern may lie beyond it: the CoG (capture) decides, whatever the fit's
+        // contrast (a pattern far beyond the edge leaves the fit no contrast either).
         let h = self.config.half() as i8;
         if h > 0 && rs.k.abs() >= h {
             return Err(Fallback::AtSearchEdge { k: rs.k });
@@ -146,8 +165,9 @@ impl RefineTemplate {
             return Err(Fallback::Singular);
         }
         let (b, e) = (sol[1], sol[2]);
-        if b <= 0.0 {
-            return Err(Fallback::NoContrast);
+        let contrast_rel = b * self.sf;
+        if contrast_rel < self.min_match {
+            return Err(Fallback::NoMatch { contrast_rel });
         }
         let delta = e / b * self.sg / self.sf;
         if delta.abs() > 1.0 {
@@ -272,6 +292,33 @@ mod tests {
         assert!((est - c).abs() < 0.5 * (cog - c).abs(), "fit {est}, CoG {cog}");
     }
 
+    /// Noise alone (Gaussian pixels of sigma 800 LSB on a 3000 LSB background, the `et` detector's pixel noise at
+    /// 50 pA, wider than any minimum contrast): never a position from the fit, although pmax - pmin is several
+    /// thousand LSB.
+    #[test]
+    fn noise_alone_is_no_match() {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        let t = template(31);
+        let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(7);
+        let n = Normal::new(3000.0, 800.0).unwrap();
+        let (mut no_match, mut at_edge) = (0, 0);
+        for _ in 0..200 {
+            let v: Vec<f64> = (0..256).map(|_| n.sample(&mut rng)).collect();
+            let p = px(&v);
+            let range = p.iter().max().unwrap() - p.iter().min().unwrap();
+            assert!(range > 3000, "{range}");
+            match t.estimate(256, &refine_sums_of_pixels(&p, &t.config), 128.0) {
+                Err(Fallback::NoMatch { .. }) => no_match += 1,
+                Err(Fallback::AtSearchEdge { .. }) => at_edge += 1,
+                r => panic!("noise gave {r:?}"),
+            }
+        }
+        // k* of noise lands on the search edge on some lines (the CoG then decides: capture), never a position
+        // from the fit; most lines are no match, so a lost pattern is reported within a few updates.
+        assert!(no_match > at_edge, "no match {no_match}, at the edge {at_edge}");
+    }
+
     #[test]
     fn fallbacks_give_no_number() {
         let t = template(5);
@@ -280,12 +327,19 @@ mod tests {
         assert_eq!(t.estimate(256, &RefineSums { ok: false, ..rs }, 128.0), Err(Fallback::NotRefined));
         assert_eq!(t.estimate(256, &RefineSums { k: 2, ..rs }, 128.0), Err(Fallback::AtSearchEdge { k: 2 }));
         assert!(matches!(t.estimate(256, &rs, 140.0), Err(Fallback::Disagrees { .. })));
-        // A flat line: no contrast (b = 0 within rounding, or not positive).
+        // A flat line, an inverted pattern: no position (no match, or k* on the search edge where the CoG decides).
+        let no_match = |r: Result<f64, Fallback>| matches!(r, Err(Fallback::NoMatch { .. }));
         let flat = vec![3000u16; 256];
         assert!(t.estimate(256, &refine_sums_of_pixels(&flat, &t.config), 128.0).is_err());
-        // An inverted pattern: negative contrast.
         let inv: Vec<u16> = p.iter().map(|&v| 8000 - v).collect();
         assert!(t.estimate(256, &refine_sums_of_pixels(&inv, &t.config), 128.0).is_err());
+        // With k* inside the search, b <= 0 is no match.
+        let rs_flat = RefineSums { k: 0, ..refine_sums_of_pixels(&flat, &t.config) };
+        assert!(no_match(t.estimate(256, &rs_flat, 128.0)));
+        // The pattern at a third of its contrast is still a match at min_match 0.3, at a quarter it is not.
+        let scaled = |s: f64| px(&profile(256, 128.0, 4000.0 * s, 2000.0));
+        assert!(t.estimate(256, &refine_sums_of_pixels(&scaled(0.34), &t.config), 128.0).is_ok());
+        assert!(no_match(t.estimate(256, &refine_sums_of_pixels(&scaled(0.25), &t.config), 128.0)));
         // Too few pixels under the template: a 2-pixel line.
         assert!(t.estimate(2, &refine_sums_of_pixels(&p[..2], &t.config), 1.0).is_err());
     }

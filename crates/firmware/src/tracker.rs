@@ -489,6 +489,9 @@ impl Tracker {
                         self.stats.refined += 1;
                         (r, Some(r), None)
                     }
+                    Err(Fallback::NoMatch { contrast_rel }) => {
+                        return lost(LostReason::NoMatch { axis: line.axis, contrast_rel, min: t.min_match });
+                    }
                     Err(f) => {
                         self.stats.fallbacks += 1;
                         (c, None, Some(f))
