@@ -92,7 +92,7 @@ RTL_CAN    := $(sort $(wildcard rtl/can/*.v))
 
 # Second board target, the ULX3S (ECP5, open flow): rtl/board_ecp5 + the shared host-link and reset modules.
 RTL_ECP5   := $(sort $(wildcard rtl/board_ecp5/*.v))
-RTL_SHARED := rtl/board/board_rst_sync.v rtl/board/host_rx.v rtl/board/host_tx.v
+RTL_SHARED := rtl/board/board_core.v rtl/board/board_rst_sync.v rtl/board/host_rx.v rtl/board/host_tx.v
 
 lint: | $(HW_BUILD)
 	@command -v $(VERILATOR) >/dev/null 2>&1 || { \

@@ -98,7 +98,7 @@ warm_pid=$!
 
 # --- synthesis ---------------------------------------------------------------------------------------------
 # The core (rtl/*.v) unchanged, the shared host-link and reset modules of rtl/board, the ULX3S board directory.
-SRCS="$(ls rtl/*.v | tr '\n' ' ')rtl/board/board_rst_sync.v rtl/board/host_rx.v rtl/board/host_tx.v $(ls rtl/board_ecp5/*.v | tr '\n' ' ')"
+SRCS="$(ls rtl/*.v | tr '\n' ' ')rtl/board/board_core.v rtl/board/board_rst_sync.v rtl/board/host_rx.v rtl/board/host_tx.v $(ls rtl/board_ecp5/*.v | tr '\n' ' ')"
 YOSYS_VERSION="$("$YOSYS_ECP5" -V 2>/dev/null | head -n 1 | cut -d' ' -f1-2)"
 echo "bitstream: $YOSYS_VERSION: read_verilog -D ULX3S_PRIMS $SRCS; script tools/synth_ecp5.ys"
 if ! "$YOSYS_ECP5" -q -l "$REL_OUT/yosys.log" -p "read_verilog -D ULX3S_PRIMS $SRCS; script tools/synth_ecp5.ys" \

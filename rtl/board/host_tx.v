@@ -7,9 +7,11 @@
 // the core's result FIFO fills and its credit rule stops TRACK tasks (nothing lost); the pixel FIFO overflows by
 // the core's own rule (a counted, flagged PIXDROP event, SPEC.md section 6).
 //
-// Header word: [15:12] 4'hA, [11:8] type, [7:0] tag. RESULT (type 1, tag = task id, 10 payload words),
+// Header word: [15:12] 4'hA, [11:8] type, [7:0] tag. RESULT (type 1, tag = task id, 20 payload words: the CoG
+// fields, the refinement fields of SPEC.md section 14, then a check word = XOR of the 20 words before it),
 // PIXEL (type 2, tag = task id, 2 words), STATUS (type 3, tag = reply sequence number, 8 words), CAN_STATUS
 // (type 4, tag = reply sequence number, shared with STATUS, 9 words: the CAN node's state and counters).
+// The check word is accumulated as the words leave (16 flip-flops), not computed from the record at once.
 `default_nettype none
 `timescale 1ns/1ps
 
@@ -32,6 +34,11 @@ module host_tx #(
     input  wire [14:0] res_count_i,
     input  wire [14:0] res_nabove_i,
     input  wire [3:0]  res_flags_i,      // SPEC.md section 6 flags, bit 3 XFSAT (section 12)
+    input  wire        res_rok_i,        // refinement fields, SPEC.md section 14 (0 on a record not refined)
+    input  wire [4:0]  res_rk_i,
+    input  wire [27:0] res_rp_i,
+    input  wire [39:0] res_rf_i,
+    input  wire [39:0] res_rg_i,
 
     // Pixels (scan_core FWFT pixel FIFO head).
     input  wire        pix_valid_i,
@@ -94,20 +101,24 @@ module host_tx #(
     localparam [3:0] TY_PIXEL   = 4'h2;
     localparam [3:0] TY_STATUS  = 4'h3;
     localparam [3:0] TY_CANST   = 4'h4;
-    localparam [3:0] WORDS_RES  = 4'd11;   // header + 10
-    localparam [3:0] WORDS_PIX  = 4'd3;    // header + 2
-    localparam [3:0] WORDS_STAT = 4'd9;    // header + 8
-    localparam [3:0] WORDS_CAN  = 4'd10;   // header + 9
-    localparam [7:0] PROTO_VERSION = 8'd1;
+    localparam [4:0] WORDS_RES  = 5'd21;   // header + 19 + check word
+    localparam [4:0] WORDS_PIX  = 5'd3;    // header + 2
+    localparam [4:0] WORDS_STAT = 5'd9;    // header + 8
+    localparam [4:0] WORDS_CAN  = 5'd10;   // header + 9
+    localparam [7:0] PROTO_VERSION = 8'd2;
     localparam [7:0] PIN_LAT    = PIN_LATENCY;
 
-    localparam [3:0] CNT_ONE    = 4'd1;
+    localparam [4:0] CNT_ONE    = 5'd1;
+    localparam [4:0] CNT_TWO    = 5'd2;
     localparam [7:0] SEQ_ONE    = 8'd1;
 
     reg         send_q, send_d;     // a packet is being sent
-    reg [3:0]   left_q, left_d;     // words still to send, 1 .. 11 while send_q
-    reg [175:0] sr_q,   sr_d;       // packet shift register, next word in [175:160]
+    reg [4:0]   left_q, left_d;     // words still to send, 1 .. 21 while send_q
+    reg [319:0] sr_q,   sr_d;       // packet shift register, next word in [319:304]
     reg [7:0]   seq_q,  seq_d;      // STATUS sequence number
+    reg         chk_q,  chk_d;      // the packet ends with a check word (RESULT)
+    reg [15:0]  acc_q,  acc_d;      // XOR of the packet's words sent so far
+    wire [15:0] acc_next = acc_q ^ sr_q[319:304];   // ... including the word leaving now
 
     wire pick_status = !send_q && status_req_i;
     wire pick_res    = !send_q && !status_req_i && res_valid_i;
@@ -118,23 +129,32 @@ module host_tx #(
     assign pix_ready_o  = pick_pix;
 
     assign tx_valid_o = send_q;
-    assign tx_data_o  = sr_q[175:160];
+    assign tx_data_o  = sr_q[319:304];
 
     always @* begin
         send_d = send_q;
         left_d = left_q;
         sr_d   = sr_q;
         seq_d  = seq_q;
+        chk_d  = chk_q;
+        acc_d  = acc_q;
         if (send_q) begin
             if (tx_ready_i) begin
-                sr_d   = {sr_q[159:0], 16'h0000};
+                sr_d   = {sr_q[303:0], 16'h0000};
                 left_d = left_q - CNT_ONE;
                 send_d = (left_q != CNT_ONE);
+                acc_d  = acc_next;
+                // The word after this one is the check word: the XOR of every word before it.
+                if (chk_q && left_q == CNT_TWO) begin
+                    sr_d[319:304] = acc_next;
+                end
             end
         end else if (pick_status && status_can_i) begin
             send_d = 1'b1;
             left_d = WORDS_CAN;
             seq_d  = seq_q + SEQ_ONE;
+            chk_d  = 1'b0;
+            acc_d  = 16'h0000;
             sr_d   = {MAGIC, TY_CANST, seq_q,
                       can_state_i, 1'b0, can_tec_i, can_q_level_i,
                       can_rec_i, 1'b0, can_flags_i, can_mode_i,
@@ -145,20 +165,24 @@ module host_tx #(
                       can_ack_i, can_stuff_i,
                       can_form_i, can_crc_i,
                       can_busoff_i, 8'h00,
-                      16'h0};
+                      160'h0};
         end else if (pick_status) begin
             send_d = 1'b1;
             left_d = WORDS_STAT;
             seq_d  = seq_q + SEQ_ONE;
+            chk_d  = 1'b0;
+            acc_d  = 16'h0000;
             sr_d   = {MAGIC, TY_STATUS, seq_q,
                       busy_i, 2'b00, err_i, 2'b00, delay_i,
                       cnt_sat_i, cnt_pixdrop_i, cnt_badtask_i, cnt_cfgerr_i, cnt_xfsat_i,
                       rx_err_i,
                       PIN_LAT, PROTO_VERSION,
-                      32'h0};
+                      176'h0};
         end else if (pick_res) begin
             send_d = 1'b1;
             left_d = WORDS_RES;
+            chk_d  = 1'b1;
+            acc_d  = 16'h0000;
             sr_d   = {MAGIC, TY_RESULT, res_id_i,
                       12'h000, res_flags_i,
                       res_sw_i,
@@ -166,32 +190,41 @@ module host_tx #(
                       2'b00, res_pmin_i,
                       2'b00, res_pmax_i,
                       1'b0, res_count_i,
-                      1'b0, res_nabove_i};
+                      1'b0, res_nabove_i,
+                      res_rok_i, 10'h000, res_rk_i,
+                      4'h0, res_rp_i,
+                      8'h00, res_rf_i,
+                      8'h00, res_rg_i};
         end else if (pick_pix) begin
             send_d = 1'b1;
             left_d = WORDS_PIX;
+            chk_d  = 1'b0;
+            acc_d  = 16'h0000;
             sr_d   = {MAGIC, TY_PIXEL, pix_id_i,
                       pix_last_i, 1'b0, pix_index_i,
                       2'b00, pix_value_i,
-                      128'h0};
+                      272'h0};
         end
     end
 
     always @(posedge clk_i) begin
         if (rst_i) begin
             send_q <= 1'b0;
-            left_q <= 4'd0;
+            left_q <= 5'd0;
             seq_q  <= 8'd0;
+            chk_q  <= 1'b0;
         end else begin
             send_q <= send_d;
             left_q <= left_d;
             seq_q  <= seq_d;
+            chk_q  <= chk_d;
         end
     end
 
-    // Shift register: data only, no reset.
+    // Shift register and check accumulator: data only, no reset (both are loaded with every packet).
     always @(posedge clk_i) begin
-        sr_q <= sr_d;
+        sr_q  <= sr_d;
+        acc_q <= acc_d;
     end
 
 endmodule

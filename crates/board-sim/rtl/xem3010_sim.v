@@ -13,7 +13,7 @@
 module xem3010_sim #(
     parameter FX2_PKT_WORDS = 256   // as xem3010_top
 ) (
-    // ---- boardls: the ports of u_top.u_core (scan_core) for the lockstep check (board_sim::Board::core_ports).
+    // ---- boardls: the ports of u_top.u_bc.u_core (scan_core) for the lockstep check (board_sim::Board::core_ports).
     // core_<input>_i: the input as the core sampled it at the last edge; core_<output>_o: the output after it.
     // The set must equal scan-iface INPUT_PORTS / OUTPUT_PORTS (test core_ports_cover_every_scan_core_port).
     output reg         core_rst_i,
@@ -127,56 +127,56 @@ module xem3010_sim #(
     // drives it in the top (registers or logic on other registers). The outputs are the core's, after the edge.
     wire core_clk = u_top.clk;
     always @(posedge core_clk) begin
-        core_rst_i <= u_top.u_core.rst_i;
-        core_task_valid_i <= u_top.u_core.task_valid_i;
-        core_task_x_i <= u_top.u_core.task_x_i;
-        core_task_y_i <= u_top.u_core.task_y_i;
-        core_task_dx_i <= u_top.u_core.task_dx_i;
-        core_task_dy_i <= u_top.u_core.task_dy_i;
-        core_task_n_i <= u_top.u_core.task_n_i;
-        core_task_avg_i <= u_top.u_core.task_avg_i;
-        core_task_settle_i <= u_top.u_core.task_settle_i;
-        core_task_thresh_i <= u_top.u_core.task_thresh_i;
-        core_task_id_i <= u_top.u_core.task_id_i;
-        core_task_mode_i <= u_top.u_core.task_mode_i;
-        core_task_cont_i <= u_top.u_core.task_cont_i;
-        core_reg_we_i <= u_top.u_core.reg_we_i;
-        core_reg_addr_i <= u_top.u_core.reg_addr_i;
-        core_reg_wdata_i <= u_top.u_core.reg_wdata_i;
-        core_adc_i <= u_top.u_core.adc_i;
-        core_res_ready_i <= u_top.u_core.res_ready_i;
-        core_pix_ready_i <= u_top.u_core.pix_ready_i;
+        core_rst_i <= u_top.u_bc.u_core.rst_i;
+        core_task_valid_i <= u_top.u_bc.u_core.task_valid_i;
+        core_task_x_i <= u_top.u_bc.u_core.task_x_i;
+        core_task_y_i <= u_top.u_bc.u_core.task_y_i;
+        core_task_dx_i <= u_top.u_bc.u_core.task_dx_i;
+        core_task_dy_i <= u_top.u_bc.u_core.task_dy_i;
+        core_task_n_i <= u_top.u_bc.u_core.task_n_i;
+        core_task_avg_i <= u_top.u_bc.u_core.task_avg_i;
+        core_task_settle_i <= u_top.u_bc.u_core.task_settle_i;
+        core_task_thresh_i <= u_top.u_bc.u_core.task_thresh_i;
+        core_task_id_i <= u_top.u_bc.u_core.task_id_i;
+        core_task_mode_i <= u_top.u_bc.u_core.task_mode_i;
+        core_task_cont_i <= u_top.u_bc.u_core.task_cont_i;
+        core_reg_we_i <= u_top.u_bc.u_core.reg_we_i;
+        core_reg_addr_i <= u_top.u_bc.u_core.reg_addr_i;
+        core_reg_wdata_i <= u_top.u_bc.u_core.reg_wdata_i;
+        core_adc_i <= u_top.u_bc.u_core.adc_i;
+        core_res_ready_i <= u_top.u_bc.u_core.res_ready_i;
+        core_pix_ready_i <= u_top.u_bc.u_core.pix_ready_i;
     end
-    assign core_task_ready_o = u_top.u_core.task_ready_o;
-    assign core_dac_x_o = u_top.u_core.dac_x_o;
-    assign core_dac_y_o = u_top.u_core.dac_y_o;
-    assign core_res_valid_o = u_top.u_core.res_valid_o;
-    assign core_res_id_o = u_top.u_core.res_id_o;
-    assign core_res_sw_o = u_top.u_core.res_sw_o;
-    assign core_res_sv_o = u_top.u_core.res_sv_o;
-    assign core_res_pmin_o = u_top.u_core.res_pmin_o;
-    assign core_res_pmax_o = u_top.u_core.res_pmax_o;
-    assign core_res_count_o = u_top.u_core.res_count_o;
-    assign core_res_nabove_o = u_top.u_core.res_nabove_o;
-    assign core_res_flags_o = u_top.u_core.res_flags_o;
-    assign core_pix_valid_o = u_top.u_core.pix_valid_o;
-    assign core_pix_value_o = u_top.u_core.pix_value_o;
-    assign core_pix_index_o = u_top.u_core.pix_index_o;
-    assign core_pix_id_o = u_top.u_core.pix_id_o;
-    assign core_pix_last_o = u_top.u_core.pix_last_o;
-    assign core_busy_o = u_top.u_core.busy_o;
-    assign core_err_o = u_top.u_core.err_o;
-    assign core_cnt_sat_o = u_top.u_core.cnt_sat_o;
-    assign core_cnt_pixdrop_o = u_top.u_core.cnt_pixdrop_o;
-    assign core_cnt_badtask_o = u_top.u_core.cnt_badtask_o;
-    assign core_cnt_cfgerr_o = u_top.u_core.cnt_cfgerr_o;
-    assign core_cnt_xfsat_o = u_top.u_core.cnt_xfsat_o;
-    assign core_delay_o = u_top.u_core.delay_o;
-    assign core_res_rok_o = u_top.u_core.res_rok_o;
-    assign core_res_rk_o = u_top.u_core.res_rk_o;
-    assign core_res_rp_o = u_top.u_core.res_rp_o;
-    assign core_res_rf_o = u_top.u_core.res_rf_o;
-    assign core_res_rg_o = u_top.u_core.res_rg_o;
+    assign core_task_ready_o = u_top.u_bc.u_core.task_ready_o;
+    assign core_dac_x_o = u_top.u_bc.u_core.dac_x_o;
+    assign core_dac_y_o = u_top.u_bc.u_core.dac_y_o;
+    assign core_res_valid_o = u_top.u_bc.u_core.res_valid_o;
+    assign core_res_id_o = u_top.u_bc.u_core.res_id_o;
+    assign core_res_sw_o = u_top.u_bc.u_core.res_sw_o;
+    assign core_res_sv_o = u_top.u_bc.u_core.res_sv_o;
+    assign core_res_pmin_o = u_top.u_bc.u_core.res_pmin_o;
+    assign core_res_pmax_o = u_top.u_bc.u_core.res_pmax_o;
+    assign core_res_count_o = u_top.u_bc.u_core.res_count_o;
+    assign core_res_nabove_o = u_top.u_bc.u_core.res_nabove_o;
+    assign core_res_flags_o = u_top.u_bc.u_core.res_flags_o;
+    assign core_pix_valid_o = u_top.u_bc.u_core.pix_valid_o;
+    assign core_pix_value_o = u_top.u_bc.u_core.pix_value_o;
+    assign core_pix_index_o = u_top.u_bc.u_core.pix_index_o;
+    assign core_pix_id_o = u_top.u_bc.u_core.pix_id_o;
+    assign core_pix_last_o = u_top.u_bc.u_core.pix_last_o;
+    assign core_busy_o = u_top.u_bc.u_core.busy_o;
+    assign core_err_o = u_top.u_bc.u_core.err_o;
+    assign core_cnt_sat_o = u_top.u_bc.u_core.cnt_sat_o;
+    assign core_cnt_pixdrop_o = u_top.u_bc.u_core.cnt_pixdrop_o;
+    assign core_cnt_badtask_o = u_top.u_bc.u_core.cnt_badtask_o;
+    assign core_cnt_cfgerr_o = u_top.u_bc.u_core.cnt_cfgerr_o;
+    assign core_cnt_xfsat_o = u_top.u_bc.u_core.cnt_xfsat_o;
+    assign core_delay_o = u_top.u_bc.u_core.delay_o;
+    assign core_res_rok_o = u_top.u_bc.u_core.res_rok_o;
+    assign core_res_rk_o = u_top.u_bc.u_core.res_rk_o;
+    assign core_res_rp_o = u_top.u_bc.u_core.res_rp_o;
+    assign core_res_rf_o = u_top.u_bc.u_core.res_rf_o;
+    assign core_res_rg_o = u_top.u_bc.u_core.res_rg_o;
     // ---- end boardls
 endmodule
 

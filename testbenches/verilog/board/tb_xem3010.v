@@ -7,8 +7,9 @@
 // and every pixel against hand-computed values), and NBP = 20 TRACK lines sent while the host does not read EP6
 // (backpressure through the result credits, the task FIFO, host_rx and EP2): all records must arrive,
 // in order and exact; then NMX = 10 TRACK|IMAGE lines while the host reads EP6 on random cycles: every pixel and
-// result exact and in order, no PIXDROP. Throughout: no FX2 protocol violation, no word lost, PKTEND used for
-// the short packets.
+// result exact and in order, no PIXDROP; burst fairness, dy round trip, CAN; then the refinement fields of the
+// RESULT packet (template loaded through REG_WRITE 0xD-0xF, the sums against the SPEC's formula) and, on every
+// RESULT, its check word. Throughout: no FX2 protocol violation, no word lost, PKTEND used for the short packets.
 `timescale 1ns/1ps
 
 module tb_xem3010;
@@ -192,6 +193,7 @@ module tb_xem3010;
     localparam NMX = 10;   // lines of the mixed-traffic test
     localparam NJUNK = 200;   // bad header words of the fairness test
     integer i, k, x0, ep2_before;
+    integer tf [0:11], tg [0:11];   // refinement template entries 0 .. 11 (step 10)
     initial begin
         if ($test$plusargs("vcd")) begin
             $dumpfile("build/hw/tb_xem3010.vcd");
@@ -205,7 +207,7 @@ module tb_xem3010;
         wait_for(2, 1, 2000);
         check(s_word[0] == 16'hA300, "STATUS header / sequence 0");
         check(s_word[1] == 16'h0000, "STATUS idle, no errors, D = 0");
-        check(s_word[8] == {8'd2, 8'd1}, "STATUS pin latency 2, protocol version 1");
+        check(s_word[8] == {8'd2, 8'd2}, "STATUS pin latency 2, protocol version 2");
         check(s_word[7] == 16'd0, "STATUS no bad headers yet");
 
         // 2. A bad header word is discarded and counted; D = 2 (= PIN_LATENCY: the analog chain adds nothing).
@@ -355,13 +357,67 @@ module tb_xem3010;
         check(c_word[1][3:0] == 4'd1 && c_word[3] == 16'd0, "CAN_STATUS: the frame is still queued, txok 0");
         check(c_word[7][15:8] != 8'd0, "CAN_STATUS: ACK errors counted (nobody ACKs)");
 
+        // 10. Refinement (SPEC.md section 14) through RESULT p10 .. p18. Every record so far was taken with the
+        //     unit off: its refinement fields are 0. Then the template is loaded with REG_WRITE packets (0xE
+        //     TADDR = 0, 0xF TDATA x 12, entries 12 .. 255 stay 0 from power-up) and the unit enabled (0xD:
+        //     EN, H = 1, B = 1); a TRACK line (A = 4 >= K = 3, N = 10 pixels p_i = 15000 + 4i + 1: four DAC codes
+        //     averaged, D = 2) must carry P, k* and F, G at k* as the SPEC's sums give them (computed here from
+        //     the template and the pixels; |F| > 2^32 so the top words carry bits), and a line with A = 2 < K
+        //     must come back unrefined (rok 0, zero fields). The check word of every RESULT was verified by the
+        //     decoder (n_chk_bad).
+        for (k = 0; k < NBP + 4 + NMX; k = k + 1) begin
+            check(r_rok[k] == 1'b0 && r_rk[k] == 5'd0 && r_rp[k] == 28'd0 && r_rf[k] == 40'd0 && r_rg[k] == 40'd0,
+                  "refinement off: zero refinement fields");
+        end
+        for (i = 0; i < 12; i = i + 1) begin
+            tf[i] = 32767 - 100 * i;
+            tg[i] = -32768 + 50 * i;
+        end
+        send_reg(4'hE, 32'd0);
+        for (i = 0; i < 12; i = i + 1) send_reg(4'hF, {tg[i][15:0], tf[i][15:0]});
+        send_reg(4'hD, 32'd1 | (32'd1 << 1) | (32'd1 << 5));
+        send_task(28'd15000 << 14, 28'd0, 28'd1 << 14, 28'd0, 15'd10, 4'd2, 16'd2, 14'd0, 8'hE1, M_TRACK, 1'b0);
+        send_task(28'd15000 << 14, 28'd0, 28'd1 << 14, 28'd0, 15'd10, 4'd1, 16'd2, 14'd0, 8'hE2, M_TRACK, 1'b0);
+        wait_for(0, NBP + 6 + NMX, 5000);
+        begin : refine_check
+            integer kk, jj, pi, best_k;
+            reg signed [47:0] fk, gk, best_f, best_g;
+            reg [27:0] psum;
+            psum = 0;
+            for (i = 0; i < 10; i = i + 1) psum = psum + 15000 + 4 * i + 1;
+            best_k = 0; best_f = 0; best_g = 0;
+            for (kk = -1; kk <= 1; kk = kk + 1) begin
+                fk = 0; gk = 0;
+                for (i = 0; i < 10; i = i + 1) begin
+                    pi = 15000 + 4 * i + 1;
+                    jj = i - 1 - kk;
+                    if (jj >= 0 && jj < 12) begin
+                        fk = fk + pi * tf[jj];
+                        gk = gk + pi * tg[jj];
+                    end
+                end
+                if (kk == -1 || fk > best_f) begin
+                    best_k = kk; best_f = fk; best_g = gk;
+                end
+            end
+            k = NBP + 4 + NMX;
+            check(r_id[k] == 8'hE1 && r_rok[k] == 1'b1, "refined line: rok = 1");
+            check(r_rk[k] == best_k[4:0] && r_rp[k] == psum, "refined line: k* and P as the SPEC's sums");
+            check(r_rf[k] == best_f[39:0] && r_rg[k] == best_g[39:0], "refined line: F and G at k*");
+            check(best_f > 48'sh1_0000_0000 && best_g < -48'sh1_0000_0000, "refinement test sums exceed 32 bits");
+            check(r_id[k + 1] == 8'hE2 && r_rok[k + 1] == 1'b0 && r_rk[k + 1] == 5'd0 && r_rp[k + 1] == 28'd0 &&
+                  r_rf[k + 1] == 40'd0 && r_rg[k + 1] == 40'd0 && r_count[k + 1] == 15'd10,
+                  "A < K: not refined, zero fields, CoG record as always");
+        end
+        check(n_chk_bad == 0 && n_rsv_bad == 0, "every RESULT check word and reserved bit right");
+
         repeat (400) @(posedge clk1);   // let the PHY commit the last short packet
         check(fx.errors == 0, "no FX2 protocol violation");
         check(fx.ep2_rd == fx.ep2_wr, "every host word consumed");
         check(fx.ep6_rd == fx.ep6_wr && fx.ep6_commit == fx.ep6_wr && plen == 0,
               "every FPGA word committed and read, no partial packet");
         check(fx.commits > 0, "short packets committed with PKTEND");
-        check(n_bad == 0 && n_pix == 8 + 32 * NMX + 64 + 16 && n_res == NBP + 4 + NMX && n_stat == 2, "packet counts");
+        check(n_bad == 0 && n_pix == 8 + 32 * NMX + 64 + 16 && n_res == NBP + 6 + NMX && n_stat == 2, "packet counts");
         check(pe_exact > 0, "PKTEND idle gap measured at least once with the bus left on EP6");
         $display("tb_xem3010: %0d host words, %0d FPGA words, %0d PKTEND, %0d results, %0d pixels, %0d status",
                  fx.reads, fx.writes, fx.commits, n_res, n_pix, n_stat);

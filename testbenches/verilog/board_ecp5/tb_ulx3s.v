@@ -134,7 +134,7 @@ module tb_ulx3s;
         check(s_word[0] == 16'hA300, "STATUS header / sequence 0");
         check(s_word[1] == 16'h0000, "STATUS idle, no errors, D = 0");
         check(s_word[7] == 16'd0, "STATUS nothing lost or discarded yet");
-        check(s_word[8] == {8'd2, 8'd1}, "STATUS pin latency 2, protocol version 1");
+        check(s_word[8] == {8'd2, 8'd2}, "STATUS pin latency 2, protocol version 2");
 
         // 2. A bad header (discarded, counted), D = 2, one TRACK|IMAGE line: x = 100.0 .. 107.0, A = 1, T = 103.
         send_word(16'h1234);

@@ -50,7 +50,7 @@
     endtask
 
     // ------------------------------------------------------------------------------------------ FPGA -> host
-    reg  [15:0] pkt [0:10];   // longest packet: RESULT, 11 words
+    reg  [15:0] pkt [0:20];   // longest packet: RESULT, 21 words
     integer     plen = 0, pneed = 0;
     integer     n_res = 0, n_pix = 0, n_stat = 0, n_cstat = 0, n_bad = 0;
     reg  [7:0]  r_id [0:HP_NRES-1];
@@ -59,6 +59,13 @@
     reg  [13:0] r_pmin [0:HP_NRES-1], r_pmax [0:HP_NRES-1];
     reg  [14:0] r_count [0:HP_NRES-1], r_nabove [0:HP_NRES-1];
     reg  [3:0]  r_flags [0:HP_NRES-1];
+    reg         r_rok [0:HP_NRES-1];     // refinement fields (SPEC.md section 14), RESULT p10 .. p18
+    reg  [4:0]  r_rk [0:HP_NRES-1];
+    reg  [27:0] r_rp [0:HP_NRES-1];
+    reg  [39:0] r_rf [0:HP_NRES-1], r_rg [0:HP_NRES-1];
+    integer     n_chk_bad = 0;           // RESULT packets whose check word p19 is not the XOR of words 0 .. 19
+    integer     n_rsv_bad = 0;           // RESULT packets with a bit documented as 0 set
+    reg  [15:0] hp_x;
     reg  [7:0]  p_id [0:HP_NPIX-1];
     reg  [13:0] p_index [0:HP_NPIX-1], p_value [0:HP_NPIX-1];
     reg         p_last [0:HP_NPIX-1];
@@ -75,7 +82,7 @@
                     fails = fails + 1;
                 end else begin
                     case (w[11:8])
-                        4'h1: pneed = 11;
+                        4'h1: pneed = 21;
                         4'h2: pneed = 3;
                         4'h3: pneed = 9;
                         4'h4: pneed = 10;
@@ -107,6 +114,25 @@
                         r_pmax[n_res % HP_NRES]   = pkt[8][13:0];
                         r_count[n_res % HP_NRES]  = pkt[9][14:0];
                         r_nabove[n_res % HP_NRES] = pkt[10][14:0];
+                        r_rok[n_res % HP_NRES]    = pkt[11][15];
+                        r_rk[n_res % HP_NRES]     = pkt[11][4:0];
+                        r_rp[n_res % HP_NRES]     = {pkt[12][11:0], pkt[13]};
+                        r_rf[n_res % HP_NRES]     = {pkt[14][7:0], pkt[15], pkt[16]};
+                        r_rg[n_res % HP_NRES]     = {pkt[17][7:0], pkt[18], pkt[19]};
+                        hp_x = 16'h0000;
+                        for (k = 0; k < 20; k = k + 1) hp_x = hp_x ^ pkt[k];
+                        if (hp_x != pkt[20]) begin
+                            n_chk_bad = n_chk_bad + 1;
+                            fails = fails + 1;
+                            $display("%t FAIL: RESULT check word %h, XOR of words 0..19 is %h", $time, pkt[20], hp_x);
+                        end
+                        if (pkt[1][15:4] != 0 || pkt[7][15:14] != 0 || pkt[8][15:14] != 0 || pkt[9][15] ||
+                            pkt[10][15] || pkt[11][14:5] != 0 || pkt[12][15:12] != 0 || pkt[14][15:8] != 0 ||
+                            pkt[17][15:8] != 0) begin
+                            n_rsv_bad = n_rsv_bad + 1;
+                            fails = fails + 1;
+                            $display("%t FAIL: RESULT with a reserved bit set", $time);
+                        end
                         n_res = n_res + 1;
                     end
                     4'h2: begin
