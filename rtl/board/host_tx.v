@@ -8,7 +8,9 @@
 // the core's own rule (a counted, flagged PIXDROP event, SPEC.md section 6).
 //
 // Header word: [15:12] 4'hA, [11:8] type, [7:0] tag. RESULT (type 1, tag = task id, 20 payload words: the CoG
-// fields, the refinement fields of SPEC.md section 14, then a check word = XOR of the 20 words before it),
+// fields, the refinement fields of SPEC.md section 14, then a check word = XOR of header[11:0] and the 19
+// payload words before it: the sync nibble is left out so that the check word looks no more like a header
+// than any other payload word),
 // PIXEL (type 2, tag = task id, 2 words), STATUS (type 3, tag = reply sequence number, 8 words), CAN_STATUS
 // (type 4, tag = reply sequence number, shared with STATUS, 9 words: the CAN node's state and counters).
 // The check word is accumulated as the words leave (16 flip-flops), not computed from the record at once.
@@ -182,7 +184,7 @@ module host_tx #(
             send_d = 1'b1;
             left_d = WORDS_RES;
             chk_d  = 1'b1;
-            acc_d  = 16'h0000;
+            acc_d  = {MAGIC, 12'h000};   // cancels the header's sync nibble: the check word covers header[11:0]
             sr_d   = {MAGIC, TY_RESULT, res_id_i,
                       12'h000, res_flags_i,
                       res_sw_i,

@@ -5,7 +5,7 @@
 
 use std::collections::VecDeque;
 
-use board_sim::proto::{self, Packet, Status};
+use board_proto::{self as proto, Packet, Status};
 use board_sim::Board;
 use scan_golden::Golden;
 use scan_iface::{HwTask, Inputs, Pixel, ResultRecord, ScanCoreModel, MODE_IMAGE, MODE_TRACK, REG_DELAY};
@@ -93,7 +93,7 @@ fn collect(b: &mut Board, max: u64, want: usize) -> (Vec<ResultRecord>, Vec<Pixe
         b.run(100);
         let w = b.host_read();
         idle = if w.is_empty() { idle + 1 } else { 0 };
-        d.push(&w);
+        d.push_words(&w);
         for p in d.drain() {
             match p.unwrap_or_else(|e| panic!("{e}")) {
                 Packet::Result(r) => res.push(r),
@@ -124,9 +124,9 @@ fn tasks_over_fx2_give_the_golden_results_and_pixels() {
     ];
     let mut b = board();
     b.run(8); // power-up reset chain
-    b.host_write(&proto::reg_write(REG_DELAY, DELAY));
+    b.host_write(&proto::encode_reg_write(REG_DELAY, DELAY).unwrap());
     for t in &tasks {
-        b.host_write(&proto::task(t));
+        b.host_write(&proto::encode_task(t).unwrap());
     }
     let (res, pix, _) = collect(&mut b, 200_000, 3);
     assert_no_bus_errors(&b);
@@ -136,13 +136,13 @@ fn tasks_over_fx2_give_the_golden_results_and_pixels() {
     assert_eq!(res, gres, "RESULT packets = the golden model's result records");
     assert_eq!(pix, gpix, "PIXEL packets = the golden model's pixel stream");
     // STATUS: the DELAY write arrived, nothing refused or dropped, the board constants.
-    b.host_write(&proto::status_req());
+    b.host_write(&proto::encode_status_req());
     let (_, _, st) = collect(&mut b, 20_000, 0);
     assert_eq!(st.len(), 1);
     let s = st[0];
     assert_eq!((s.seq, s.delay, s.busy, s.err), (0, DELAY as u8, false, 0));
     assert_eq!((s.cnt_pixdrop, s.cnt_badtask, s.cnt_cfgerr, s.bad_headers), (0, 0, 0, 0));
-    assert_eq!((s.pin_latency, s.proto_version), (2, 1));
+    assert_eq!((s.pin_latency, s.proto_version), (2, 2));
     assert_no_bus_errors(&b);
 }
 
@@ -155,9 +155,9 @@ fn a_host_that_stops_reading_loses_no_result() {
     let tasks: Vec<HwTask> = (0..80).map(|k| line(k as u8, 2000 + 100 * k, 1 << 14, 8, 0, MODE_TRACK)).collect();
     let mut b = board();
     b.run(8);
-    b.host_write(&proto::reg_write(REG_DELAY, DELAY));
+    b.host_write(&proto::encode_reg_write(REG_DELAY, DELAY).unwrap());
     for t in &tasks {
-        b.host_write(&proto::task(t));
+        b.host_write(&proto::encode_task(t).unwrap());
     }
     b.set_host_reading(false);
     b.run(30_000);
@@ -182,8 +182,8 @@ fn bad_headers_are_counted_and_skipped() {
     b.run(8);
     // Garbage (wrong sync nibble; unknown opcode; TASK header with a wrong length), then a valid request.
     b.host_write(&[0x1234, 0xA700, 0xA105]);
-    b.host_write(&proto::status_req());
-    b.host_write(&proto::status_req());
+    b.host_write(&proto::encode_status_req());
+    b.host_write(&proto::encode_status_req());
     let (_, _, st) = collect(&mut b, 20_000, 0);
     assert_no_bus_errors(&b);
     assert_eq!(st.len(), 2, "{st:?}");
@@ -195,8 +195,8 @@ fn bad_headers_are_counted_and_skipped() {
 fn the_push_button_resets_the_board() {
     let mut b = board();
     b.run(8);
-    b.host_write(&proto::reg_write(REG_DELAY, DELAY));
-    b.host_write(&proto::status_req());
+    b.host_write(&proto::encode_reg_write(REG_DELAY, DELAY).unwrap());
+    b.host_write(&proto::encode_status_req());
     let (_, _, st) = collect(&mut b, 20_000, 0);
     assert_eq!(st.last().map(|s| s.delay), Some(DELAY as u8));
     b.set_button(true);
@@ -204,7 +204,7 @@ fn the_push_button_resets_the_board() {
     assert_eq!(b.pins().led_n_o & (1 << 3), 0, "LED 3 (reset) lit while the button is held");
     b.set_button(false);
     b.run(10);
-    b.host_write(&proto::status_req());
+    b.host_write(&proto::encode_status_req());
     let (_, _, st) = collect(&mut b, 20_000, 0);
     assert_eq!(st.len(), 1);
     assert_eq!((st[0].seq, st[0].delay), (0, 0), "reset clears the delay register and the sequence number");

@@ -5,7 +5,7 @@
 //! decoder (destuffing, CRC-15 checked by the `crc` crate). Every queued frame must arrive once, in order, ACKed,
 //! with its fields; CAN_STATUS must then report them sent and no error.
 
-use board_sim::proto::{self, CanStatus, Packet};
+use board_proto::{self as proto, CanStatus, Packet};
 use board_sim::Board;
 use can_bus::frame::status;
 use can_bus::{decode, CanInputs, CanNodeModel, Decoded, Frame, Node, PositionFrame};
@@ -95,7 +95,7 @@ fn host_queued_position_frames_come_out_on_can_tx_once_in_order_with_crc() {
     let mut bus = CanBus::new();
     let queued: Vec<Frame> = (0..N).map(|k| position(k).encode().unwrap()).collect();
     for f in &queued {
-        bus.board.host_write(&proto::can_frame(f.id, f.dlc, f.data_word()));
+        bus.board.host_write(&proto::encode_can_frame(f.id, f.dlc, f.data_word()).unwrap());
     }
     // 12 frames of at most ~135 bits plus 3 intermission bits each, with margin.
     let limit = N as u64 * 160 * BIT;
@@ -113,14 +113,14 @@ fn host_queued_position_frames_come_out_on_can_tx_once_in_order_with_crc() {
     // The second node received them all; the board reports them sent, nothing left, no error counted.
     let peer = bus.peer.step(&CanInputs::idle(bus.wire));
     assert_eq!(peer.rxok_cnt, N as u16);
-    bus.board.host_write(&proto::can_status_req());
+    bus.board.host_write(&proto::encode_can_status_req());
     let mut d = proto::Decoder::default();
     let mut st: Option<CanStatus> = None;
     for _ in 0..20 {
         for _ in 0..1000 {
             bus.step();
         }
-        d.push(&bus.board.host_read());
+        d.push_words(&bus.board.host_read());
         for p in d.drain() {
             match p.unwrap_or_else(|e| panic!("{e}")) {
                 Packet::CanStatus(c) => st = Some(c),

@@ -1,8 +1,8 @@
 //! [`GoldenBoard`]: the core's golden model ([`scan_golden::Golden`]) behind a model of the board's host path,
 //! written from rtl/board/README.md (not from host_rx.v / host_tx.v / fx2_phy.v): FX2 endpoint buffers, the
 //! packet decoder of host words (TASK, REG_WRITE, STATUS_REQ, NOP; bad headers discarded and counted), the
-//! packet encoder of results, pixels and status (status first, then a result, then a pixel, at packet
-//! boundaries), and the two pin registers (PIN_LATENCY = 2).
+//! packet encoder of results (the refinement fields and the check word included), pixels and status (status
+//! first, then a result, then a pixel, at packet boundaries), and the two pin registers (PIN_LATENCY = 2).
 //!
 //! It is a [`BoardSim`] without Verilator: the reference the Verilated board top is compared with at the packet
 //! level, and the board the host library's own tests run on. It is not cycle-exact with the RTL's PHY (here a
@@ -74,7 +74,7 @@ impl GoldenBoard {
             rx: Rx::Header,
             pay: Vec::with_capacity(12),
             bad_headers: 0,
-            tx: VecDeque::with_capacity(11),
+            tx: VecDeque::with_capacity(21),
             seq: 0,
             reset_left: RESET_CYCLES,
             adc_q: 0,
@@ -182,8 +182,9 @@ impl BoardSim for GoldenBoard {
                     self.rx = Rx::Header;
                 }
             }
-            // Transmit side: at a packet boundary with room for a whole packet in EP6: status, result, pixel.
-            if self.tx.is_empty() && self.ep6.len() + 22 <= EP6_BYTES {
+            // Transmit side: at a packet boundary with room for a whole packet (at most a RESULT, 21 words) in
+            // EP6: status, result, pixel.
+            if self.tx.is_empty() && self.ep6.len() + 2 * (proto::LEN_RESULT + 1) <= EP6_BYTES {
                 if self.rx == Rx::Status {
                     self.tx.extend(self.status_words(&o));
                     self.seq = self.seq.wrapping_add(1);
@@ -191,7 +192,8 @@ impl BoardSim for GoldenBoard {
                 } else if o.res_valid != 0 {
                     inp.res_ready = 1;
                     let sw = o.res_sw;
-                    self.tx.extend([
+                    // README RESULT: the CoG fields, the refinement fields (raw port bits), the check word.
+                    let mut w = [
                         hdr(proto::TY_RESULT, o.res_id),
                         o.res_flags as u16 & 0xf,
                         (sw >> 32) as u16,
@@ -203,7 +205,20 @@ impl BoardSim for GoldenBoard {
                         o.res_pmax,
                         o.res_count,
                         o.res_nabove,
-                    ]);
+                        ((o.res_rok as u16 & 1) << 15) | (o.res_rk as u16 & 0x1f),
+                        (o.res_rp >> 16) as u16 & 0x0fff,
+                        o.res_rp as u16,
+                        (o.res_rf >> 32) as u16 & 0xff,
+                        (o.res_rf >> 16) as u16,
+                        o.res_rf as u16,
+                        (o.res_rg >> 32) as u16 & 0xff,
+                        (o.res_rg >> 16) as u16,
+                        o.res_rg as u16,
+                        0,
+                    ];
+                    // p19: XOR of header[11:0] and p0 .. p18 (the sync nibble left out).
+                    w[20] = w[..20].iter().fold(0, |a, x| a ^ x) ^ (proto::SYNC << 12);
+                    self.tx.extend(w);
                 } else if o.pix_valid != 0 {
                     inp.pix_ready = 1;
                     self.tx.extend([

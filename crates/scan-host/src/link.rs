@@ -5,7 +5,7 @@ use std::collections::VecDeque;
 use std::time::Duration;
 
 use scan_iface::{BeamPlanner, HwTask, Pixel, ResultRecord, ScanTask, TaskError, XfRegs, DELAY_MAX, REG_DELAY};
-use scan_iface::{MODE_IMAGE, REG_ERR_CLEAR};
+use scan_iface::{RefineConfig, MODE_IMAGE, REG_ERR_CLEAR, REG_REF_CFG};
 use thiserror::Error;
 
 use crate::proto::{self, DecodeError, EncodeError, Packet, Status};
@@ -25,8 +25,8 @@ pub enum HostError {
     /// STATUS replies carry a sequence number; one was lost or repeated.
     #[error("STATUS sequence number {got}, expected {expected} (a reply was lost or repeated)")]
     StatusSequence { expected: u8, got: u8 },
-    /// A STATUS arrived that no request asked for.
-    #[error("unsolicited STATUS packet (sequence {seq})")]
+    /// A STATUS (or a CAN_STATUS, which this link never asks for) arrived that no request asked for.
+    #[error("unsolicited STATUS / CAN_STATUS packet (sequence {seq})")]
     UnexpectedStatus { seq: u8 },
     #[error("timed out after {waited:?} waiting for {what}")]
     Timeout { what: &'static str, waited: Duration },
@@ -201,6 +201,23 @@ impl<T: Transport> HostLink<T> {
         Ok(())
     }
 
+    /// Program the refinement unit (SPEC section 14) over REG_WRITE packets 0xE, 0xF, 0xD: the template from
+    /// entry 0 (`REF_TADDR`, 256 x `REF_TDATA`), then `REF_CFG` with EN = 1, K and B ([`RefineConfig::writes`]).
+    /// The core refuses each of these writes while it is busy (a CFGERR event, STATUS p4): send them with no
+    /// line in flight, e.g. before the first task or after a [`HostLink::status`] that says not busy. From then
+    /// on every TRACK record with A >= K carries the sums (`ResultRecord::refine`, `ok` set).
+    pub fn set_refine(&mut self, cfg: &RefineConfig) -> Result<(), HostError> {
+        for (addr, data) in cfg.writes() {
+            self.write_reg(addr, data)?;
+        }
+        Ok(())
+    }
+
+    /// Turn the refinement unit off (`REF_CFG` EN = 0, K and B of `cfg` kept; the template stays loaded).
+    pub fn disable_refine(&mut self, cfg: &RefineConfig) -> Result<(), HostError> {
+        self.write_reg(REG_REF_CFG, cfg.cfg_word(false))
+    }
+
     /// Ask for one STATUS packet (answered after every word sent before it was processed).
     pub fn request_status(&mut self) -> Result<(), HostError> {
         self.send_words(&proto::encode_status_req())?;
@@ -245,6 +262,8 @@ impl<T: Transport> HostLink<T> {
                     self.last_status = Some(s);
                     self.statuses.push_back(s);
                 }
+                // This link never sends CAN_STATUS_REQ (the firmware's CAN path is board-sim's / the node's).
+                Packet::CanStatus(c) => return Err(HostError::UnexpectedStatus { seq: c.seq }),
             }
             n += 1;
             self.packets += 1;

@@ -32,7 +32,7 @@ fn raster(rows: u32, n: u32, avg: u32) -> Vec<HwTask> {
 fn status_reports_delay_pin_latency_and_sequence() {
     let mut l = link();
     let s0 = l.status(Duration::from_micros(50)).unwrap();
-    assert_eq!((s0.seq, s0.busy, s0.delay, s0.pin_latency, s0.proto_version), (0, false, 0, 2, 1));
+    assert_eq!((s0.seq, s0.busy, s0.delay, s0.pin_latency, s0.proto_version), (0, false, 0, 2, 2));
     l.set_delay(37).unwrap();
     let s1 = l.status(Duration::from_micros(50)).unwrap();
     assert_eq!((s1.seq, s1.delay, s1.cnt_cfgerr), (1, 37, 0));
@@ -198,4 +198,9 @@ fn poll_without_time_does_not_advance_the_board() {
     assert_eq!(packets, 1);
     assert_eq!(l.take_status().map(|s| s.seq), Some(0));
     let _ = MODE_IMAGE;
+}
+
+#[test]
+fn refinement_fields_reach_the_host_bit_identical_to_the_golden_core() {
+    common::refinement_round_trip(GoldenBoard::new());
 }

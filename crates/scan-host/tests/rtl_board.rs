@@ -38,7 +38,7 @@ fn round_trip_through_the_board_top_is_bit_identical_to_the_golden_core() {
     assert_eq!((want_res.len(), want_pix.len()), (8, 8 * 64));
     let mut l = rtl();
     let s = l.status(Duration::from_millis(1)).unwrap();
-    assert_eq!((s.seq, s.pin_latency, s.proto_version, s.bad_headers), (0, 2, 1, 0));
+    assert_eq!((s.seq, s.pin_latency, s.proto_version, s.bad_headers), (0, 2, 2, 0));
     l.set_delay(s.pin_latency as u32).unwrap();
     let lines = l.scan_lines(&rows, &ScanOptions::default()).unwrap();
     for (k, line) in lines.iter().enumerate() {
@@ -175,4 +175,33 @@ fn pixel_stream_beyond_the_link_rate_is_counted_not_lost_silently() {
     assert!(res.iter().all(|r| r.flags & scan_iface::RFLAG_PIXDROP != 0));
     let s = l.status(Duration::from_millis(1)).unwrap();
     assert_eq!(s.cnt_pixdrop as usize, missing);
+}
+
+#[test]
+fn refinement_fields_reach_the_host_bit_identical_to_the_golden_core() {
+    // In lockstep: the core inside the board top is compared with its golden model on every clock as well.
+    common::refinement_round_trip(RtlBoard::new().unwrap());
+}
+
+#[test]
+fn a_corrupted_refinement_word_is_caught() {
+    // One TRACK line refined; its RESULT follows the 18-byte STATUS (it is the only packet: TRACK only). Flip a
+    // bit of p15 (F[15:0], byte 2 * 16 of the packet): only the check word can tell, and it does.
+    let cfg = common::refine_config();
+    let mut p = BeamPlanner::new();
+    let t = ScanTask::line((2500.0, 5000.0), (2788.0, 5020.0), 64, 8, 25, 6000, 9, 1).unwrap();
+    let row = p.plan(&t).unwrap();
+    let t = BoardTransport::new(RtlBoard::new().unwrap(), PositionSource, false).unwrap();
+    let mut l = HostLink::new(Corrupt::new(t, vec![(18 + 2 * 16, 0x04)]));
+    l.status(Duration::from_millis(1)).unwrap();
+    l.set_delay(2).unwrap();
+    l.set_refine(&cfg).unwrap();
+    l.submit_planned(&row).unwrap();
+    match l.read_results(1, Duration::from_millis(1)) {
+        Err(HostError::Decode(e)) => {
+            assert_eq!((e.offset, e.field), (18 + 2 * 20, "RESULT p19 check word"), "{e}");
+        }
+        other => panic!("a corrupted refinement word was not caught: {other:?}"),
+    }
+    assert_eq!(l.transport().pending_faults(), 0, "the fault was applied");
 }

@@ -63,7 +63,7 @@
     reg  [4:0]  r_rk [0:HP_NRES-1];
     reg  [27:0] r_rp [0:HP_NRES-1];
     reg  [39:0] r_rf [0:HP_NRES-1], r_rg [0:HP_NRES-1];
-    integer     n_chk_bad = 0;           // RESULT packets whose check word p19 is not the XOR of words 0 .. 19
+    integer     n_chk_bad = 0;           // RESULT packets whose check word p19 is not the XOR of header[11:0], p0 .. p18
     integer     n_rsv_bad = 0;           // RESULT packets with a bit documented as 0 set
     reg  [15:0] hp_x;
     reg  [7:0]  p_id [0:HP_NPIX-1];
@@ -119,12 +119,12 @@
                         r_rp[n_res % HP_NRES]     = {pkt[12][11:0], pkt[13]};
                         r_rf[n_res % HP_NRES]     = {pkt[14][7:0], pkt[15], pkt[16]};
                         r_rg[n_res % HP_NRES]     = {pkt[17][7:0], pkt[18], pkt[19]};
-                        hp_x = 16'h0000;
+                        hp_x = 16'hA000;   // the check word covers header[11:0] and p0 .. p18
                         for (k = 0; k < 20; k = k + 1) hp_x = hp_x ^ pkt[k];
                         if (hp_x != pkt[20]) begin
                             n_chk_bad = n_chk_bad + 1;
                             fails = fails + 1;
-                            $display("%t FAIL: RESULT check word %h, XOR of words 0..19 is %h", $time, pkt[20], hp_x);
+                            $display("%t FAIL: RESULT check word %h, XOR of header[11:0], p0..p18 is %h", $time, pkt[20], hp_x);
                         end
                         if (pkt[1][15:4] != 0 || pkt[7][15:14] != 0 || pkt[8][15:14] != 0 || pkt[9][15] ||
                             pkt[10][15] || pkt[11][14:5] != 0 || pkt[12][15:12] != 0 || pkt[14][15:8] != 0 ||
