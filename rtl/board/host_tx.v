@@ -146,7 +146,7 @@ module host_tx #(
                 left_d = left_q - CNT_ONE;
                 send_d = (left_q != CNT_ONE);
                 acc_d  = acc_next;
-                // The word after this one is the check word: the XOR of every word before it.
+                // The word after this one is the check word: the XOR of header[11:0] and every payload word.
                 if (chk_q && left_q == CNT_TWO) begin
                     sr_d[319:304] = acc_next;
                 end
