@@ -17,6 +17,29 @@ pub mod window;
 pub use overlap::{Mode, OverlapLockstep};
 pub use window::{WaveSummary, Windows, WINDOW};
 
+/// 64-bit words of [`Outputs`].
+const OUT_WORDS: usize = std::mem::size_of::<Outputs>() / 8;
+// The byte-wise compare below relies on this layout: 72 bytes, 8-aligned, every byte a field (the spare bytes
+// are the `_pad` field, which both models leave at 0); the binding's layout check pins the same offsets.
+const _: () = assert!(std::mem::size_of::<Outputs>() == 72 && std::mem::align_of::<Outputs>() == 8);
+
+/// Whether two output structs are equal on every port: the same answer as `a == b` (the derived, field by field
+/// compare, which compiles to 30 compare-and-branch pairs), as one OR over the XOR of nine 64-bit words without
+/// branches. Only on a difference does [`Lockstep`] look at the ports one by one.
+#[inline(always)]
+pub fn same_outputs(a: &Outputs, b: &Outputs) -> bool {
+    // SAFETY: Outputs is repr(C), Copy, 8-aligned and 72 bytes long with no implicit padding (asserted above and
+    // by the test `same_outputs_is_derived_eq`), so both are fully initialised arrays of nine u64.
+    let (a, b) = unsafe {
+        (&*(a as *const Outputs).cast::<[u64; OUT_WORDS]>(), &*(b as *const Outputs).cast::<[u64; OUT_WORDS]>())
+    };
+    let mut diff = 0u64;
+    for k in 0..OUT_WORDS {
+        diff |= a[k] ^ b[k];
+    }
+    diff == 0
+}
+
 /// Mismatches listed in full in a report (all are counted).
 pub const MAX_LISTED: usize = 32;
 
@@ -106,7 +129,7 @@ impl<D: ScanCoreModel, R: ScanCoreModel> Lockstep<D, R> {
             return d;
         }
         let r = self.reference.step(inputs);
-        if d != r {
+        if !same_outputs(&d, &r) {
             self.record(inputs, &d, &r);
         } else {
             self.windows.clean(self.cycle, inputs, &d);
@@ -310,5 +333,28 @@ impl std::fmt::Display for Report {
             (None, _) => writeln!(f, "waveform: none requested")?,
         }
         writeln!(f, "mismatching cycles not captured in any waveform window: {}", self.uncaptured_mismatches)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every byte of `Outputs` belongs to a field the derived compare looks at, and the word-wise compare gives
+    /// the derived answer for a change in any byte (an implicit padding byte would make the two disagree).
+    #[test]
+    fn same_outputs_is_derived_eq() {
+        let base = Outputs { dac_x: 0x1234, res_sw: 0x0102_0304_0506_0708, busy: 1, ..Outputs::default() };
+        assert!(same_outputs(&base, &base.clone()));
+        for k in 0..std::mem::size_of::<Outputs>() {
+            for bit in [0x01u8, 0x80] {
+                let mut o = base;
+                // SAFETY: k is inside the struct and every byte of it is part of an integer field.
+                unsafe { *(&mut o as *mut Outputs).cast::<u8>().add(k) ^= bit };
+                assert!(o != base, "byte {k} bit {bit:#x} is not compared by the derived PartialEq");
+                assert!(!same_outputs(&o, &base), "byte {k} bit {bit:#x}: word compare says equal");
+                assert!(!same_outputs(&base, &o), "byte {k} bit {bit:#x}: word compare says equal");
+            }
+        }
     }
 }

@@ -56,16 +56,34 @@ impl ScanCoreModel for Broken {
 
 #[test]
 fn overlap_reports_exactly_what_the_single_thread_lockstep_reports() {
-    // 2000 + BATCH / 2: the first divergence is not at a batch boundary.
+    same_report_as_single(BATCH);
+}
+
+/// Another batch size (7: not a divisor of anything in the run) finds the same, cycle for cycle.
+#[test]
+fn other_batch_sizes_report_the_same() {
+    same_report_as_single(7);
+}
+
+#[test]
+fn a_batch_size_out_of_range_is_refused_by_name() {
+    for b in [0, (1 << 16) + 1] {
+        let e = OverlapLockstep::with_batch(Golden::new(), Golden::new(), RunInfo::default(), b).err().unwrap();
+        assert_eq!(e, format!("overlap batch = {b}: allowed 1..=65536"));
+    }
+}
+
+fn same_report_as_single(batch: usize) {
+    // 2000 + BATCH / 2: the first divergence is not at a batch boundary of the default size.
     let (at2, at) = (2000 + BATCH as u64 / 2, 30_000);
     let tr = trace(60_000, 9);
-    let dir = std::env::temp_dir().join(format!("scan-overlap-test-{}", std::process::id()));
+    let dir = std::env::temp_dir().join(format!("scan-overlap-test-{}-{batch}", std::process::id()));
     let info = |name: &str| RunInfo { name: name.into(), seed: 9, replay: "replay".into() };
     let broken = || Broken { g: Golden::new(), cycle: 0, at, at2 };
 
     let mut single = Lockstep::new(Golden::new(), broken(), info("single"));
     single.set_vcd_dir(Some(dir.join("single")));
-    let mut over = OverlapLockstep::new(Golden::new(), broken(), info("single"));
+    let mut over = OverlapLockstep::with_batch(Golden::new(), broken(), info("single"), batch).unwrap();
     over.set_vcd_dir(Some(dir.join("overlap")));
     for i in &tr {
         assert_eq!(single.step(i), over.step(i), "the device outputs are the caller's in both modes");

@@ -181,105 +181,83 @@ pub trait CoreLoop {
     fn queued_tasks(&self) -> usize;
     /// How often the pixel consumer is ready (per mille per cycle; 1000 = always, the default).
     fn set_pix_ready_per_mille(&mut self, per_mille: u32);
+    /// [`Loop::run`] on this co-simulation: one virtual call per run; the default method is compiled for each
+    /// implementing type, so the per-cycle loop calls `step`, `cycle`, `results` ... directly (no virtual call
+    /// per edge).
+    fn run_loop(
+        &mut self,
+        lp: &mut Loop,
+        until: u64,
+        motion: &mut dyn FnMut(&mut Sem, u64),
+        on_event: &mut dyn FnMut(&mut Tracker, Event, &Sem) -> Flow,
+    ) -> Result<bool, ExpError> {
+        lp.run_on(self, until, motion, on_event)
+    }
+}
+
+/// The [`CoreLoop`] methods both co-simulations implement alike (their driver, `drv`, and lockstep, `ls`, are
+/// fields of the same names); `$mismatching` is how each reads its mismatch count so far.
+macro_rules! core_loop_impl {
+    ($ty:ident, $self_:ident => $mismatching:expr) => {
+        #[inline]
+        fn step(&mut self) {
+            $ty::step(self);
+        }
+        #[inline]
+        fn cycle(&self) -> u64 {
+            self.drv.cycle()
+        }
+        #[inline]
+        fn sem(&mut self) -> &mut Sem {
+            &mut self.drv.source
+        }
+        fn sem_ref(&self) -> &Sem {
+            &self.drv.source
+        }
+        fn push_task(&mut self, t: HwTask) {
+            self.drv.push_task(t);
+        }
+        fn push_reg(&mut self, w: RegWrite) {
+            self.drv.push_reg(w);
+        }
+        #[inline]
+        fn results(&self) -> &[(u64, ResultRecord)] {
+            &self.drv.log.results
+        }
+        fn pixels(&self) -> &[(u64, Pixel)] {
+            &self.drv.log.pixels
+        }
+        fn outputs(&self) -> &Outputs {
+            $ty::outputs(self)
+        }
+        fn compares(&self) -> bool {
+            self.ls.compares()
+        }
+        fn finish(&mut self) -> Report {
+            $ty::finish(self)
+        }
+        fn mismatching_cycles(&mut $self_) -> u64 {
+            $mismatching
+        }
+        fn queued_tasks(&self) -> usize {
+            self.drv.queued()
+        }
+        fn set_pix_ready_per_mille(&mut self, per_mille: u32) {
+            self.drv.policy.pix_ready_per_mille = per_mille;
+        }
+    };
 }
 
 impl<D: ScanCoreModel, R: ScanCoreModel> CoreLoop for Cosim<Sem, D, R> {
-    #[inline]
-    fn step(&mut self) {
-        Cosim::step(self);
-    }
-    #[inline]
-    fn cycle(&self) -> u64 {
-        self.drv.cycle()
-    }
-    #[inline]
-    fn sem(&mut self) -> &mut Sem {
-        &mut self.drv.source
-    }
-    fn sem_ref(&self) -> &Sem {
-        &self.drv.source
-    }
-    fn push_task(&mut self, t: HwTask) {
-        self.drv.push_task(t);
-    }
-    fn push_reg(&mut self, w: RegWrite) {
-        self.drv.push_reg(w);
-    }
-    #[inline]
-    fn results(&self) -> &[(u64, ResultRecord)] {
-        &self.drv.log.results
-    }
-    fn pixels(&self) -> &[(u64, Pixel)] {
-        &self.drv.log.pixels
-    }
-    fn outputs(&self) -> &Outputs {
-        Cosim::outputs(self)
-    }
-    fn compares(&self) -> bool {
-        self.ls.compares()
-    }
-    fn finish(&mut self) -> Report {
-        Cosim::finish(self)
-    }
-    fn mismatching_cycles(&mut self) -> u64 {
-        self.ls.mismatching_cycles()
-    }
-    fn queued_tasks(&self) -> usize {
-        self.drv.queued()
-    }
-    fn set_pix_ready_per_mille(&mut self, per_mille: u32) {
-        self.drv.policy.pix_ready_per_mille = per_mille;
-    }
+    core_loop_impl!(Cosim, self => self.ls.mismatching_cycles());
 }
 
 impl CoreLoop for OverlapCosim<Sem, RtlCore, Golden> {
-    #[inline]
-    fn step(&mut self) {
-        OverlapCosim::step(self);
-    }
-    #[inline]
-    fn cycle(&self) -> u64 {
-        self.drv.cycle()
-    }
-    #[inline]
-    fn sem(&mut self) -> &mut Sem {
-        &mut self.drv.source
-    }
-    fn sem_ref(&self) -> &Sem {
-        &self.drv.source
-    }
-    fn push_task(&mut self, t: HwTask) {
-        self.drv.push_task(t);
-    }
-    fn push_reg(&mut self, w: RegWrite) {
-        self.drv.push_reg(w);
-    }
-    #[inline]
-    fn results(&self) -> &[(u64, ResultRecord)] {
-        &self.drv.log.results
-    }
-    fn pixels(&self) -> &[(u64, Pixel)] {
-        &self.drv.log.pixels
-    }
-    fn outputs(&self) -> &Outputs {
-        OverlapCosim::outputs(self)
-    }
-    fn compares(&self) -> bool {
-        self.ls.compares()
-    }
-    fn finish(&mut self) -> Report {
-        OverlapCosim::finish(self)
-    }
-    fn mismatching_cycles(&mut self) -> u64 {
+    // The checker runs behind the stepping thread: wait for it to reach the current cycle first.
+    core_loop_impl!(OverlapCosim, self => {
         self.ls.sync();
         self.ls.mismatching_cycles()
-    }
-    fn queued_tasks(&self) -> usize {
-        self.drv.queued()
-    }
-    fn set_pix_ready_per_mille(&mut self, per_mille: u32) {
-        self.drv.policy.pix_ready_per_mille = per_mille;
-    }
+    });
 }
 
 /// Build the co-simulation for `sem`, program DELAY = the SEM's total lag, and hand it to `f` (monomorphised
@@ -376,6 +354,18 @@ impl Loop {
         motion: &mut dyn FnMut(&mut Sem, u64),
         on_event: &mut dyn FnMut(&mut Tracker, Event, &Sem) -> Flow,
     ) -> Result<bool, ExpError> {
+        c.run_loop(self, until, motion, on_event)
+    }
+
+    /// The body of [`Loop::run`], for one concrete co-simulation type (see [`CoreLoop::run_loop`]).
+    #[inline]
+    fn run_on<C: CoreLoop + ?Sized>(
+        &mut self,
+        c: &mut C,
+        until: u64,
+        motion: &mut dyn FnMut(&mut Sem, u64),
+        on_event: &mut dyn FnMut(&mut Tracker, Event, &Sem) -> Flow,
+    ) -> Result<bool, ExpError> {
         while c.cycle() < until {
             let now = c.cycle();
             motion(c.sem(), now);
@@ -402,7 +392,11 @@ impl Loop {
         Ok(false)
     }
 
-    fn dispatch(&mut self, c: &mut dyn CoreLoop, on_event: &mut dyn FnMut(&mut Tracker, Event, &Sem) -> Flow) -> Flow {
+    fn dispatch<C: CoreLoop + ?Sized>(
+        &mut self,
+        c: &mut C,
+        on_event: &mut dyn FnMut(&mut Tracker, Event, &Sem) -> Flow,
+    ) -> Flow {
         let evs: Vec<Event> = self.fw.drain_events().collect();
         let mut flow = Flow::Continue;
         for e in evs {

@@ -5,7 +5,6 @@
 use std::time::Instant;
 
 use clap::Args;
-use indicatif::ProgressBar;
 use rtl_sim::RtlCore;
 use scan_experiments::rig::set_lockstep_mode;
 use scan_experiments::track::{self, TrackConfig};
@@ -34,6 +33,9 @@ pub struct BenchArgs {
     /// Print the measurements as JSON (docs/schema/bench.schema.json).
     #[arg(long)]
     pub json: bool,
+    /// Cycles per hand-over of the overlapped lockstep (`lockstep_overlap`; 1 ..= 65536).
+    #[arg(long, default_value_t = scan_testbench::lockstep::overlap::BATCH)]
+    pub overlap_batch: usize,
     /// Write the recorded input trace (raw `scan_iface::Inputs` structs, native byte order, 40 bytes each) to this
     /// file and exit: the input of `tools/vl_speedlab.sh`.
     #[arg(long)]
@@ -70,49 +72,62 @@ fn thread_cpu_s() -> f64 {
     t.tv_sec as f64 + t.tv_nsec as f64 * 1e-9
 }
 
-/// Best of `reps` (wall seconds, calling-thread CPU seconds of that rep, the last value of `f`).
-fn best<F: FnMut() -> u64>(bar: &ProgressBar, reps: u32, mut f: F) -> (f64, f64, u64) {
-    let mut best = (f64::INFINITY, 0.0);
-    let mut chk = 0;
-    for _ in 0..reps {
-        let (t, c) = (Instant::now(), thread_cpu_s());
-        chk = f();
-        let w = t.elapsed().as_secs_f64();
-        if w < best.0 {
-            best = (w, thread_cpu_s() - c);
-        }
-        bar.inc(1);
-    }
-    (best.0, best.1, chk)
-}
-
-/// One measured loop: a short id (the JSON key), what it is, its best time for `cycles` edges.
+/// One measured loop: a short id (the JSON key), what it is, its best times for `cycles` edges.
 struct Row {
     id: &'static str,
     what: &'static str,
     cycles: u64,
+    /// Best wall time of the reps.
     seconds: f64,
+    /// Best calling-thread CPU time of the reps (taken on its own: the rep with the least wall time need not be
+    /// the one with the least CPU time on a shared machine).
     cpu_seconds: f64,
 }
 
+/// What one rep of a loop measured: wall seconds, calling-thread CPU seconds, simulated edges, mismatching cycles.
+type Rep = (f64, f64, u64, u64);
+type Measure<'a> = Box<dyn FnMut() -> Result<Rep, Box<dyn std::error::Error>> + 'a>;
+
+/// Time `f` (which returns (edges, mismatching cycles)) in wall clock and calling-thread CPU time.
+fn timed(f: impl FnOnce() -> (u64, u64)) -> Result<Rep, Box<dyn std::error::Error>> {
+    let (t, c) = (Instant::now(), thread_cpu_s());
+    let (cycles, mism) = f();
+    let w = t.elapsed().as_secs_f64();
+    Ok((w, thread_cpu_s() - c, cycles, mism))
+}
+
 /// The closed loop of the track experiment (SEM + firmware + RTL/golden lockstep), `cycles` edges long, in the
-/// given lockstep mode. Returns (seconds, simulated cycles, mismatching cycles) as the experiment measured them.
-fn track_loop(cycles: u64, seed: u64, mode: Mode) -> Result<(f64, u64, u64), Box<dyn std::error::Error>> {
+/// given lockstep mode; the wall time is the experiment's own (the loop, not the set-up), the CPU time the
+/// calling thread's for the whole run.
+fn track_loop(cycles: u64, seed: u64, mode: Mode) -> Result<Rep, Box<dyn std::error::Error>> {
     let mut cfg = TrackConfig::new(Preset::Tungsten, seed);
     cfg.sweep_um_s.clear();
     cfg.duration_ms = (cycles as f64 / 25_000.0).max(1.0);
+    let c0 = thread_cpu_s();
     set_lockstep_mode(Some(mode));
     let r = track::run(&cfg);
     set_lockstep_mode(None);
+    let cpu = thread_cpu_s() - c0;
     let st = r?.stats;
-    Ok((st.wall_s, st.cycles, st.mismatching_cycles))
+    Ok((st.wall_s, cpu, st.cycles, st.mismatching_cycles))
+}
+
+/// Replays `trace` from its start, wrapping, for `n` edges: `f` gets each input. The wrap is a compare and a
+/// reset of the index, as in the plain C++ loop (a `k % len` per edge would cost the Rust loops a division
+/// that the ceiling does not pay).
+#[inline(always)]
+fn replay(trace: &[Inputs], n: u64, mut f: impl FnMut(&Inputs)) {
+    let mut k = 0;
+    for _ in 0..n {
+        f(&trace[k]);
+        k += 1;
+        if k == trace.len() {
+            k = 0;
+        }
+    }
 }
 
 pub fn run(a: BenchArgs) -> Result<i32, Box<dyn std::error::Error>> {
-    // Progress in measured loops (8 loops x reps); no steady tick, so the bar is drawn only between
-    // measurements and no drawing thread runs during the timed loops.
-    let bar = crate::ui::bar("bench", 8 * a.reps as u64, "measurements");
-    bar.disable_steady_tick();
     let trace = record_trace(a.trace, a.seed);
     if let Some(p) = &a.dump_trace {
         let mut bytes = Vec::with_capacity(trace.len() * std::mem::size_of::<Inputs>());
@@ -128,92 +143,133 @@ pub fn run(a: BenchArgs) -> Result<i32, Box<dyn std::error::Error>> {
         return Ok(0);
     }
     let n = a.cycles;
-    let replay = |k: u64| &trace[(k % trace.len() as u64) as usize];
-    let mut rows: Vec<Row> = Vec::new();
-    let mut row = |id, what, cycles, (seconds, cpu_seconds): (f64, f64)| {
-        rows.push(Row { id, what, cycles, seconds, cpu_seconds })
-    };
-
-    let (t_cpp, c_cpp, _) = best(&bar, a.reps, || {
-        let mut r = RtlCore::new().unwrap();
-        r.plain_cpp_loop(&trace, n)
-    });
-    row("plain_cpp", "plain C++ Verilator loop (ceiling)", n, (t_cpp, c_cpp));
-    let (t, c, _) = best(&bar, a.reps, || {
-        let mut r = RtlCore::new().unwrap();
-        let mut s = 0u64;
-        for k in 0..n {
-            s = s.wrapping_add(r.step(replay(k)).dac_x as u64);
-        }
-        s
-    });
-    row("rtl", "RTL alone, one FFI call per cycle", n, (t, c));
-    let (t, c, _) = best(&bar, a.reps, || {
-        let mut g = Golden::new();
-        let mut s = 0u64;
-        for k in 0..n {
-            s = s.wrapping_add(g.step(replay(k)).dac_x as u64);
-        }
-        s
-    });
-    row("golden", "golden model alone", n, (t, c));
+    let batch = a.overlap_batch;
+    let tr = &trace[..];
+    let seed = a.seed;
+    // The loops, measured round-robin: rep r of every loop runs before rep r + 1 of any, so that a change of
+    // the machine's load during the bench hits every loop alike and the ratios of one run stay comparable.
+    let mut loops: Vec<(&'static str, &'static str, Measure)> = vec![
+        (
+            "plain_cpp",
+            "plain C++ Verilator loop (ceiling)",
+            Box::new(move || {
+                let mut r = RtlCore::new()?;
+                timed(|| {
+                    std::hint::black_box(r.plain_cpp_loop(tr, n));
+                    (n, 0)
+                })
+            }),
+        ),
+        (
+            "rtl",
+            "RTL alone, one FFI call per cycle",
+            Box::new(move || {
+                let mut r = RtlCore::new()?;
+                let mut s = 0u64;
+                let rep = timed(|| {
+                    replay(tr, n, |i| s = s.wrapping_add(r.step(i).dac_x as u64));
+                    (n, 0)
+                });
+                std::hint::black_box(s);
+                rep
+            }),
+        ),
+        (
+            "golden",
+            "golden model alone",
+            Box::new(move || {
+                let mut g = Golden::new();
+                let mut s = 0u64;
+                let rep = timed(|| {
+                    replay(tr, n, |i| s = s.wrapping_add(g.step(i).dac_x as u64));
+                    (n, 0)
+                });
+                std::hint::black_box(s);
+                rep
+            }),
+        ),
+        (
+            "lockstep",
+            "lockstep RTL + golden + compare, one thread",
+            Box::new(move || {
+                let mut ls = Lockstep::new(RtlCore::new()?, Golden::new(), RunInfo::default());
+                ls.set_vcd_dir(None);
+                timed(|| {
+                    replay(tr, n, |i| {
+                        ls.step(i);
+                    });
+                    (n, ls.mismatching_cycles())
+                })
+            }),
+        ),
+        (
+            "lockstep_overlap",
+            "lockstep, golden + compare on a second thread",
+            Box::new(move || {
+                let mut ls = OverlapLockstep::with_batch(RtlCore::new()?, Golden::new(), RunInfo::default(), batch)?;
+                ls.set_vcd_dir(None);
+                timed(|| {
+                    replay(tr, n, |i| {
+                        ls.step(i);
+                    });
+                    (n, ls.finish().mismatching_cycles)
+                })
+            }),
+        ),
+        (
+            "stimulus_lockstep",
+            "random stimulus + synthetic ADC + lockstep",
+            Box::new(move || {
+                let info = RunInfo { name: "bench".into(), seed, replay: String::new() };
+                let mut c = Cosim::rtl_vs_golden(SyntheticSource::new(seed, 3), info);
+                c.ls.set_vcd_dir(None);
+                timed(|| {
+                    drive_random(&mut c, StreamConfig::default(), seed, n);
+                    (n, c.ls.mismatching_cycles())
+                })
+            }),
+        ),
+        (
+            "closed_loop_single",
+            "closed loop (track): SEM + firmware + lockstep, one thread",
+            Box::new(move || track_loop(n, seed, Mode::Single)),
+        ),
+        (
+            "closed_loop",
+            "closed loop (track): SEM + firmware + overlapped lockstep",
+            Box::new(move || track_loop(n, seed, Mode::Overlap)),
+        ),
+    ];
+    // Progress in measured loops; no steady tick, so the bar is drawn only between measurements and no drawing
+    // thread runs during the timed loops.
+    let bar = crate::ui::bar("bench", loops.len() as u64 * a.reps as u64, "measurements");
+    bar.disable_steady_tick();
+    let mut rows: Vec<Row> = loops
+        .iter()
+        .map(|(id, what, _)| Row { id, what, cycles: 0, seconds: f64::INFINITY, cpu_seconds: f64::INFINITY })
+        .collect();
     let mut mism = 0;
-    let (t, c, m) = best(&bar, a.reps, || {
-        let mut ls = Lockstep::new(RtlCore::new().unwrap(), Golden::new(), RunInfo::default());
-        ls.set_vcd_dir(None);
-        for k in 0..n {
-            ls.step(replay(k));
-        }
-        ls.mismatching_cycles()
-    });
-    mism += m;
-    row("lockstep", "lockstep RTL + golden + compare, one thread", n, (t, c));
-    let (t, c, m) = best(&bar, a.reps, || {
-        let mut ls = OverlapLockstep::new(RtlCore::new().unwrap(), Golden::new(), RunInfo::default());
-        ls.set_vcd_dir(None);
-        for k in 0..n {
-            ls.step(replay(k));
-        }
-        ls.finish().mismatching_cycles
-    });
-    mism += m;
-    row("lockstep_overlap", "lockstep, golden + compare on a second thread", n, (t, c));
-    let (t, c, m) = best(&bar, a.reps, || {
-        let info = RunInfo { name: "bench".into(), seed: a.seed, replay: String::new() };
-        let mut c = Cosim::rtl_vs_golden(SyntheticSource::new(a.seed, 3), info);
-        c.ls.set_vcd_dir(None);
-        drive_random(&mut c, StreamConfig::default(), a.seed, n);
-        c.ls.mismatching_cycles()
-    });
-    mism += m;
-    row("stimulus_lockstep", "random stimulus + synthetic ADC + lockstep", n, (t, c));
-    for (id, what, mode) in [
-        ("closed_loop_single", "closed loop (track): SEM + firmware + lockstep, one thread", Mode::Single),
-        ("closed_loop", "closed loop (track): SEM + firmware + overlapped lockstep", Mode::Overlap),
-    ] {
-        let mut bt = (f64::INFINITY, 0.0);
-        let mut cyc = 0;
-        for _ in 0..a.reps {
-            let c0 = thread_cpu_s();
-            let (t, c, m) = track_loop(n, a.seed, mode)?;
-            let cpu = thread_cpu_s() - c0;
+    for _ in 0..a.reps {
+        for (row, (_, _, measure)) in rows.iter_mut().zip(loops.iter_mut()) {
+            let (w, c, cycles, m) = measure()?;
             mism += m;
+            // Every rep of a loop runs the same edges (fixed trace, seed and length).
+            row.cycles = cycles;
+            row.seconds = row.seconds.min(w);
+            row.cpu_seconds = row.cpu_seconds.min(c);
             bar.inc(1);
-            if t < bt.0 {
-                (bt, cyc) = ((t, cpu), c);
-            }
         }
-        row(id, what, cyc, bt);
     }
-
+    let (t_cpp, c_cpp) = (rows[0].seconds, rows[0].cpu_seconds);
     bar.finish_and_clear();
     let rate = |r: &Row| r.cycles as f64 / r.seconds;
     let cpu_rate = |r: &Row| r.cycles as f64 / r.cpu_seconds;
-    let cpp_rate = n as f64 / t_cpp;
-    let cpp_cpu_rate = n as f64 / c_cpp;
+    let cpp_rate = rows[0].cycles as f64 / t_cpp;
+    let cpp_cpu_rate = rows[0].cycles as f64 / c_cpp;
     if a.json {
         let j = serde_json::json!({
             "cycles": n, "trace": a.trace, "reps": a.reps, "seed": a.seed, "mismatching_cycles": mism,
+            "overlap_batch": batch,
             "rows": rows.iter().map(|r| serde_json::json!({
                 "id": r.id, "loop": r.what, "cycles": r.cycles, "seconds": r.seconds,
                 "cycles_per_second": rate(r), "ratio_to_plain_cpp": rate(r) / cpp_rate,
@@ -223,7 +279,10 @@ pub fn run(a: BenchArgs) -> Result<i32, Box<dyn std::error::Error>> {
         });
         crate::json_out::print("bench", j)?;
     } else {
-        println!("scangen bench: {n} cycles per loop, best of {}, trace {} cycles, seed {}", a.reps, a.trace, a.seed);
+        println!(
+            "scangen bench: {n} cycles per loop, best of {} (round-robin), trace {} cycles, seed {}, overlap batch {batch}",
+            a.reps, a.trace, a.seed
+        );
         println!("{:<19} {:<59} {:>11} {:>6} {:>11} {:>6}", "id", "loop", "cycles/s", "ratio", "/cpu-s", "ratio");
         for r in &rows {
             println!(

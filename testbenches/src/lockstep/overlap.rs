@@ -25,8 +25,11 @@ use scan_iface::{Inputs, Outputs, ScanCoreModel};
 
 use super::{Lockstep, Report, RunInfo};
 
-/// Cycles per batch: one queue hand-over per this many cycles (about 10 us of RTL time).
+/// Cycles per batch by default: one queue hand-over per this many cycles (about 100 us of RTL time); see
+/// [`OverlapLockstep::with_batch`] for other sizes.
 pub const BATCH: usize = 1024;
+/// Allowed batch sizes of [`OverlapLockstep::with_batch`].
+pub const BATCH_RANGE: std::ops::RangeInclusive<usize> = 1..=1 << 16;
 /// Full batches that may wait for the checker before the device blocks.
 pub const QUEUE_BATCHES: usize = 8;
 
@@ -121,10 +124,21 @@ pub struct OverlapLockstep<D: ScanCoreModel, R: ScanCoreModel + Send + 'static> 
     shared: Arc<Shared>,
     info: RunInfo,
     cycle: u64,
+    /// Cycles per batch.
+    batch_len: usize,
 }
 
 impl<D: ScanCoreModel, R: ScanCoreModel + Send + 'static> OverlapLockstep<D, R> {
     pub fn new(dut: D, reference: R, info: RunInfo) -> Self {
+        Self::with_batch(dut, reference, info, BATCH).expect("the default batch size is in range")
+    }
+
+    /// [`OverlapLockstep::new`] with `batch` cycles per hand-over ([`BATCH_RANGE`]; else an error naming it):
+    /// the checker sees the same cycles in the same order whatever the size, only the speed differs.
+    pub fn with_batch(dut: D, reference: R, info: RunInfo, batch: usize) -> Result<Self, String> {
+        if !BATCH_RANGE.contains(&batch) {
+            return Err(format!("overlap batch = {batch}: allowed {}..={}", BATCH_RANGE.start(), BATCH_RANGE.end()));
+        }
         let (tx, rx) = sync_channel::<Msg>(QUEUE_BATCHES);
         let (free_tx, free) = sync_channel::<Batch>(QUEUE_BATCHES + 2);
         let shared = Arc::new(Shared::default());
@@ -155,16 +169,17 @@ impl<D: ScanCoreModel, R: ScanCoreModel + Send + 'static> OverlapLockstep<D, R> 
                 ls
             })
             .expect("spawn the lockstep checking thread");
-        OverlapLockstep {
+        Ok(OverlapLockstep {
             dut,
-            batch: Vec::with_capacity(BATCH),
+            batch: Vec::with_capacity(batch),
             tx: Some(tx),
             free,
             worker: Some(worker),
             shared,
             info,
             cycle: 0,
-        }
+            batch_len: batch,
+        })
     }
 
     /// Where the mismatch waveform goes (`None`: write none).
@@ -182,7 +197,7 @@ impl<D: ScanCoreModel, R: ScanCoreModel + Send + 'static> OverlapLockstep<D, R> 
         let d = self.dut.step(inputs);
         self.batch.push((*inputs, d));
         self.cycle += 1;
-        if self.batch.len() == BATCH {
+        if self.batch.len() == self.batch_len {
             self.flush();
         }
         d
@@ -195,7 +210,7 @@ impl<D: ScanCoreModel, R: ScanCoreModel + Send + 'static> OverlapLockstep<D, R> 
         if self.batch.is_empty() {
             return;
         }
-        let next = self.free.try_recv().unwrap_or_else(|_| Vec::with_capacity(BATCH));
+        let next = self.free.try_recv().unwrap_or_else(|_| Vec::with_capacity(self.batch_len));
         let full = std::mem::replace(&mut self.batch, next);
         self.send(Msg::Batch(full));
     }

@@ -14,7 +14,6 @@
 //! Time base: one cycle is 40 ns (25 MHz) under `$timescale 1 ns`. The inputs of edge c are applied at
 //! 40c ns with `clk` low, `clk` rises at 40c + 20 ns and the outputs after edge c change there.
 
-use std::collections::VecDeque;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
@@ -43,8 +42,13 @@ pub struct Snap {
 /// The windows of one run (see the module documentation for the bounds).
 #[derive(Debug)]
 pub struct Windows {
-    /// Clean cycles since the last window closed, at most [`WINDOW`]: inputs and the (equal) outputs, once.
-    history: VecDeque<(u64, Inputs, Outputs)>,
+    /// Clean cycles since the last window closed, at most [`WINDOW`]: inputs and the (equal) outputs, once; a
+    /// fixed ring (one slot write per clean cycle, no allocation, no per-cycle length bookkeeping of a deque).
+    history: Box<[(u64, Inputs, Outputs); WINDOW]>,
+    /// Next slot of `history` to write.
+    head: usize,
+    /// Entries of `history` in use (the newest `held` ones before `head`).
+    held: usize,
     windows: Vec<Vec<Snap>>,
     /// Last cycle of the open window, if one is open.
     open_until: Option<u64>,
@@ -60,7 +64,9 @@ impl Default for Windows {
 impl Windows {
     pub fn new() -> Windows {
         Windows {
-            history: VecDeque::with_capacity(WINDOW + 1),
+            history: Box::new([(0, Inputs::default(), Outputs::default()); WINDOW]),
+            head: 0,
+            held: 0,
             windows: Vec::with_capacity(1 + LATER_WINDOWS),
             open_until: None,
             uncaptured: 0,
@@ -73,10 +79,9 @@ impl Windows {
         if self.open_until.is_some() {
             self.push(Snap { cycle, inputs: *inputs, dut: *o, reference: *o });
         } else if self.windows.len() <= LATER_WINDOWS {
-            if self.history.len() == WINDOW {
-                self.history.pop_front();
-            }
-            self.history.push_back((cycle, *inputs, *o));
+            self.history[self.head] = (cycle, *inputs, *o);
+            self.head = (self.head + 1) % WINDOW;
+            self.held = (self.held + 1).min(WINDOW);
         }
     }
 
@@ -88,7 +93,12 @@ impl Windows {
             self.push(snap);
         } else if self.windows.len() <= LATER_WINDOWS {
             let mut w = Vec::with_capacity(2 * WINDOW + 1);
-            w.extend(self.history.drain(..).map(|(cycle, inputs, o)| Snap { cycle, inputs, dut: o, reference: o }));
+            let first = (self.head + WINDOW - self.held) % WINDOW;
+            w.extend((0..self.held).map(|k| {
+                let (cycle, inputs, o) = self.history[(first + k) % WINDOW];
+                Snap { cycle, inputs, dut: o, reference: o }
+            }));
+            self.held = 0;
             self.windows.push(w);
             self.open_until = Some(cycle + WINDOW as u64);
             self.push(snap);
@@ -118,7 +128,7 @@ impl Windows {
 
     /// Snapshots plus history entries held: everything this struct keeps per cycle.
     pub fn held(&self) -> usize {
-        self.snaps() + self.history.len()
+        self.snaps() + self.held
     }
 
     /// Mismatching cycles that fell in no window.
