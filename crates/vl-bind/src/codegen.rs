@@ -475,19 +475,22 @@ pub(crate) fn cpp_unit(v: &Verilated, tf: TraceFormat) -> Result<String, Error> 
         writeln!(s, "    std::unique_ptr<{trace_t}> trace;").unwrap();
     }
     writeln!(s, "}};\n").unwrap();
-    writeln!(s, "inline void apply_{n}({p}* t, const {n}_in* in) {{").unwrap();
+    // Ports are read and written in the model's root struct (`rootp`, public in every Verilator 5 model) rather
+    // than through the model class's port references: one pointer load per call instead of one per port.
+    writeln!(s, "inline void apply_{n}({p}* t, const {n}_in* in) {{\n    auto* const r = t->rootp;").unwrap();
     for x in &fi {
         let mask = x.port.mask();
         let full = x.port.bytes() * 8 == x.port.width;
         if full {
-            writeln!(s, "    t->{} = in->p_{};", x.port.name, x.plain).unwrap();
+            writeln!(s, "    r->{} = in->p_{};", x.port.name, x.plain).unwrap();
         } else {
-            writeln!(s, "    t->{} = in->p_{} & 0x{mask:X}ull;", x.port.name, x.plain).unwrap();
+            writeln!(s, "    r->{} = in->p_{} & 0x{mask:X}ull;", x.port.name, x.plain).unwrap();
         }
     }
-    writeln!(s, "}}\n\ninline void collect_{n}(const {p}* t, {n}_out* o) {{").unwrap();
+    writeln!(s, "}}\n\ninline void collect_{n}(const {p}* t, {n}_out* o) {{\n    const auto* const r = t->rootp;")
+        .unwrap();
     for x in &fo {
-        writeln!(s, "    o->p_{} = t->{};", x.plain, x.port.name).unwrap();
+        writeln!(s, "    o->p_{} = r->{};", x.plain, x.port.name).unwrap();
     }
     writeln!(s, "}}\n").unwrap();
     let half = m.period_ns / 2;
@@ -495,13 +498,13 @@ pub(crate) fn cpp_unit(v: &Verilated, tf: TraceFormat) -> Result<String, Error> 
     writeln!(
         s,
         "// One rising edge: inputs settle with the clock low, then it rises. Traced: both half cycles dumped.\n\
-         inline void edge_{n}(Inst_{n}* c) {{\n    {p}* t = c->top.get();\n    t->{clk} = 0;\n    t->eval();"
+         inline void edge_{n}(Inst_{n}* c) {{\n    {p}* t = c->top.get();\n    t->rootp->{clk} = 0;\n    t->eval();"
     )
     .unwrap();
     if traced {
         writeln!(s, "    if (c->trace) c->trace->dump(c->time);").unwrap();
     }
-    writeln!(s, "    t->{clk} = 1;\n    c->ctx->time((c->time + {half}) * c->tscale);\n    t->eval();").unwrap();
+    writeln!(s, "    t->rootp->{clk} = 1;\n    c->ctx->time((c->time + {half}) * c->tscale);\n    t->eval();").unwrap();
     if traced {
         writeln!(s, "    if (c->trace) c->trace->dump(c->time + {half});").unwrap();
     }
@@ -606,9 +609,9 @@ VLB_EXPORT uint64_t {n}_plain_loop(Inst_{n}* c, const {n}_in* tr, size_t n_in, u
     {n}_out o;
     for (uint64_t i = 0; i < cycles; ++i) {{
         apply_{n}(t, &tr[k]);
-        t->{clk} = 0;
+        t->rootp->{clk} = 0;
         t->eval();
-        t->{clk} = 1;
+        t->rootp->{clk} = 1;
         t->eval();
         collect_{n}(t, &o);
         sum = sum * 31u + {sum_expr};
