@@ -34,8 +34,9 @@ pub struct BenchArgs {
     #[arg(long)]
     pub json: bool,
     /// Cycles per hand-over of the overlapped lockstep (`lockstep_overlap`; 1 ..= 65536).
-    #[arg(long, default_value_t = scan_testbench::lockstep::overlap::BATCH)]
-    pub overlap_batch: usize,
+    #[arg(long, default_value_t = scan_testbench::lockstep::overlap::BATCH as u64,
+          value_parser = clap::value_parser!(u64).range(1..=65536))]
+    pub overlap_batch: u64,
     /// Write the recorded input trace (raw `scan_iface::Inputs` structs, native byte order, 40 bytes each) to this
     /// file and exit: the input of `tools/vl_speedlab.sh`.
     #[arg(long)]
@@ -143,7 +144,7 @@ pub fn run(a: BenchArgs) -> Result<i32, Box<dyn std::error::Error>> {
         return Ok(0);
     }
     let n = a.cycles;
-    let batch = a.overlap_batch;
+    let batch = a.overlap_batch as usize;
     let tr = &trace[..];
     let seed = a.seed;
     // The loops, measured round-robin: rep r of every loop runs before rep r + 1 of any, so that a change of

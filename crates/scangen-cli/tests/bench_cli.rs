@@ -13,6 +13,7 @@ fn bench_json_has_every_row_with_rate_and_ratio() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let j: serde_json::Value = serde_json::from_slice(&o.stdout).expect("bench --json prints JSON");
     assert_eq!(j["mismatching_cycles"], 0);
+    assert_eq!(j["overlap_batch"], 1024, "the default hand-over size is echoed");
     let rows = j["rows"].as_array().expect("rows");
     let ids: Vec<&str> = rows.iter().map(|r| r["id"].as_str().expect("id")).collect();
     assert_eq!(
@@ -53,4 +54,14 @@ fn dump_trace_writes_the_replayed_inputs() {
     // Byte 28 of a record is `rst` (after five u32 and four u16): the trace starts with a reset edge, and only that.
     assert_eq!(b[28], 1);
     assert!(b.chunks(40).skip(1).all(|r| r[28] == 0));
+}
+
+#[test]
+fn an_overlap_batch_out_of_range_is_refused_by_name() {
+    for b in ["0", "65537"] {
+        let o = scangen(&["bench", "--cycles", "1000", "--trace", "1000", "--reps", "1", "--overlap-batch", b]);
+        assert!(!o.status.success(), "--overlap-batch {b} was accepted");
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert!(e.contains("--overlap-batch") && e.contains("1..=65536"), "{e}");
+    }
 }
