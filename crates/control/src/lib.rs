@@ -74,10 +74,14 @@
 //! use scan_control::{ControllerConfig, Path, TrajectoryController};
 //! let path = Path::square((0.0, 0.0), 16_000.0, 0.050).unwrap();
 //! let mut ctl = TrajectoryController::new(ControllerConfig::default(), path, 0.0).unwrap();
-//! let out = ctl.update(0.0, (0.0, 0.0)).unwrap();
-//! // At the start the feedforward asks for the first edge's 320 um/s along +x: 3.2 kHz.
-//! assert!((out.request.px - 1.0).abs() < 1e-12 && out.request.py.abs() < 1e-12);
-//! assert!((out.request.frequency_hz - 3200.0).abs() < 1e-6);
+//! // The first update before path time 0: the knot at 0 (the start) is scheduled to act exactly then.
+//! let out = ctl.update(-1e-3 + 1e-6, (0.0, 0.0)).unwrap();
+//! assert_eq!(out.request.frequency_hz, 0.0);
+//! let k = ctl.scheduled()[0];
+//! assert!((k.effect_time_s - 0.0).abs() < 1e-12);
+//! // The first edge's 320 um/s along +x: top frequency (5 kHz), amplitude 0.64 (amplitude step law).
+//! assert!((k.request.px - 1.0).abs() < 1e-12 && k.request.py.abs() < 1e-12);
+//! assert!((k.request.frequency_hz - 5000.0).abs() < 1e-9 && (k.request.amplitude - 0.64).abs() < 1e-12);
 //! ```
 
 mod brightness;
@@ -88,7 +92,10 @@ mod pid;
 mod trajectory;
 
 pub use brightness::{law4, BcConfig, BcUpdate, BrightnessContrastTracker};
-pub use controller::{ActuationRequest, ControlOutput, ControllerConfig, TrajectoryController};
+pub use controller::{
+    ActuationRequest, ControlOutput, ControllerConfig, ScheduledRequest, StepLaw, TrajectoryController, MAX_HISTORY,
+    PREDICTED_POLE,
+};
 pub use direction::{direction_from_control, step_frequency_hz};
 pub use error::{BcError, ControlError};
 pub use pid::{Pid, PidConfig, PidGains, PidOutput, PidTerms};

@@ -180,6 +180,19 @@ impl Pid {
     /// One iteration at time `t_s` with control deviation `error` and feedforward `feedforward` (added to the
     /// output before the limit; zero for the plain (10)).
     pub fn update(&mut self, t_s: f64, error: [f64; 2], feedforward: [f64; 2]) -> Result<PidOutput, ControlError> {
+        self.update_gated(t_s, error, feedforward, true)
+    }
+
+    /// As [`update`](Self::update); with `integral_active` false the integral is neither applied nor
+    /// integrated in this iteration (it is held: for a disturbance that only exists in some operating state,
+    /// e.g. a force that acts only while the robot steps).
+    pub fn update_gated(
+        &mut self,
+        t_s: f64,
+        error: [f64; 2],
+        feedforward: [f64; 2],
+        integral_active: bool,
+    ) -> Result<PidOutput, ControlError> {
         check_finite2("error", error)?;
         check_finite2("feedforward", feedforward)?;
         let dt = self.dt(t_s)?;
@@ -194,14 +207,19 @@ impl Pid {
             }
             i
         };
+        let ki_out = if integral_active { g.ki } else { 0.0 };
         let sum = |i: [f64; 2]| {
-            let it = scale(i, g.ki);
+            let it = scale(i, ki_out);
             ([feedforward[0] + p[0] + it[0] + d[0], feedforward[1] + p[1] + it[1] + d[1]], it)
         };
-        let mut integral = clamp_integral([self.integral[0] + error[0] * dt, self.integral[1] + error[1] * dt]);
+        let mut integral = if integral_active {
+            clamp_integral([self.integral[0] + error[0] * dt, self.integral[1] + error[1] * dt])
+        } else {
+            self.integral
+        };
         let (mut u, mut i_term) = sum(integral);
-        let mut integrated = true;
-        if self.cfg.conditional_integration && norm(u) > self.cfg.output_limit {
+        let mut integrated = integral_active;
+        if integral_active && self.cfg.conditional_integration && norm(u) > self.cfg.output_limit {
             let inc = [g.ki * error[0] * dt, g.ki * error[1] * dt];
             if inc[0] * u[0] + inc[1] * u[1] > 0.0 {
                 integrated = false;

@@ -171,6 +171,21 @@ impl Path {
         ((b.0 - a.0) / dt, (b.1 - a.1) / dt)
     }
 
+    /// The set point's velocity at path time `t_s`, nm/s, right-continuous: 0 before path time 0 and from the
+    /// end on, else the velocity of the segment in progress (the one starting at `t_s` at a knot).
+    pub fn velocity_at(&self, t_s: f64) -> (f64, f64) {
+        if t_s < 0.0 || t_s >= self.duration_s() {
+            return (0.0, 0.0);
+        }
+        self.segments[self.ends_s.partition_point(|&e| e <= t_s)].velocity_nm_per_s()
+    }
+
+    /// The knots (path times where the set point's velocity may jump: 0, every segment's end) in the half-open
+    /// interval (`t0_s`, `t1_s`], in time order.
+    pub fn knots_in(&self, t0_s: f64, t1_s: f64) -> impl Iterator<Item = f64> + '_ {
+        std::iter::once(0.0).chain(self.ends_s.iter().copied()).filter(move |&k| k > t0_s && k <= t1_s)
+    }
+
     /// Distance from `p_nm` to the nearest point of the path's polyline, nm (the geometric path deviation).
     pub fn distance_to_polyline_nm(&self, p_nm: (f64, f64)) -> f64 {
         self.segments.iter().map(|s| point_segment_distance(p_nm, s.start_nm, s.end_nm)).fold(f64::INFINITY, f64::min)

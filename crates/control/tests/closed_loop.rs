@@ -86,8 +86,10 @@ fn linf(h: &[f64]) -> f64 {
     h.iter().fold(0.0, |m, x| m.max(x.abs()))
 }
 
+/// The loop these bounds are derived for: no prediction, mean-velocity feedforward, full amplitude
+/// ([`ControllerConfig::uncompensated`]); the compensated default is tested at the end of this file.
 fn controller_for(robot: &RobotConfig) -> ControllerConfig {
-    ControllerConfig::for_robot(robot.step_length_nm, robot.max_frequency_hz, robot.latency_s, T)
+    ControllerConfig::uncompensated(robot.step_length_nm, robot.max_frequency_hz, robot.latency_s, T)
 }
 
 #[derive(Debug, Default)]
@@ -224,7 +226,7 @@ fn square_ideal_robot_within_derived_bound() {
 fn square_default_robot_within_derived_bound() {
     let robot = RobotConfig::default();
     let ctl = controller_for(&robot);
-    assert_eq!(ctl, ControllerConfig::default());
+    assert_eq!(ctl, ControllerConfig::uncompensated(100.0, 5000.0, 80e-6, 1e-3));
     let b = bounds(&robot, &ctl);
     println!(
         "terms: corner {:.1}/{:.1}, mismatch {:.1}, ripple {:.1}, bias {:.1}, noise 2D {:.1} / across {:.1}, per slip {:.1}",
@@ -312,4 +314,122 @@ fn moves_towards_set_point_in_all_quadrants() {
                 .unwrap();
         }
     }
+}
+
+/// As [`drive_square`] for the compensated controller: the knot requests ([`TrajectoryController::scheduled`])
+/// are given one latency before their effect time, between the updates. Also returns the largest |x - p| of
+/// the predicted error seen by the controller (for diagnostics).
+fn drive_square_compensated(robot_cfg: RobotConfig, ctl_cfg: ControllerConfig, seed: u64, t0: f64) -> Measured {
+    let lat = robot_cfg.latency_s;
+    let path = Path::square((0.0, 0.0), SIDE, EDGE).unwrap();
+    let mut robot = Robot::new(robot_cfg, seed).unwrap();
+    let mut ctl = TrajectoryController::new(ctl_cfg, path.clone(), t0).unwrap();
+    let mut m = Measured::default();
+    let end = t0 + path.duration_s();
+    let n_updates = ((end + 0.030) / T).round() as usize;
+    let sub = 100;
+    let mut knots: Vec<(f64, ActuationCommand)> = Vec::new();
+    let give = |robot: &mut Robot, knots: &mut Vec<(f64, ActuationCommand)>, until: f64| {
+        while let Some(&(at, cmd)) = knots.first().filter(|k| k.0 <= until) {
+            robot.advance_to(at.max(robot.time_s())).unwrap();
+            robot.command(at, cmd).unwrap();
+            knots.remove(0);
+        }
+    };
+    for k in 0..=n_updates {
+        let tk = k as f64 * T;
+        if k > 0 {
+            for j in 1..=sub {
+                let t = (k - 1) as f64 * T + j as f64 * T / sub as f64;
+                give(&mut robot, &mut knots, t);
+                robot.advance_to(t).unwrap();
+                let x = robot.position_nm();
+                let tau = t - t0;
+                let sp = path.set_point(tau).position_nm;
+                let dev = path.distance_to_polyline_nm(x);
+                m.path_dev = m.path_dev.max(dev);
+                m.track_err = m.track_err.max((sp.0 - x.0).hypot(sp.1 - x.1));
+                let into_edge = tau.rem_euclid(EDGE);
+                if tau > 0.0 && tau < path.duration_s() && (0.005..=EDGE - 0.002).contains(&into_edge) {
+                    m.edge_dev = m.edge_dev.max(dev);
+                }
+            }
+        }
+        give(&mut robot, &mut knots, tk);
+        let out = ctl.update(tk, robot.position_nm()).unwrap();
+        m.saturated |= out.saturated;
+        let r = out.request;
+        let cmd = ActuationCommand::from_direction(r.px, r.py, r.frequency_hz, r.amplitude).unwrap();
+        robot.command(tk, cmd).unwrap();
+        for s in ctl.scheduled() {
+            let r = s.request;
+            let c = ActuationCommand::from_direction(r.px, r.py, r.frequency_hz, r.amplitude).unwrap();
+            assert!(s.effect_time_s - lat > tk, "a knot request must come after the update it belongs to");
+            knots.push((s.effect_time_s - lat, c));
+        }
+    }
+    let x = robot.position_nm();
+    m.final_err = x.0.hypot(x.1);
+    m.slips = robot.stats().slips;
+    m
+}
+
+/// l1 norm of the compensated loop's response to a unit impulse of measurement offset o: with the prediction
+/// the loop sampled at the command boundaries is x_{k+1} = x_k + T d_k, e_k = -(x_k + o_k),
+/// I_k = I_{k-1} + T e_k, d_k = kp e_k + ki I_k (the delay is predicted away).
+fn compensated_h_o_l1(kp: f64, ki: f64) -> f64 {
+    let (mut x, mut i, mut l1) = (0.0f64, 0.0f64, 0.0f64);
+    for k in 0..2000 {
+        let o = if k == 0 { 1.0 } else { 0.0 };
+        let e = -(x + o);
+        i += T * e;
+        x += T * (kp * e + ki * i);
+        l1 += x.abs();
+    }
+    l1
+}
+
+/// The compensated default on the ideal robot with a perfect sensor, the worst corner phase of the
+/// uncompensated loop: the knot commands turn exactly at the corners, so the corner chord (80 nm for the
+/// uncompensated loop, checked above) is gone, and the prediction of the robot's motion from the commands is
+/// exact up to the sawtooth ripple r L K (K = v / (L f_max) = 0.64 with the amplitude step law): the
+/// deviation is at most that ripple directly and through the loop, r L K (1 + ||h_o||_1), plus the dead band
+/// after the end.
+#[test]
+fn compensated_square_ideal_robot_turns_at_the_corners() {
+    let robot = RobotConfig::ideal();
+    let ctl = ControllerConfig::for_robot(robot.step_length_nm, robot.max_frequency_hz, robot.latency_s, T);
+    assert_eq!(ctl, ControllerConfig::default());
+    let k_amp = SIDE / EDGE / (robot.step_length_nm * robot.max_frequency_hz);
+    let ripple = robot.flyback_fraction * robot.step_length_nm * k_amp;
+    let bound = ripple * (1.0 + compensated_h_o_l1(ctl.pid.gains.kp, ctl.pid.gains.ki)) + ctl.dead_band_nm;
+    let t0 = worst_phase_t0(&robot);
+    let m = drive_square_compensated(robot.clone(), ctl, 1, t0);
+    let old = drive_square(robot.clone(), controller_for(&robot), 1, t0);
+    println!("compensated: {m:?}, bound {bound:.1} nm; uncompensated: path deviation {:.1} nm", old.path_dev);
+    assert!(!m.saturated);
+    assert!(m.path_dev <= bound, "path deviation {} > {bound}", m.path_dev);
+    assert!(old.path_dev > 4.0 * bound, "the uncompensated loop's corner chord: {}", old.path_dev);
+    assert!(m.final_err <= ctl.dead_band_nm, "final error {}", m.final_err);
+}
+
+/// With the default robot's disturbances (cabling bias, step noise, slips) and a perfect sensor, the
+/// compensated loop keeps the robot closer to the path than the uncompensated one on every seed (it sees the
+/// same disturbance a full update period less late, with no corner chord).
+#[test]
+fn compensated_square_default_robot_beats_the_uncompensated_loop() {
+    let robot = RobotConfig::default();
+    let new = ControllerConfig::default();
+    let t0 = worst_phase_t0(&robot);
+    let (mut sum_new, mut sum_old) = (0.0, 0.0);
+    for seed in 1..=4 {
+        let m = drive_square_compensated(robot.clone(), new, seed, t0);
+        let o = drive_square(robot.clone(), controller_for(&robot), seed, t0);
+        println!("seed {seed}: compensated {:.1} nm, uncompensated {:.1} nm", m.path_dev, o.path_dev);
+        assert!(m.path_dev < o.path_dev, "seed {seed}: {} vs {}", m.path_dev, o.path_dev);
+        assert!(m.final_err <= new.dead_band_nm + 1e-9 || m.slips > 0, "seed {seed}: final {}", m.final_err);
+        sum_new += m.path_dev;
+        sum_old += o.path_dev;
+    }
+    println!("mean: compensated {:.1} nm, uncompensated {:.1} nm", sum_new / 4.0, sum_old / 4.0);
 }

@@ -143,7 +143,7 @@ fn step_frequency_and_limits() {
 /// Controller: the default configuration's derived numbers; feedforward; dead band; rejections.
 #[test]
 fn controller_basics() {
-    let cfg = ControllerConfig::default();
+    let cfg = ControllerConfig::uncompensated(100.0, 5000.0, 80e-6, 1e-3);
     assert!((cfg.pid.gains.kp - 510.0).abs() < 1e-9 && (cfg.pid.gains.ki - 90_000.0).abs() < 1e-6);
     assert_eq!(cfg.kf_hz_per_nm_s, 0.01);
     assert_eq!(cfg.pid.output_limit, 500_000.0);
@@ -196,4 +196,54 @@ fn controller_basics() {
         TrajectoryController::new(bad, hold, 0.0),
         Err(ControlError::OutOfRange { field: "dead_band_nm", .. })
     ));
+}
+
+/// The compensated controller: the commanded-displacement record (computed by hand), the prediction of each
+/// axis from its own measurement time, and the knot request at a corner.
+#[test]
+fn compensated_prediction_and_knot_commands() {
+    let cfg = ControllerConfig::default();
+    assert!(cfg.predict && cfg.knot_commands && cfg.integral_while_moving);
+    let delay = cfg.actuation_delay_s; // 80 us
+    let sq = Path::square((0.0, 0.0), 16_000.0, 0.05).unwrap();
+    let mut c = TrajectoryController::new(cfg, sq, 0.0).unwrap();
+    // Mid-edge 0, zero error at the effect time: the command is the feedforward, 320 um/s along +x.
+    let t1 = 0.010;
+    let out = c.update_measured(t1, (320_000.0 * (t1 + delay), 0.0), (t1, t1)).unwrap();
+    assert!(close2(out.control_nm_per_s, (320_000.0, 0.0), 1e-6), "{:?}", out.control_nm_per_s);
+    assert!(close2(out.error_nm, (0.0, 0.0), 1e-6), "{:?}", out.error_nm);
+    assert!(c.scheduled().is_empty());
+    // The record: nothing before t1 + delay, then 320 um/s: 0.5 ms later 160 nm, before it nothing.
+    assert!(close2(c.commanded_displacement_nm(0.0, t1 + delay), (0.0, 0.0), 1e-9));
+    assert!(close2(c.commanded_displacement_nm(t1 + delay, t1 + delay + 5e-4), (160.0, 0.0), 1e-6));
+    assert!(close2(c.commanded_displacement_nm(t1 + delay + 5e-4, t1 + delay), (-160.0, 0.0), 1e-6));
+    // Next update, 1 ms later: x was measured 0.4 ms before t2 at 100 nm behind the set point of that time.
+    // The prediction moves it on by the commanded 320 um/s x (t2 + delay - t_x); the error is 100 nm along x
+    // (the feedforward does not close it), and y is measured at t2 exactly.
+    let t2 = 0.011;
+    let tx = t2 - 4e-4;
+    let mx = 320_000.0 * (tx + delay) - 100.0 - 320_000.0 * delay; // set point at tx, 100 nm behind
+    let out = c.update_measured(t2, (mx, 0.0), (tx, t2)).unwrap();
+    let moved = 320_000.0 * (t2 + delay - tx.max(t1 + delay)) + 0.0;
+    let predicted = mx + moved;
+    assert!((out.error_nm.0 - (320_000.0 * (t2 + delay) - predicted)).abs() < 1e-6, "{:?}", out.error_nm);
+    assert!(out.error_nm.0 > 0.0 && out.error_nm.1.abs() < 1e-9);
+    // The update just before the corner at 50 ms: its interval [t + delay, t + delay + T] holds the knot, so
+    // one request acts exactly at 50 ms with the next edge's velocity (+y) plus the feedback on the error
+    // predicted for the corner (zero here: the measurement is on the path and the commands follow it).
+    let mut c = TrajectoryController::new(cfg, Path::square((0.0, 0.0), 16_000.0, 0.05).unwrap(), 0.0).unwrap();
+    let t = 0.0495;
+    let out = c.update_measured(t, (320_000.0 * (t + delay), 0.0), (t, t)).unwrap();
+    assert!(close2(out.feedforward_nm_per_s, (320_000.0, 0.0), 1e-6));
+    let k = c.scheduled();
+    assert_eq!(k.len(), 1, "{k:?}");
+    assert!((k[0].effect_time_s - 0.05).abs() < 1e-12);
+    assert!(close2(k[0].control_nm_per_s, (0.0, 320_000.0), 1e-3), "{:?}", k[0].control_nm_per_s);
+    assert!(close2((k[0].request.px, k[0].request.py), (0.0, 1.0), 1e-9));
+    // The record turns at the corner: 0.3 ms along x then 0.2 ms along y.
+    let d = c.commanded_displacement_nm(0.0497, 0.0502);
+    assert!(close2(d, (96.0, 64.0), 1e-6), "{d:?}");
+    // A measurement time after the update's own time is refused, the state unchanged.
+    let e = c.update_measured(0.0505, (0.0, 0.0), (0.0506, 0.0505)).unwrap_err();
+    assert!(matches!(e, ControlError::OutOfRange { field: "measured_at_s.0", .. }), "{e}");
 }

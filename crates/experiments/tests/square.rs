@@ -210,10 +210,13 @@ fn derive_bound(cfg: &SquareConfig, r: &SquareResult) -> Bound {
     out
 }
 
+/// The bound of the module docs is derived for the paper's loop (`--control paper`); the compensated default
+/// is checked against it and against the issue-11 target in `compensated_control_*` below.
 fn small_square(seed: u64) -> SquareConfig {
     let mut cfg = SquareConfig::new(Preset::Tungsten, seed);
     cfg.sem = cfg.sem.clone().with_detector(sem_sim::Detector::Ideal);
     cfg.golden_only = true;
+    cfg.control = square::ControlLaw::Paper;
     // 4 um at the paper's 320 um/s: 12.5 ms per edge.
     cfg.path = PathSpec::Square { origin_nm: None, side_nm: 4000.0, edge_s: 0.0125 };
     cfg
@@ -282,6 +285,47 @@ fn small_square_through_the_rtl_in_lockstep_equals_the_golden_run() {
     assert_eq!(r.trace, golden.trace);
     assert_eq!(r.deviation_true, golden.deviation_true);
     check_within_bound(&cfg, &r);
+}
+
+/// Issue 11 on the realistic detector (`et`, the default), the paper's 16 um square at 320 um/s, golden model:
+/// the compensated controller (latency compensation, knot commands, amplitude step law) keeps the maximum
+/// deviation below the paper's loop on every seed, and below the issue's 40 nm in the mean over the seeds;
+/// on the small square through the RTL in lockstep it equals the golden run bit for bit.
+#[test]
+fn compensated_control_beats_the_paper_loop_and_meets_40_nm_in_the_mean() {
+    let seeds = 1..=4u64;
+    let mut sum = 0.0;
+    for seed in seeds.clone() {
+        let mut cfg = SquareConfig::new(Preset::Tungsten, seed);
+        cfg.golden_only = true;
+        assert_eq!(cfg.control, square::ControlLaw::Compensated);
+        let new = square::run(&cfg).unwrap();
+        cfg.control = square::ControlLaw::Paper;
+        let old = square::run(&cfg).unwrap();
+        println!(
+            "seed {seed}: compensated {:.1} nm (mid-edge {:.1}), paper loop {:.1} nm (mid-edge {:.1})",
+            new.deviation_true.max_nm,
+            new.deviation_mid_edge.max_nm,
+            old.deviation_true.max_nm,
+            old.deviation_mid_edge.max_nm
+        );
+        assert!(new.lost.is_empty() && old.lost.is_empty());
+        assert_eq!(new.overruns, 0);
+        assert!(new.deviation_true.max_nm < old.deviation_true.max_nm, "seed {seed}");
+        sum += new.deviation_true.max_nm;
+    }
+    let mean = sum / seeds.count() as f64;
+    println!("mean of the maxima: {mean:.1} nm");
+    assert!(mean < 40.0, "mean max deviation {mean:.1} nm");
+    let mut cfg = SquareConfig::new(Preset::Tungsten, 11);
+    cfg.path = PathSpec::Square { origin_nm: None, side_nm: 4000.0, edge_s: 0.0125 };
+    cfg.golden_only = true;
+    let golden = square::run(&cfg).unwrap();
+    cfg.golden_only = false;
+    let rtl = square::run(&cfg).unwrap();
+    assert_eq!(rtl.stats.mismatching_cycles, 0);
+    assert_eq!(rtl.trace, golden.trace);
+    assert_eq!(rtl.deviation_true, golden.deviation_true);
 }
 
 /// Predictive line placement is what keeps the pattern at 320 um/s: without it the y line passes

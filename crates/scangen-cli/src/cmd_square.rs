@@ -75,6 +75,11 @@ pub struct SquareArgs {
     /// capture and fallback) or `cog` (the thresholded CoG alone).
     #[arg(long, default_value = "refined", value_parser = ["refined", "cog"])]
     pub estimator: String,
+    /// Control law: `compensated` (default: latency compensation, corner-timed feedforward, amplitude step law;
+    /// crate scan-control) or `paper` (the PID (10) on the measured error, mean-velocity feedforward,
+    /// full-amplitude steps at f = Kf |d|)
+    #[arg(long, default_value = "compensated", value_parser = ["compensated", "paper"])]
+    pub control: String,
     /// No drift of the SEM's brightness, contrast and gain.
     #[arg(long)]
     pub no_drift: bool,
@@ -141,6 +146,7 @@ pub fn config_of(a: &SquareArgs) -> Result<SquareConfig, Box<dyn Error>> {
     }
     cfg.golden_only |= a.golden_only;
     cfg.estimator = scan_experiments::refine::Estimator::parse(&a.estimator)?;
+    cfg.control = if a.control == "paper" { square::ControlLaw::Paper } else { square::ControlLaw::Compensated };
     if a.no_drift {
         cfg.drift = square::Drift::none();
     }
@@ -572,7 +578,7 @@ fn json(
             "firmware_final": {"brightness": num(bc.fw_final.0), "contrast": num(bc.fw_final.1)},
         },
         "init": init_j, "slip": slip_j, "recoveries": rec_j,
-        "link": cfg.link.name(), "can": can_j,
+        "link": cfg.link.name(), "control": cfg.control.name(), "can": can_j,
         "csv": csv, "csv_trace": csv_trace, "png": png, "svg": png.with_extension("svg"), "vcd": vcd,
         "stats": stats_json(&r.stats),
     })

@@ -235,8 +235,12 @@ pub struct SquareConfig {
     /// The robot; its `initial_position_nm` is replaced by the path's start. Default [`RobotConfig::default`]
     /// (cabling bias, step noise, slips on).
     pub robot: RobotConfig,
-    /// The controller; None: [`SquareConfig::controller_config`] derives it from the robot and the tracker.
+    /// The controller; None: [`SquareConfig::controller_config`] derives it from the robot and the tracker
+    /// for [`SquareConfig::control`].
     pub controller: Option<ControllerConfig>,
+    /// Which control law `controller_config` derives (ignored when `controller` is set). Default
+    /// [`ControlLaw::Compensated`].
+    pub control: ControlLaw,
     pub path: PathSpec,
     /// Time before path time 0 (ms). Default 10. Range 3 ..= 10000.
     pub lead_in_ms: f64,
@@ -270,6 +274,28 @@ pub struct SquareConfig {
     pub max_recoveries: u32,
     /// How positions reach the robot controller (issue 13). Default [`Link::Direct`].
     pub link: Link,
+}
+
+/// The control law of [`SquareConfig::controller_config`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum ControlLaw {
+    /// [`ControllerConfig::for_robot`]: prediction (latency compensation), knot commands, integral while
+    /// moving, amplitude step law, poles at z = 0.5 (crate `scan-control`).
+    #[default]
+    Compensated,
+    /// [`ControllerConfig::uncompensated`]: the PID (10) on the measured error with the mean-velocity
+    /// feedforward, full-amplitude steps at f = Kf |d| (14), poles at z = 0.7 (the loop before issue 11).
+    Paper,
+}
+
+impl ControlLaw {
+    /// `compensated` or `paper`.
+    pub fn name(self) -> &'static str {
+        match self {
+            ControlLaw::Compensated => "compensated",
+            ControlLaw::Paper => "paper",
+        }
+    }
 }
 
 /// How the firmware's positions reach the robot controller.
@@ -349,6 +375,7 @@ impl SquareConfig {
             ring: RingPattern::default(),
             robot: RobotConfig::default(),
             controller: None,
+            control: ControlLaw::Compensated,
             path: PathSpec::Square { origin_nm: None, side_nm: 16_000.0, edge_s: 0.050 },
             lead_in_ms: 10.0,
             settle_ms: 20.0,
@@ -390,12 +417,21 @@ impl SquareConfig {
     /// length and top frequency, [`SquareConfig::actuation_delay_s`] and the tracker's update period.
     pub fn controller_config(&self) -> ControllerConfig {
         self.controller.unwrap_or_else(|| {
-            ControllerConfig::for_robot(
+            let mut c = ControllerConfig::for_robot(
                 self.robot.step_length_nm,
                 self.robot.max_frequency_hz,
                 self.actuation_delay_s(),
                 self.tracker.update_period_cycles as f64 / CLOCK_HZ,
-            )
+            );
+            if self.control == ControlLaw::Paper {
+                c = ControllerConfig::uncompensated(
+                    self.robot.step_length_nm,
+                    self.robot.max_frequency_hz,
+                    self.actuation_delay_s(),
+                    self.tracker.update_period_cycles as f64 / CLOCK_HZ,
+                );
+            }
+            c
         })
     }
 

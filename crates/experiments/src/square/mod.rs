@@ -95,7 +95,7 @@ mod run;
 mod scenario;
 mod scoring;
 
-pub use config::{BcSettings, Drift, DriftStep, Init, Link, PathSpec, Slip, SquareConfig};
+pub use config::{BcSettings, ControlLaw, Drift, DriftStep, Init, Link, PathSpec, Slip, SquareConfig};
 pub use run::{run, run_observed, NoObserver, SquareError, SquareObserver};
 pub use scenario::{ScenarioError, ScenarioInfo};
 pub use scoring::{

@@ -262,6 +262,25 @@ enum Pending {
         at: u64,
         reason: String,
     },
+    /// A knot command of the controller (corner-timed feedforward): superseded by the next update's command.
+    Knot {
+        at: u64,
+        cmd: ActuationCommand,
+    },
+}
+
+impl Pending {
+    fn at(&self) -> u64 {
+        match self {
+            Pending::Apply { at, .. } | Pending::Lost { at, .. } | Pending::Knot { at, .. } => *at,
+        }
+    }
+}
+
+/// Inserts `p` after every pending entry due at or before it (the queue stays in time order).
+fn push_pending(q: &mut VecDeque<Pending>, p: Pending) {
+    let i = q.partition_point(|x| x.at() <= p.at());
+    q.insert(i, p);
 }
 
 /// A series point before the tracking error (needs the trace) is filled in.
@@ -380,9 +399,7 @@ impl Live<'_> {
         if now.is_multiple_of(cfg.drift.update_every_cycles) {
             self.apply_settings(sem, now)?;
         }
-        while self.pending.front().is_some_and(|p| match p {
-            Pending::Apply { at, .. } | Pending::Lost { at, .. } => *at <= now,
-        }) {
+        while self.pending.front().is_some_and(|p| p.at() <= now) {
             // Robot first at the present time, then the command (it acts after the robot's latency).
             self.move_robot(sem, now)?;
             match self.pending.pop_front().expect("checked") {
@@ -393,6 +410,11 @@ impl Live<'_> {
                     self.b_fw = b_fw;
                     self.c_fw = c_fw;
                     self.apply_settings(sem, now)?;
+                }
+                Pending::Knot { cmd, .. } => {
+                    if !self.stopped {
+                        self.robot.command(cyc_s(now), cmd)?;
+                    }
                 }
                 Pending::Lost { reason, .. } => {
                     self.robot.command(cyc_s(now), ActuationCommand::STOP)?;
@@ -477,12 +499,19 @@ impl Live<'_> {
         self.last_known = m;
         let mid_s = [self.path_t(u.lines[0].line.mid_cycle), self.path_t(u.lines[1].line.mid_cycle)];
         let sp = self.set_point(t_stamp);
-        let m_ctl = if cfg.align_axes {
-            (m.0 + sp.0 - self.set_point(mid_s[0]).0, m.1 + sp.1 - self.set_point(mid_s[1]).1)
+        let predict = self.ctl.config().predict;
+        let out = if predict {
+            // The controller moves each axis's measurement on from its line's centre time itself.
+            let at = (cyc_s(u.lines[0].line.mid_cycle), cyc_s(u.lines[1].line.mid_cycle));
+            self.ctl.update_measured(cyc_s(stamp), m, at)?
         } else {
-            m
+            let m_ctl = if cfg.align_axes {
+                (m.0 + sp.0 - self.set_point(mid_s[0]).0, m.1 + sp.1 - self.set_point(mid_s[1]).1)
+            } else {
+                m
+            };
+            self.ctl.update(cyc_s(stamp), m_ctl)?
         };
-        let out = self.ctl.update(cyc_s(stamp), m_ctl)?;
         let r = out.request;
         let cmd = ActuationCommand::from_direction(r.px, r.py, r.frequency_hz, r.amplitude)?;
         // Line placement: where the commanded motion takes the pattern by the next pair's line centres (the
@@ -495,6 +524,12 @@ impl Live<'_> {
             for (a, l) in u.lines.iter().enumerate() {
                 let t_meas = cyc_s(l.line.mid_cycle);
                 let t_next = cyc_s(l.line.mid_cycle + (next_issue - u.issued_cycle));
+                if predict {
+                    // The controller's own record of what it commanded (knot commands included).
+                    let d = self.ctl.commanded_displacement_nm(t_meas, t_next);
+                    pred[a] += if a == 0 { d.0 } else { d.1 };
+                    continue;
+                }
                 let (dp, dn) = if a == 0 { (self.d_prev.0, d_new.0) } else { (self.d_prev.1, d_new.1) };
                 pred[a] += dp * (t_act - t_meas).max(0.0) + dn * (t_next - t_act).max(0.0);
             }
@@ -547,9 +582,20 @@ impl Live<'_> {
         if avail != u.available_cycle {
             // The firmware's own settings take effect when it has them; the command when the controller has the
             // position.
-            self.pending.push_back(Pending::Apply { at: u.available_cycle, cmd: None, b_fw, c_fw });
+            push_pending(&mut self.pending, Pending::Apply { at: u.available_cycle, cmd: None, b_fw, c_fw });
         }
-        self.pending.push_back(Pending::Apply { at: avail, cmd: Some(cmd), b_fw, c_fw });
+        // This command supersedes knot commands of earlier updates not yet given (the controller has dropped
+        // them from its record too).
+        self.pending.retain(|p| !matches!(p, Pending::Knot { at, .. } if *at >= avail));
+        push_pending(&mut self.pending, Pending::Apply { at: avail, cmd: Some(cmd), b_fw, c_fw });
+        let lat = cfg.robot.latency_s;
+        for k in self.ctl.scheduled() {
+            let r = k.request;
+            let kcmd = ActuationCommand::from_direction(r.px, r.py, r.frequency_hz, r.amplitude)?;
+            // Given one robot latency before the knot, never before the controller has the position.
+            let at = (((k.effect_time_s - lat) * CLOCK_HZ).round().max(0.0) as u64).max(avail);
+            push_pending(&mut self.pending, Pending::Knot { at, cmd: kcmd });
+        }
         let (b_sem, c_sem, g_sem) = self.effective(b_fw, c_fw, self.path_t(u.available_cycle));
         let dev = |p: (f64, f64)| self.path.distance_to_polyline_nm(p);
         let p = SeriesPoint {
