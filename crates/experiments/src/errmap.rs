@@ -9,22 +9,56 @@
 //! tracker's jump check is widened to half the line length for this map (so every offset is measured: in
 //! tracking, measurements beyond +-0.6 um would be rejected), the other lost checks stay on.
 //!
-//! Each offset is measured `repeats` times (default 4; the lines are put back on the offset before each pair with
-//! [`Tracker::place`], the thresholds carried over from the previous pair at the same offset) and the errors are
-//! averaged, so that the map shows the systematic error rather than the noise of one pair (the noise is
-//! reported beside it).
+//! Each offset is measured at least `repeats` times (default 4; the lines are put back on the offset before each
+//! pair with [`Tracker::place`], the thresholds carried over from the previous pair at the same offset) and the
+//! errors are averaged, so that the map shows the systematic error rather than the noise of one pair. The
+//! paper's map is of the CoG's systematic error, so by default the pairs go on until the standard error of
+//! the mean (sample standard deviation / sqrt(n)) is at most `target_stderr_nm` on both axes, or
+//! `max_repeats` pairs were measured (the point is then flagged: its standard error is reported as measured).
+//! Each point reports its mean, its one-pair noise, its standard error and its pair count.
+//!
+//! # Parallel and reproducible
+//! Every offset is its own co-simulation run: a fresh SEM seeded from (`seed`, offset index) by
+//! [`offset_seed`], a fresh core (RTL in lockstep, or the golden model) and a fresh tracker. So a point depends
+//! only on the seed and its offset, never on which worker ran it or in which order: the offsets are shared
+//! out to `threads` workers (`std::thread::scope`, each with its own core pair in the single-thread lockstep),
+//! and the map is identical for any thread count (tested).
 //!
 //! The summary is the largest error inside the +-`box_nm` square (default 600 nm, the paper: < 50 nm), against
 //! two references: the particle's pose (the centre of its nominal circle, the simulation's ground truth), and
 //! its area centroid (the centre an image-based measurement of the irregular outline would give; with the
 //! default 200 nm bulge towards -y it lies 47 nm below the pose).
 
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+
 use nalgebra::Point2;
+use rtl_sim::RtlCore;
 use scan_firmware::{Event, Tracker, TrackerConfig};
-use scan_testbench::RunInfo;
+use scan_golden::Golden;
+use scan_iface::REG_DELAY;
+use scan_testbench::driver::RegWrite;
+use scan_testbench::{Cosim, RunInfo};
 use sem_sim::{ParticlePattern, PatternSpec, PlacedPattern, Pose, Sem, SemConfig};
 
-use crate::rig::{calibration_of, mean_std, setting, with_core, ExpError, Flow, Loop, Preset, RunStats};
+use crate::refine::Estimator;
+use crate::rig::{calibration_of, mean_std, setting, with_core, CoreLoop, ExpError, Flow, Loop, Preset, RunStats};
+
+/// Default bound on the standard error of each point's mean, per axis (nm): see [`ErrmapConfig::new`].
+pub const DEFAULT_TARGET_STDERR_NM: f64 = 8.0;
+/// The map's CoG threshold fraction, T = pmin + alpha (pmax - pmin) (the tracker's default is 0.25).
+///
+/// On the realistic detector (`et`) the darkest pixel of a line lies far below the background (the noise is
+/// 2.6 x the ideal detector's) and the edge contrast is lower, so at alpha = 0.25 the threshold sits on the
+/// background: background pixels enter the CoG and pull it towards the line's centre. Measured (`scangen
+/// errmap --golden-only --grid 3 --step-nm 600 --repeats 400 --target-stderr-nm 0 --alpha A`, seed 1, standard
+/// errors 1.2-2.7 nm): the x error at offset (+-600, 0), where the particle is symmetric, is +36.1 / -38.9 nm at
+/// alpha 0.25, +12.5 / -14.1 at 0.3 and +2.4 / -2.5 at 0.35; the largest error at the nine points 67.1, 50.5 and
+/// 49.3 nm (at (-600, -600) nm, towards the bulge), the one-pair noise 24-40, 27-45, 33-55 nm. 0.35 is the
+/// smallest of these fractions at which the centre pull is gone, as the paper's threshold intends.
+pub const ERRMAP_ALPHA: f64 = 0.35;
+
+/// Default largest number of measured pairs per offset with the adaptive count.
+pub const DEFAULT_MAX_REPEATS: usize = 100;
 
 /// Settings of the error map.
 #[derive(Clone, Debug, PartialEq)]
@@ -44,27 +78,62 @@ pub struct ErrmapConfig {
     pub step_nm: f64,
     /// Half-width of the square the summary's maximum is taken over (nm). Default 600.
     pub box_nm: f64,
-    /// Measured pairs per offset, averaged (1 ..= 1000). Default 4.
+    /// Measured pairs per offset, averaged: exactly this many without `target_stderr_nm`, at least this many
+    /// with it (1 ..= 1000). Default 4.
     pub repeats: usize,
+    /// Adaptive count: go on measuring an offset until the standard error of its mean is <= this on both axes
+    /// (nm, > 0), or `max_repeats` pairs. None: exactly `repeats` pairs. Default
+    /// Some([`DEFAULT_TARGET_STDERR_NM`]).
+    pub target_stderr_nm: Option<f64>,
+    /// Largest pair count per offset with the adaptive count (`repeats` ..= 10000). Default
+    /// [`DEFAULT_MAX_REPEATS`].
+    pub max_repeats: usize,
+    /// The position estimator: the paper's thresholded CoG (default: the map is of its systematic error) or
+    /// the refinement stage with the particle's template (the CoG for capture and fallback).
+    pub estimator: Estimator,
+    /// Worker threads, each running whole offsets on its own core (0: one per hardware thread). The map does
+    /// not depend on it.
+    pub threads: usize,
 }
 
 impl ErrmapConfig {
     /// Defaults for `preset` and `seed`: default particle at the field centre, 21 x 21 grid of 100 nm, default
-    /// tracker with the jump check widened to half the line length.
+    /// tracker with the jump check widened to half the line length, the CoG, adaptive pair counts.
+    ///
+    /// The standard-error bound: on the default `et` detector one CoG pair's noise at the offsets inside
+    /// +-0.6 um is 33-55 nm per axis at the map's alpha ([`ERRMAP_ALPHA`]), so 4 pairs leave 16-27 nm of noise
+    /// on each mean, which alone lifts the map's maximum by some 2-3 standard errors over the 169 points inside.
+    /// The bound trades that lift against the run time: 5 nm took 49 711 pairs (113 per offset, 79 of the 441
+    /// capped at 200; max inside 55.3 nm) and 247 s on two cores golden-only (`scangen errmap --golden-only
+    /// --target-stderr-nm 5 --max-repeats 200`, seed 1, shared machine); the default 8 nm takes about 40 %
+    /// of that. The systematic part alone, at the worst point (-600, -600) nm: 49.3 +- 1.7 nm (400 pairs).
     pub fn new(preset: Preset, seed: u64) -> ErrmapConfig {
         let t = TrackerConfig::default();
         ErrmapConfig {
             sem: preset.config(),
             seed,
             golden_only: false,
-            tracker: TrackerConfig { tracking_range_nm: t.line_length_nm / 2.0, ..t },
+            tracker: ErrmapConfig::map_tracker(t),
             particle: ParticlePattern::default(),
             centre_nm: (0.0, 0.0),
             grid: 21,
             step_nm: 100.0,
             box_nm: 600.0,
             repeats: 4,
+            target_stderr_nm: Some(DEFAULT_TARGET_STDERR_NM),
+            max_repeats: DEFAULT_MAX_REPEATS,
+            estimator: Estimator::Cog,
+            threads: 0,
         }
+    }
+
+    /// The tracker settings of the map from `t`: the jump check widened to half the line length, the
+    /// threshold fraction [`ERRMAP_ALPHA`], and the pairs back to back (period = the shortest the lines and the
+    /// compute time allow; the period only adds idle time between pairs, the map's pairs are independent).
+    pub fn map_tracker(t: TrackerConfig) -> TrackerConfig {
+        let mut t = TrackerConfig { tracking_range_nm: t.line_length_nm / 2.0, alpha: ERRMAP_ALPHA, ..t };
+        t.update_period_cycles = t.min_update_cycles();
+        t
     }
 
     fn validate(&self) -> Result<(), ExpError> {
@@ -80,7 +149,25 @@ impl ErrmapConfig {
         if !(self.box_nm.is_finite() && self.box_nm >= 0.0) {
             return Err(setting("box_nm", self.box_nm, ">= 0 nm"));
         }
+        if let Some(b) = self.target_stderr_nm {
+            if !(b.is_finite() && b > 0.0) {
+                return Err(setting("target_stderr_nm", b, "> 0 nm (finite), or none for a fixed count"));
+            }
+            if !(self.repeats..=10_000).contains(&self.max_repeats) {
+                return Err(setting("max_repeats", self.max_repeats, format!("{} (repeats) ..= 10000", self.repeats)));
+            }
+        }
+        if self.threads > 256 {
+            return Err(setting("threads", self.threads, "0 (one per hardware thread) ..= 256"));
+        }
         Ok(())
+    }
+
+    /// The worker count `threads` gives on this machine, at most one per offset.
+    pub fn worker_count(&self) -> usize {
+        let n =
+            if self.threads == 0 { std::thread::available_parallelism().map_or(1, |n| n.get()) } else { self.threads };
+        n.clamp(1, self.grid * self.grid)
     }
 
     /// Offsets along one axis (nm), ascending, centred on 0.
@@ -107,6 +194,12 @@ pub struct ErrPoint {
     pub err_centroid_nm: f64,
     /// Standard deviation of one pair's measurement over the repeats (x, y; nm; NaN for one repeat).
     pub noise_nm: (f64, f64),
+    /// Standard error of the mean, noise / sqrt(pairs) (x, y; nm; NaN for one repeat or lost).
+    pub stderr_nm: (f64, f64),
+    /// Measured pairs averaged (those before a loss are not averaged).
+    pub pairs: usize,
+    /// The adaptive count stopped at `max_repeats` with the standard error still above the bound.
+    pub capped: bool,
     /// Why it was lost.
     pub lost: Option<String>,
 }
@@ -132,7 +225,16 @@ pub struct ErrmapResult {
     pub centroid_nm: (f64, f64),
     /// RMS over the measured points inside the box of the single-pair noise (x, y; nm).
     pub noise_inside_nm: (f64, f64),
+    /// Largest standard error of a mean inside the box (x, y; nm).
+    pub max_stderr_inside_nm: (f64, f64),
+    /// Measured pairs over the whole map, and the points whose adaptive count hit `max_repeats`.
+    pub pairs_total: usize,
+    pub capped_points: usize,
     pub repeats: usize,
+    /// Worker threads used, and the run's elapsed wall time (s; the `stats` wall time is the sum over the
+    /// offsets' runs).
+    pub threads: usize,
+    pub elapsed_s: f64,
     pub worst_inside: (f64, f64),
     pub rms_err_inside_nm: f64,
     /// Error (x, y) and |error| at zero offset (NaN if lost).
@@ -146,109 +248,251 @@ pub struct ErrmapResult {
     pub stats: RunStats,
 }
 
+/// The SEM seed of offset `index` (row-major grid index) for the map's `seed`: SplitMix64's finaliser of the
+/// pair, so that neighbouring offsets and seeds get unrelated noise.
+pub fn offset_seed(seed: u64, index: usize) -> u64 {
+    let mut z = seed ^ (index as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
 /// Run the error map.
 pub fn run(cfg: &ErrmapConfig) -> Result<ErrmapResult, ExpError> {
     cfg.validate()?;
+    let t_start = std::time::Instant::now();
     let mut sc = cfg.sem.clone();
     sc.patterns = vec![PlacedPattern {
         spec: PatternSpec::Particle(cfg.particle),
         pose: Pose::new(cfg.centre_nm.0, cfg.centre_nm.1, 0.0),
     }];
-    let sem = Sem::new(sc, cfg.seed)?;
-    let cal = calibration_of(&sem);
-    let delay = sem.total_lag_samples();
-    let fw = Tracker::new(cfg.tracker.clone(), cal.clone(), delay)?;
-    let pixel_nm = cfg.tracker.line_length_nm / cfg.tracker.pixels as f64;
-    let info = RunInfo {
-        name: "errmap".into(),
-        seed: cfg.seed,
-        replay: format!("cargo run --release -p scangen -- errmap --seed {} (same options)", cfg.seed),
+    // Settings the runs share: checked once here (a bad tracker setting is an error before any work).
+    let sem0 = Sem::new(sc.clone(), cfg.seed)?;
+    let tcfg = match cfg.estimator {
+        Estimator::Cog => cfg.tracker.clone(),
+        Estimator::Refined => {
+            let mut t = cfg.tracker.clone();
+            let centre = Point2::new(cfg.centre_nm.0, cfg.centre_nm.1);
+            t.refine = Some(crate::refine::template_for(&sem0, &t, centre, crate::refine::DEFAULT_CANDIDATES)?);
+            t
+        }
     };
+    Tracker::new(tcfg.clone(), calibration_of(&sem0), sem0.total_lag_samples())?;
+    let pixel_nm = cfg.tracker.line_length_nm / cfg.tracker.pixels as f64;
     let offsets = cfg.offsets();
     let centre = Point2::new(cfg.centre_nm.0, cfg.centre_nm.1);
     let (cx, cy) = particle_area_centroid(&cfg.particle);
     let centroid = centre + nalgebra::Vector2::new(cx, cy);
-    let mut stats = RunStats::default();
-    let points = with_core(sem, cfg.golden_only, info, |c| {
-        let mut lp = Loop::new(fw, c);
-        let p = lp.fw.add_pattern(centre)?;
-        let mut points = Vec::with_capacity(offsets.len() * offsets.len());
-        let guard = 4 * cfg.tracker.update_period_cycles.max(cfg.tracker.min_update_cycles()) + 100_000;
-        crate::progress::begin("offsets", (offsets.len() * offsets.len()) as u64);
-        for &oy in &offsets {
-            for &ox in &offsets {
-                let at = centre + nalgebra::Vector2::new(ox, oy);
-                lp.fw.reacquire(p, at)?;
-                let mut got: Vec<Point2<f64>> = Vec::with_capacity(cfg.repeats);
-                let mut lost: Option<String> = None;
-                while got.len() < cfg.repeats && lost.is_none() {
-                    lp.fw.place(p, at)?;
-                    let mut out: Option<Result<Point2<f64>, String>> = None;
-                    let until = c.cycle() + guard;
-                    lp.run(c, until, &mut |_, _| {}, &mut |_, ev, _| match ev {
-                        Event::Primed { .. } => Flow::Continue,
-                        Event::Position(u) => {
-                            out = Some(Ok(u.position_nm));
-                            Flow::Stop
-                        }
-                        Event::Lost { reason, .. } => {
-                            out = Some(Err(reason.to_string()));
-                            Flow::Stop
-                        }
-                    })?;
-                    match out {
-                        Some(Ok(m)) => got.push(m),
-                        Some(Err(why)) => lost = Some(why),
-                        None => {
-                            return Err(setting(
-                                "tracker",
-                                "no result",
-                                format!("an event within {guard} cycles of each pair"),
-                            ))
-                        }
+    let n = offsets.len() * offsets.len();
+    let workers = cfg.worker_count();
+    crate::progress::begin("offsets", n as u64);
+    let next = AtomicUsize::new(0);
+    let stop = AtomicBool::new(false);
+    let mut slots: Vec<Option<(ErrPoint, RunStats)>> = (0..n).map(|_| None).collect();
+    let mut first_err: Option<(usize, ExpError)> = None;
+    std::thread::scope(|scope| {
+        let (tx, rx) = std::sync::mpsc::channel();
+        for _ in 0..workers {
+            let tx = tx.clone();
+            let (next, stop, sc, tcfg, offsets) = (&next, &stop, &sc, &tcfg, &offsets);
+            scope.spawn(move || loop {
+                let k = next.fetch_add(1, Ordering::Relaxed);
+                if k >= n || stop.load(Ordering::Relaxed) {
+                    break;
+                }
+                let off = (offsets[k % offsets.len()], offsets[k / offsets.len()]);
+                let r = measure_offset(cfg, sc, tcfg, k, off, centroid, workers > 1);
+                if r.is_err() {
+                    stop.store(true, Ordering::Relaxed);
+                }
+                if tx.send((k, r)).is_err() {
+                    break;
+                }
+            });
+        }
+        drop(tx);
+        let mut done = 0u64;
+        for (k, r) in rx {
+            match r {
+                Ok(v) => slots[k] = Some(v),
+                Err(e) => {
+                    if first_err.as_ref().is_none_or(|(j, _)| k < *j) {
+                        first_err = Some((k, e));
                     }
                 }
-                let pt = if lost.is_none() {
-                    let xs: Vec<f64> = got.iter().map(|m| m.x).collect();
-                    let ys: Vec<f64> = got.iter().map(|m| m.y).collect();
-                    let (mx, sx) = mean_std(&xs);
-                    let (my, sy) = mean_std(&ys);
-                    let m = Point2::new(mx, my);
-                    let e = m - centre;
-                    ErrPoint {
-                        off_x_nm: ox,
-                        off_y_nm: oy,
-                        measured_nm: Some((m.x, m.y)),
-                        err_x_nm: e.x,
-                        err_y_nm: e.y,
-                        err_nm: e.norm(),
-                        err_centroid_nm: (m - centroid).norm(),
-                        noise_nm: (sx, sy),
-                        lost: None,
-                    }
-                } else {
-                    ErrPoint {
-                        off_x_nm: ox,
-                        off_y_nm: oy,
-                        measured_nm: None,
-                        err_x_nm: f64::NAN,
-                        err_y_nm: f64::NAN,
-                        err_nm: f64::NAN,
-                        err_centroid_nm: f64::NAN,
-                        noise_nm: (f64::NAN, f64::NAN),
-                        lost,
-                    }
-                };
-                points.push(pt);
-                crate::progress::advance(points.len() as u64);
+            }
+            done += 1;
+            crate::progress::advance(done);
+        }
+    });
+    if let Some((_, e)) = first_err {
+        return Err(e);
+    }
+    let mut stats = RunStats::default();
+    let mut points = Vec::with_capacity(n);
+    for slot in slots {
+        let (p, st) = slot.expect("every offset measured when no worker failed");
+        merge_stats(&mut stats, &st);
+        points.push(p);
+    }
+    let mut r = summarise(cfg, points, pixel_nm, (centroid.x, centroid.y), stats);
+    r.threads = workers;
+    r.elapsed_s = t_start.elapsed().as_secs_f64();
+    Ok(r)
+}
+
+fn merge_stats(into: &mut RunStats, s: &RunStats) {
+    into.lockstep = s.lockstep;
+    into.runs += s.runs;
+    into.cycles += s.cycles;
+    into.wall_s += s.wall_s;
+    into.cycles_per_s = if into.wall_s > 0.0 { into.cycles as f64 / into.wall_s } else { 0.0 };
+    into.mismatching_cycles += s.mismatching_cycles;
+    if into.first_mismatch.is_none() {
+        into.first_mismatch.clone_from(&s.first_mismatch);
+    }
+    into.clipped_samples += s.clipped_samples;
+}
+
+/// The core pair for one offset: as [`with_core`], except that with several workers the RTL lockstep runs in
+/// the worker's own thread (each worker its own core; the overlapped lockstep would want a second one).
+fn with_offset_core<T>(
+    sem: Sem,
+    golden_only: bool,
+    single_thread: bool,
+    info: RunInfo,
+    f: impl FnOnce(&mut dyn CoreLoop) -> Result<T, ExpError>,
+) -> Result<T, ExpError> {
+    if golden_only || !single_thread {
+        return with_core(sem, golden_only, info, f);
+    }
+    let delay = sem.total_lag_samples();
+    let mut c: Cosim<Sem, RtlCore, Golden> = Cosim::rtl_vs_golden(sem, info);
+    c.push_reg(RegWrite { at_cycle: 1, addr: REG_DELAY, data: delay });
+    for _ in 0..4 {
+        c.step();
+    }
+    if c.outputs().delay as u32 != delay {
+        return Err(ExpError::Delay { wanted: delay, got: c.outputs().delay });
+    }
+    f(&mut c)
+}
+
+/// One offset, its own SEM (seed [`offset_seed`]), core and tracker: a priming pair, then the measured pairs.
+fn measure_offset(
+    cfg: &ErrmapConfig,
+    sc: &SemConfig,
+    tcfg: &TrackerConfig,
+    k: usize,
+    (ox, oy): (f64, f64),
+    centroid: Point2<f64>,
+    single_thread: bool,
+) -> Result<(ErrPoint, RunStats), ExpError> {
+    let seed = offset_seed(cfg.seed, k);
+    let sem = Sem::new(sc.clone(), seed)?;
+    let cal = calibration_of(&sem);
+    let delay = sem.total_lag_samples();
+    let info = RunInfo {
+        name: format!("errmap offset ({ox}, {oy}) nm"),
+        seed,
+        replay: format!(
+            "cargo run --release -p scangen -- errmap --seed {} (same options; offset index {k}, SEM seed {seed})",
+            cfg.seed
+        ),
+    };
+    let centre = Point2::new(cfg.centre_nm.0, cfg.centre_nm.1);
+    let max_pairs = if cfg.target_stderr_nm.is_some() { cfg.max_repeats } else { cfg.repeats };
+    with_offset_core(sem, cfg.golden_only, single_thread, info, |c| {
+        if let Some(t) = &tcfg.refine {
+            crate::refine::program(c, &t.config)?;
+        }
+        let fw = Tracker::new(tcfg.clone(), cal, delay)?;
+        let mut lp = Loop::new(fw, c);
+        let at = centre + nalgebra::Vector2::new(ox, oy);
+        let p = lp.fw.add_pattern(at)?;
+        let guard = 4 * cfg.tracker.update_period_cycles.max(cfg.tracker.min_update_cycles()) + 100_000;
+        let (mut xs, mut ys): (Vec<f64>, Vec<f64>) = (Vec::new(), Vec::new());
+        let mut lost: Option<String> = None;
+        let enough = |xs: &[f64], ys: &[f64]| {
+            if xs.len() < cfg.repeats {
+                return false;
+            }
+            match cfg.target_stderr_nm {
+                None => true,
+                Some(b) => {
+                    let n = (xs.len() as f64).sqrt();
+                    xs.len() >= 2 && mean_std(xs).1 / n <= b && mean_std(ys).1 / n <= b
+                }
+            }
+        };
+        while !enough(&xs, &ys) && xs.len() < max_pairs && lost.is_none() {
+            lp.fw.place(p, at)?;
+            let mut out: Option<Result<Point2<f64>, String>> = None;
+            let until = c.cycle() + guard;
+            lp.run(c, until, &mut |_, _| {}, &mut |_, ev, _| match ev {
+                Event::Primed { .. } => Flow::Continue,
+                Event::Position(u) => {
+                    out = Some(Ok(u.position_nm));
+                    Flow::Stop
+                }
+                Event::Lost { reason, .. } => {
+                    out = Some(Err(reason.to_string()));
+                    Flow::Stop
+                }
+            })?;
+            match out {
+                Some(Ok(m)) => {
+                    xs.push(m.x);
+                    ys.push(m.y);
+                }
+                Some(Err(why)) => lost = Some(why),
+                None => {
+                    return Err(setting("tracker", "no result", format!("an event within {guard} cycles of each pair")))
+                }
             }
         }
+        let pt = if lost.is_none() {
+            let (mx, sx) = mean_std(&xs);
+            let (my, sy) = mean_std(&ys);
+            let m = Point2::new(mx, my);
+            let e = m - centre;
+            let rn = (xs.len() as f64).sqrt();
+            ErrPoint {
+                off_x_nm: ox,
+                off_y_nm: oy,
+                measured_nm: Some((m.x, m.y)),
+                err_x_nm: e.x,
+                err_y_nm: e.y,
+                err_nm: e.norm(),
+                err_centroid_nm: (m - centroid).norm(),
+                noise_nm: (sx, sy),
+                stderr_nm: (sx / rn, sy / rn),
+                pairs: xs.len(),
+                capped: !enough(&xs, &ys),
+                lost: None,
+            }
+        } else {
+            ErrPoint {
+                off_x_nm: ox,
+                off_y_nm: oy,
+                measured_nm: None,
+                err_x_nm: f64::NAN,
+                err_y_nm: f64::NAN,
+                err_nm: f64::NAN,
+                err_centroid_nm: f64::NAN,
+                noise_nm: (f64::NAN, f64::NAN),
+                stderr_nm: (f64::NAN, f64::NAN),
+                pairs: xs.len(),
+                capped: false,
+                lost,
+            }
+        };
         let wall = lp.wall_s();
         let report = c.finish();
+        let mut stats = RunStats::default();
         stats.add(c, wall, &report);
-        Ok(points)
-    })?;
-    Ok(summarise(cfg, points, pixel_nm, (centroid.x, centroid.y), stats))
+        Ok((pt, stats))
+    })
 }
 
 /// Area centroid of the particle's outline R(theta) = R0 + A q(theta)^2 relative to its pose (pattern at
@@ -295,6 +539,8 @@ fn summarise(
         }
     };
     let noise_inside_nm = (rms_of(&|p| p.noise_nm.0), rms_of(&|p| p.noise_nm.1));
+    let max_of = |f: &dyn Fn(&ErrPoint) -> f64| measured_inside.iter().map(|p| f(p)).fold(f64::NAN, f64::max);
+    let max_stderr_inside_nm = (max_of(&|p| p.stderr_nm.0), max_of(&|p| p.stderr_nm.1));
     let rms = if measured_inside.is_empty() {
         f64::NAN
     } else {
@@ -312,7 +558,12 @@ fn summarise(
         max_err_centroid_inside_nm: max_c,
         centroid_nm,
         noise_inside_nm,
+        max_stderr_inside_nm,
+        pairs_total: points.iter().map(|p| p.pairs).sum(),
+        capped_points: points.iter().filter(|p| p.capped).count(),
         repeats: cfg.repeats,
+        threads: 1,
+        elapsed_s: 0.0,
         worst_inside: worst,
         rms_err_inside_nm: rms,
         err_at_centre_nm,

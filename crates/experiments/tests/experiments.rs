@@ -274,6 +274,16 @@ fn bad_experiment_settings_name_their_field() {
     let mut e = ErrmapConfig::new(Preset::Tungsten, 1);
     e.repeats = 0;
     assert_eq!(field_of(errmap::run(&e).unwrap_err()), "repeats");
+    let mut e = ErrmapConfig::new(Preset::Tungsten, 1);
+    e.target_stderr_nm = Some(0.0);
+    assert_eq!(field_of(errmap::run(&e).unwrap_err()), "target_stderr_nm");
+    let mut e = ErrmapConfig::new(Preset::Tungsten, 1);
+    e.repeats = 10;
+    e.max_repeats = 5;
+    assert_eq!(field_of(errmap::run(&e).unwrap_err()), "max_repeats");
+    let mut e = ErrmapConfig::new(Preset::Tungsten, 1);
+    e.threads = 1000;
+    assert_eq!(field_of(errmap::run(&e).unwrap_err()), "threads");
     let mut t = TrackConfig::new(Preset::Tungsten, 1);
     t.sem = t.sem.clone().with_detector(sem_sim::Detector::Ideal);
     t.sweep_um_s = vec![300.0, 200.0];
@@ -301,6 +311,7 @@ fn errmap_smoke_centre_error_is_noise_and_the_deviation_biases_y_towards_it() {
     cfg.grid = 5;
     cfg.step_nm = 300.0;
     cfg.repeats = 2;
+    cfg.target_stderr_nm = None;
     cfg.particle.deviation_nm = 0.0;
     let r = errmap::run(&cfg).unwrap();
     assert_eq!(r.points.len(), 25);
@@ -324,12 +335,49 @@ fn errmap_smoke_centre_error_is_noise_and_the_deviation_biases_y_towards_it() {
     cfg.particle = sem_sim::ParticlePattern::bulge_down();
     cfg.golden_only = true;
     cfg.grid = 1;
-    cfg.repeats = 8;
+    // 64 pairs: at the map's threshold fraction (0.35) one pair's noise is some 50 nm.
+    cfg.repeats = 64;
+    cfg.target_stderr_nm = None;
     let a = cfg.particle.deviation_nm;
     let r = errmap::run(&cfg).unwrap();
     let (_, ey, _) = r.err_at_centre_nm;
     let tol = 4.0 * sigma[1] / (cfg.repeats as f64).sqrt() + floor;
     assert!(ey < -tol && ey > -a - tol, "y error {ey} nm at zero offset, expected in (-{a}, 0) beyond the noise {tol}");
+}
+
+/// The map is the same whatever the number of worker threads (every offset its own SEM seed, core and tracker),
+/// and the adaptive count stops each point as soon as both standard errors are within the bound, never before
+/// `repeats` pairs, and flags the points that reach `max_repeats` first.
+#[test]
+fn errmap_is_independent_of_the_thread_count_and_the_adaptive_count_meets_its_bound() {
+    let mut cfg = ErrmapConfig::new(Preset::Tungsten, 3);
+    cfg.golden_only = true;
+    cfg.grid = 3;
+    cfg.step_nm = 400.0;
+    cfg.repeats = 3;
+    cfg.target_stderr_nm = Some(12.0);
+    cfg.max_repeats = 40;
+    cfg.threads = 1;
+    let one = errmap::run(&cfg).unwrap();
+    cfg.threads = 2;
+    let two = errmap::run(&cfg).unwrap();
+    assert_eq!((one.threads, two.threads), (1, 2));
+    assert_eq!(one.points, two.points, "the map depends on the thread count");
+    assert_eq!(one.lost_total, 0);
+    for p in &one.points {
+        assert!(p.pairs >= cfg.repeats && p.pairs <= cfg.max_repeats, "{p:?}");
+        let within = p.stderr_nm.0 <= 12.0 && p.stderr_nm.1 <= 12.0;
+        assert_eq!(p.capped, !within, "{p:?}");
+        if p.pairs < cfg.max_repeats {
+            assert!(within, "stopped before the bound: {p:?}");
+        }
+        // The standard error is the one-pair noise over sqrt(pairs).
+        let rn = (p.pairs as f64).sqrt();
+        assert!((p.stderr_nm.0 - p.noise_nm.0 / rn).abs() < 1e-9 && (p.stderr_nm.1 - p.noise_nm.1 / rn).abs() < 1e-9);
+    }
+    // On the et detector one CoG pair's noise is some 30 nm, so a 12 nm bound needs more than 3 pairs somewhere.
+    assert!(one.points.iter().any(|p| p.pairs > cfg.repeats), "the adaptive count never went on");
+    assert_eq!(one.pairs_total, one.points.iter().map(|p| p.pairs).sum::<usize>());
 }
 
 #[test]

@@ -21,6 +21,15 @@ fn odd_grid(s: &str) -> Result<usize, String> {
     }
 }
 
+fn non_negative_f64(s: &str) -> Result<f64, String> {
+    let v: f64 = s.parse().map_err(|e| format!("`{s}`: {e}"))?;
+    if v.is_finite() && v >= 0.0 {
+        Ok(v)
+    } else {
+        Err(format!("{v}: must be >= 0 (finite)"))
+    }
+}
+
 fn deviation(s: &str) -> Result<f64, String> {
     let v: f64 = s.parse().map_err(|e| format!("`{s}`: {e}"))?;
     if (-500.0..=1000.0).contains(&v) {
@@ -58,9 +67,24 @@ pub struct ErrmapArgs {
     /// Grid step (nm, up to 1000).
     #[arg(long, default_value_t = 100.0, value_parser = positive_f64)]
     pub step_nm: f64,
-    /// Measured pairs per offset, averaged (1 ..= 1000).
+    /// Measured pairs per offset, averaged (1 ..= 1000): the minimum with the adaptive count, else exactly.
     #[arg(long, default_value_t = 4, value_parser = clap::value_parser!(u32).range(1..=1000))]
     pub repeats: u32,
+    /// Adaptive count: measure each offset until the standard error of its mean is at most this on both axes
+    /// (nm; 0 = exactly --repeats pairs).
+    #[arg(long, default_value_t = errmap::DEFAULT_TARGET_STDERR_NM, value_parser = non_negative_f64)]
+    pub target_stderr_nm: f64,
+    /// Largest pair count per offset with the adaptive count (--repeats ..= 10000).
+    #[arg(long, default_value_t = errmap::DEFAULT_MAX_REPEATS as u32, value_parser = clap::value_parser!(u32).range(1..=10000))]
+    pub max_repeats: u32,
+    /// Position estimator: `cog` (default: the paper's thresholded CoG, whose systematic error Fig. 4 shows) or
+    /// `refined` (the refinement stage with the particle's template; the CoG for capture and fallback).
+    #[arg(long, default_value = "cog", value_parser = ["cog", "refined"])]
+    pub estimator: String,
+    /// Worker threads, each running whole offsets on its own core (0 = one per hardware thread); the map does
+    /// not depend on it.
+    #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u32).range(0..=256))]
+    pub threads: u32,
     /// Half-width of the square the maximum error is taken over (nm).
     #[arg(long, default_value_t = 600.0, value_parser = positive_f64)]
     pub box_nm: f64,
@@ -90,9 +114,17 @@ pub fn run(a: ErrmapArgs) -> Result<i32, Box<dyn Error>> {
     cfg.golden_only = c.golden_only;
     cfg.tracker = c.tracker(cfg.tracker)?;
     cfg.tracker.tracking_range_nm = cfg.tracker.line_length_nm / 2.0;
+    if c.period_us.is_none() {
+        // Pairs back to back for the lines as given (the period only adds idle time).
+        cfg.tracker.update_period_cycles = cfg.tracker.min_update_cycles();
+    }
     cfg.grid = a.grid;
     cfg.step_nm = a.step_nm;
     cfg.repeats = a.repeats as usize;
+    cfg.target_stderr_nm = (a.target_stderr_nm > 0.0).then_some(a.target_stderr_nm);
+    cfg.max_repeats = a.max_repeats as usize;
+    cfg.estimator = scan_experiments::refine::Estimator::parse(&a.estimator)?;
+    cfg.threads = a.threads as usize;
     cfg.box_nm = a.box_nm;
     if let Some(d) = a.deviation_nm {
         cfg.particle.deviation_nm = d;
@@ -120,6 +152,10 @@ pub fn run(a: ErrmapArgs) -> Result<i32, Box<dyn Error>> {
             "err_centroid_nm",
             "noise_x_nm",
             "noise_y_nm",
+            "stderr_x_nm",
+            "stderr_y_nm",
+            "pairs",
+            "capped",
             "lost",
         ],
         r.points.iter().map(|p| {
@@ -135,11 +171,16 @@ pub fn run(a: ErrmapArgs) -> Result<i32, Box<dyn Error>> {
                 cell(p.err_centroid_nm),
                 cell(p.noise_nm.0),
                 cell(p.noise_nm.1),
+                cell(p.stderr_nm.0),
+                cell(p.stderr_nm.1),
+                p.pairs.to_string(),
+                (p.capped as u8).to_string(),
                 p.lost.clone().unwrap_or_default(),
             ]
         }),
     )?;
-    let title = format!("CoG error over offsets (Fig. 4), seed {}", c.seed);
+    let est = if cfg.estimator == scan_experiments::refine::Estimator::Cog { "CoG" } else { "refined" };
+    let title = format!("{est} error over offsets (Fig. 4), seed {}", c.seed);
     crate::figure!(&png, (WIDTH, 1000), |root| plot(&root, &r, &cfg, &title, a.vmax_nm));
     let (ex, ey, e0) = r.err_at_centre_nm;
     if c.json {
@@ -152,6 +193,17 @@ pub fn run(a: ErrmapArgs) -> Result<i32, Box<dyn Error>> {
             "noise_inside_nm": xy(r.noise_inside_nm.0, r.noise_inside_nm.1),
             "lost_inside": r.lost_inside, "lost_total": r.lost_total, "max_err_nm": num(r.max_err_nm),
             "line_length_nm": r.line_length_nm, "pixel_nm": r.pixel_nm,
+            "estimator": a.estimator, "alpha": cfg.tracker.alpha,
+            "target_stderr_nm": cfg.target_stderr_nm, "max_repeats": cfg.max_repeats,
+            "max_stderr_inside_nm": xy(r.max_stderr_inside_nm.0, r.max_stderr_inside_nm.1),
+            "pairs_total": r.pairs_total, "capped_points": r.capped_points,
+            "threads": r.threads, "elapsed_s": r.elapsed_s,
+            "points": r.points.iter().map(|p| serde_json::json!({
+                "offset_nm": xy(p.off_x_nm, p.off_y_nm),
+                "err_nm": xy(p.err_x_nm, p.err_y_nm), "abs_err_nm": num(p.err_nm),
+                "stderr_nm": xy(p.stderr_nm.0, p.stderr_nm.1), "noise_nm": xy(p.noise_nm.0, p.noise_nm.1),
+                "pairs": p.pairs, "capped": p.capped, "lost": p.lost,
+            })).collect::<Vec<_>>(),
             "csv": csv, "png": png, "svg": png.with_extension("svg"), "stats": stats_json(&r.stats),
         });
         crate::json_out::print("errmap", j)?;
@@ -189,6 +241,18 @@ pub fn run(a: ErrmapArgs) -> Result<i32, Box<dyn Error>> {
             "  noise of one pair (RMS over the offsets inside): x {:.1} nm, y {:.1} nm; lost inside {} / total {}",
             r.noise_inside_nm.0, r.noise_inside_nm.1, r.lost_inside, r.lost_total
         );
+        let rule = match cfg.target_stderr_nm {
+            Some(b) => format!(
+                "until the standard error is <= {b} nm per axis ({} ..= {} pairs)",
+                cfg.repeats, cfg.max_repeats
+            ),
+            None => format!("{} pairs each", cfg.repeats),
+        };
+        println!(
+            "  {est}, alpha {}: {} pairs in all, {rule}; largest standard error inside x {:.1} nm, y {:.1} nm; {} points capped",
+            cfg.tracker.alpha, r.pairs_total, r.max_stderr_inside_nm.0, r.max_stderr_inside_nm.1, r.capped_points
+        );
+        println!("  {} worker threads, {:.1} s elapsed", r.threads, r.elapsed_s);
         println!("{}", stats_lines(&r.stats));
         println!("  wrote {}, {} and {}", csv.display(), png.display(), png.with_extension("svg").display());
     }

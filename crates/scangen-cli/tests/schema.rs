@@ -72,7 +72,10 @@ fn scan_and_bench() {
 #[test]
 fn errmap_track_crlb() {
     let o = out_dir("errmap");
-    validated("errmap", &["errmap", "--golden-only", "--grid", "3", "--repeats", "2", "--out", &o]);
+    validated(
+        "errmap",
+        &["errmap", "--golden-only", "--grid", "3", "--repeats", "2", "--target-stderr-nm", "0", "--out", &o],
+    );
     let o = out_dir("track");
     validated(
         "track",
