@@ -88,7 +88,7 @@ pub struct ErrmapArgs {
     /// Half-width of the square the maximum error is taken over (nm).
     #[arg(long, default_value_t = 600.0, value_parser = positive_f64)]
     pub box_nm: f64,
-    /// The particle: fig4 (the default: 50 nm bulge at -150 degrees, the shape the paper's Fig. 4 implies) or
+    /// The particle: fig4 (the default: 35 nm bulge at -155 degrees, the shape the paper's Fig. 4 implies) or
     /// bulge-down (the earlier default: 200 nm straight down); the --deviation-* options change it further.
     #[arg(long, default_value = "fig4", value_parser = sem_sim::ParticlePattern::by_name)]
     pub particle: sem_sim::ParticlePattern,

@@ -63,7 +63,7 @@
 //! | `scene` | | None | = | = | [`SemConfig::workcell`] selects [`SceneConfig::workcell`] (1 mm field) |
 //!
 //! Pattern defaults (each documented on its field): ring outer/column diameter 2000/1000 nm, walls 40 nm; yields
-//! column 0.45, walls 1.2, trench 0.08, outer wall 0.30; particle 2000 nm with a 50 nm bulge at -150 degrees (the shape Fig. 4 implies; `bulge_down` the earlier 200 nm towards -y); cross
+//! column 0.45, walls 1.2, trench 0.08, outer wall 0.30; particle 2000 nm with a 35 nm bulge at -155 degrees (the shape Fig. 4 implies; `bulge_down` the earlier 200 nm towards -y); cross
 //! arms 2000 x 400 nm in a 300 nm trench.
 //!
 //! **Normalisation of s.** With gain 1 the detector signal s is the (bandwidth-filtered) number of detected

@@ -146,12 +146,18 @@ impl Default for RingPattern {
 /// x-offset". The x estimate comes from the horizontal line, the y estimate from the vertical one; an error that
 /// depends on the y offset and not on the x offset is therefore one that a horizontal line picks up once it runs
 /// below y = -0.1 um, whatever its x offset, while no vertical line within +-0.6 um does. A bulge on the lower
-/// *side* does that: centred at -150 degrees (lower left) with a 30 degree half-width, it spans the outline from
-/// -120 to -180 degrees, i.e. y = -0.87 .. 0 um at x = -0.5 .. -1.0 um: horizontal lines at y < -0.1 um cross
-/// it (their left crossing moves out, the CoG moves left), vertical lines at |x| <= 0.6 um cross the outline at
-/// top and bottom, away from it. Its height, 50 nm, is the smallest round figure that keeps a visible error
-/// growth while staying under the paper's 50 nm inside +-0.6 um (the height of the shape deviation in Fig. 3a is
-/// not readable in the paper's scan; the README's errmap section gives the measured map).
+/// *side* does that: centred at -155 degrees (lower left) with a 25 degree half-width, it spans the outline from
+/// -130 to -180 degrees, i.e. y = -0.77 .. 0 um at x = -0.64 .. -1.0 um: horizontal lines at y < -0.1 um cross
+/// it (their left crossing moves out, the CoG moves left; the more, the lower the line inside +-0.6 um),
+/// while no vertical line at |x| <= 0.6 um does (at x = -0.6 um it meets the outline at -127 degrees, 3 degrees
+/// outside the bulge). Its height, 35 nm, keeps the largest systematic error inside +-0.6 um (the bottom row,
+/// y = -0.6 um: 29-34 nm of thresholded-CoG error on the `et` detector, 300 pairs per offset) far enough under
+/// the paper's 50 nm that the map's own noise (a standard error of 8 nm per point by default) does not lift it
+/// over, with the error growth below y = -0.1 um (the height of the shape deviation in Fig. 3a is not readable in the
+/// paper's scan). Issue 11 suggested 45 nm at -155 degrees, 25 degrees wide, from the ideal detector's CoG; on
+/// `et` (threshold fraction 0.35) 45 nm gives 38-46 nm on the bottom row, 50 nm at -150 degrees with 30 degrees
+/// half-width 39-50 nm (it also reached the vertical lines at x = -0.6 um, whose bottom crossing at -127 degrees
+/// lay inside it).
 /// [`ParticlePattern::bulge_down`] is the earlier default (200 nm straight down), which every vertical line near
 /// x = 0 sees, so its map is the paper's turned by 90 degrees.
 ///
@@ -164,11 +170,11 @@ impl Default for RingPattern {
 pub struct ParticlePattern {
     /// Nominal diameter 2 R0 (nm). Default 2000 nm (paper Fig. 3: "about 2 um in diameter").
     pub diameter_nm: f64,
-    /// Height A of the shape deviation (nm, outwards > 0, inwards < 0). Default 50 nm (see above).
+    /// Height A of the shape deviation (nm, outwards > 0, inwards < 0). Default 35 nm (see above).
     pub deviation_nm: f64,
-    /// Direction theta_d of the deviation in the pattern frame (rad). Default -150 degrees (lower left).
+    /// Direction theta_d of the deviation in the pattern frame (rad). Default -155 degrees (lower left).
     pub deviation_direction_rad: f64,
-    /// Angular half-width w of the deviation (rad), in (0, pi). Default 30 degrees.
+    /// Angular half-width w of the deviation (rad), in (0, pi). Default 25 degrees.
     pub deviation_half_width_rad: f64,
     /// Detected SE per primary at the particle's centre (flat top). Default 0.45 (assumption: like the ring's
     /// column top).
@@ -186,14 +192,14 @@ impl Default for ParticlePattern {
 }
 
 impl ParticlePattern {
-    /// The default: the shape the paper's Fig. 4 implies, a 50 nm bulge at -150 degrees, 30 degrees half-width
+    /// The default: the shape the paper's Fig. 4 implies, a 35 nm bulge at -155 degrees, 25 degrees half-width
     /// (see the type's documentation).
     pub fn fig4() -> Self {
         Self {
             diameter_nm: 2000.0,
-            deviation_nm: 50.0,
-            deviation_direction_rad: (-150f64).to_radians(),
-            deviation_half_width_rad: 30f64.to_radians(),
+            deviation_nm: 35.0,
+            deviation_direction_rad: (-155f64).to_radians(),
+            deviation_half_width_rad: 25f64.to_radians(),
             yield_centre: 0.45,
             max_edge_gain: 2.7,
         }

@@ -479,9 +479,9 @@ fn square_scan_measures_cross_position_and_angle() {
 
 #[test]
 fn fig4_particle_biases_only_horizontal_lines_below_the_centre() {
-    // The default particle's bulge sits at -150 degrees: a horizontal line at y = -400 nm crosses it (its left
+    // The default particle's bulge sits at -155 degrees: a horizontal line at y = -400 nm crosses it (its left
     // crossing moves out, the x CoG moves left), the mirror line at y = +400 nm does not, nor does a vertical
-    // line at x = 0 or x = +-500 nm (their y CoG stays at the centre).
+    // line at x = 0, +500 or -600 nm (their y CoG stays at the centre).
     let cfg = with_pattern(SemConfig::tungsten(), PatternSpec::Particle(ParticlePattern::default()), Pose::default());
     let sem = Sem::new(cfg, 0).unwrap();
     let ts: Vec<f64> = (0..=6000).map(|i| -1500.0 + i as f64 * 0.5).collect();
@@ -494,9 +494,12 @@ fn fig4_particle_biases_only_horizontal_lines_below_the_centre() {
     for x in [0.0, 500.0] {
         assert!(vert(x).abs() < 0.5, "vertical line at x {x}: {}", vert(x));
     }
-    // At x = -500 nm the vertical line meets the outline at -120 degrees, the bulge's end: its bright rim
-    // reaches a little of the bulge (about 10 nm of y error, still well under the paper's 50 nm).
-    assert!(vert(-500.0).abs() < 15.0, "vertical line at x -500: {}", vert(-500.0));
+    // At x = -500 / -600 nm the vertical line meets the outline at -120 / -127 degrees, 10 / 3 degrees outside the
+    // bulge: the particle's bright rim (about 70 nm wide) reaches a little of it (3 / 8 nm of y error, against
+    // the paper's 50 nm; the earlier 30 degree wide bulge gave about 10 nm at -500, its bottom crossing inside it).
+    for x in [-500.0, -600.0] {
+        assert!(vert(x).abs() < 10.0, "vertical line at x {x}: {}", vert(x));
+    }
 }
 
 #[test]
