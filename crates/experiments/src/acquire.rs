@@ -114,15 +114,13 @@ pub struct AcquireSettings {
 }
 
 impl AcquireSettings {
-    /// Indirect initialisation on the default work cell with `preset`'s beam and the ideal detector
-    /// ([`sem_sim::Detector::Ideal`]): the acquisition's match thresholds (`min_score`) were set on it; with the
-    /// default cascade detector the fine images are noisier and their NCC peaks fall below 0.5 (the acquire
-    /// tests fail), so the realistic detector needs a retuning of the acquisition first.
+    /// Indirect initialisation on the default work cell with `preset`'s beam and detector (the cascade `et`
+    /// detector by default; [`AcquireSettings::with_detector`] for another).
     pub fn new(preset: Preset, seed: u64) -> AcquireSettings {
         let acq = AcquireConfig::indirect();
         let sem = SemConfig {
             field_of_view_nm: acq.track_fov_um * 1000.0,
-            ..preset.config().with_detector(sem_sim::Detector::Ideal).with_scene(sem_sim::SceneConfig::workcell())
+            ..preset.config().with_scene(sem_sim::SceneConfig::workcell())
         };
         let half = sem.scene.as_ref().map_or(500_000.0, |s| s.half_range_nm());
         AcquireSettings {
@@ -138,6 +136,12 @@ impl AcquireSettings {
             keep_images: false,
             link: Link::Direct,
         }
+    }
+
+    /// The same settings with the SEM's detector `d` (contrast readjusted to keep the background level,
+    /// [`SemConfig::with_detector`]); the templates, rendered from the SEM's model, follow it.
+    pub fn with_detector(self, d: sem_sim::Detector) -> AcquireSettings {
+        AcquireSettings { sem: self.sem.clone().with_detector(d), ..self }
     }
 
     pub fn validate(&self) -> Result<(), ExpError> {
@@ -197,8 +201,8 @@ pub fn templates_for(sem: &SemConfig, acq: &AcquireConfig) -> Result<(Gray16, Gr
 pub struct KeptImage {
     pub image: Gray16,
     pub record: MatchRecord,
-    /// The template it was matched with (`scan-vision`'s image type).
-    pub template: scan_firmware::acquire::VisionImage,
+    /// The template it was matched with.
+    pub template: Gray16,
 }
 
 /// What [`drive`] did.
@@ -269,11 +273,8 @@ pub fn drive(
                     images.push(img.image.clone());
                     let record = acq.matches().last().expect("on_image records its match").clone();
                     let (ct, ft) = acq.templates();
-                    let k = |template: &scan_firmware::acquire::VisionImage| KeptImage {
-                        image: img.image.clone(),
-                        record,
-                        template: template.clone(),
-                    };
+                    let k =
+                        |template: &Gray16| KeptImage { image: img.image.clone(), record, template: template.clone() };
                     match req.stage {
                         scan_firmware::acquire::Stage::Coarse if coarse_image.is_none() => coarse_image = Some(k(ct)),
                         scan_firmware::acquire::Stage::Coarse => {}

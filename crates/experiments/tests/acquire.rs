@@ -8,7 +8,7 @@
 use scan_experiments::acquire::{self, AcquireSettings, LockedOn};
 use scan_experiments::square::{self, Init, PathSpec, Slip, SquareConfig};
 use scan_experiments::Preset;
-use scan_firmware::acquire::{Mode, Outcome, View};
+use scan_firmware::acquire::{Mode, Outcome, Stage, View, R0_COARSE, R0_FINE};
 use scan_firmware::imaging::{DacRect, ImagePlan};
 use scan_firmware::CLOCK_HZ;
 
@@ -177,4 +177,36 @@ fn truth_runs_do_not_recover() {
     assert_eq!(r.lost.len(), 1);
     assert!(r.recoveries.is_empty());
     assert!(r.total_time_s.is_none());
+}
+
+#[test]
+fn stated_r0_is_the_noise_free_floor() {
+    // The derived thresholds (scan_vision::snr) scale the noise-free NCC r0 of the target by the image's SNR.
+    // Measure r0 on a noise-free SEM (no shot or amplifier noise, no texture: what remains is the sampling of
+    // the images against the footprint-averaged templates) from random starts (random sampling phases), and
+    // check that the firmware's constants are the lowest seen, rounded down by at most 0.1.
+    let (mut coarse, mut fine) = (f64::INFINITY, f64::INFINITY);
+    for seed in 0..40u64 {
+        let mut s = settings(seed).with_detector(sem_sim::Detector::Ideal);
+        s.sem.shot_noise = false;
+        s.sem.amplifier_noise_lsb = 0.0;
+        if let Some(sc) = s.sem.scene.as_mut() {
+            sc.texture_amplitude = 0.0;
+        }
+        // Fixed, permissive thresholds: the measurement must not depend on the constants it checks.
+        s.acq.coarse_rule = None;
+        s.acq.fine_rule = None;
+        s.acq.coarse_match.min_score = 0.2;
+        s.acq.fine_match.min_score = 0.3;
+        let r = acquire::run(&s).unwrap();
+        assert!(r.success, "seed {seed}: {:?}", r.failure);
+        let first = |st| r.driven.matches.iter().find(|m| m.stage == st).map(|m| m.result.best.score as f64).unwrap();
+        let (c, f) = (first(Stage::Coarse), first(Stage::Fine));
+        println!("seed {seed}: noise-free coarse NCC {c:.3}, fine NCC {f:.3}");
+        coarse = coarse.min(c);
+        fine = fine.min(f);
+    }
+    println!("lowest: coarse {coarse:.3}, fine {fine:.3}");
+    assert!(R0_COARSE <= coarse && R0_COARSE >= coarse - 0.1, "R0_COARSE {R0_COARSE} vs lowest {coarse:.3}");
+    assert!(R0_FINE <= fine && R0_FINE >= fine - 0.1, "R0_FINE {R0_FINE} vs lowest {fine:.3}");
 }

@@ -28,9 +28,8 @@ fn rendered_tool_template_is_found_at_the_tool_in_an_acquired_image() {
     let pixel_nm = pitch * sem.nm_per_lsb();
     let (tw, th) = (40, 20);
     let template = render_template(TemplateKind::Tool, pixel_nm, tw, th).unwrap();
-    // scan-vision uses image 0.24, the imaging and the templates 0.25: the same pixels in its type.
-    let v = scan_firmware::acquire::to_vision;
-    let m = match_template(&v(&img.image), &v(&template), &MatchConfig::default()).unwrap();
+    // scan-vision, the imaging and the templates share one `image` version: no conversion.
+    let m = match_template(&img.image, &template, &MatchConfig::default()).unwrap();
     assert!(m.found, "{m:?}");
     // The template's reference point is at its pixel coordinate (tw/2, th/2) (the corner between the middle
     // pixels); image pixel i is centred at x0 + (i + c) pitch, c = (A - 1) / (2 A), and template pixel k at

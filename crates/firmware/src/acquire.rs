@@ -56,22 +56,23 @@
 //! of a failed match is kept for figures but never used. Errors ([`AcquireError`]) are bad settings, a template
 //! that does not fit the image, or an image of the wrong size.
 
-use scan_vision::{match_template, MatchConfig, MatchResult};
+use scan_vision::snr::match_derived;
+use scan_vision::{match_template, MatchConfig, MatchResult, SnrRule, Threshold};
 
-/// The project's 16-bit images (those [`crate::imaging`] assembles and `sem_sim` renders).
+/// The project's 16-bit images (those [`crate::imaging`] assembles and `sem_sim` renders); `scan-vision` matches
+/// the same type (one `image` version in the workspace), so images go to the matcher without a copy.
 pub use crate::imaging::Gray16;
-/// The image type of `scan-vision`: the same `image` 0.25 buffer as [`Gray16`] since the workspace uses one
-/// `image` version; [`to_vision`] is the (copying) boundary between firmware and matcher.
-pub type VisionImage = scan_vision::Gray16;
-
-/// The same pixels as `scan-vision`'s image type.
-pub fn to_vision(img: &Gray16) -> VisionImage {
-    VisionImage::from_raw(img.width(), img.height(), img.as_raw().clone()).expect("same size")
-}
 
 use crate::config::{SettingsError, CLOCK_HZ};
 use crate::coords::{Calibration, CalibrationError};
 use crate::imaging::{DacRect, ImageError, ImagePlan, PlannedImage, ROI_MAX};
+
+/// Noise-free NCC of the default tool template against the coarse image at the worst sampling phase seen,
+/// rounded down: the lowest over the starts of `cargo test --release -p scan-experiments --test acquire
+/// stated_r0_is_the_noise_free_floor` (noise-free SEM: no shot or amplifier noise, no texture).
+pub const R0_COARSE: f64 = 0.35;
+/// The same for the ring template in the windows.
+pub const R0_FINE: f64 = 0.85;
 
 /// DAC codes per axis (14 bits).
 pub const DAC_CODES: f64 = 16384.0;
@@ -298,6 +299,18 @@ pub struct AcquireConfig {
     /// Window growth per miss. Default 2. Range > 1 ..= 10.
     pub grow: f64,
     pub fine_match: MatchConfig,
+    /// Coarse match threshold derived from each image's own noise and the template's contrast
+    /// ([`scan_vision::snr`]: the lower 3-sigma bound of the true target's expected NCC, if it clears the
+    /// noise-only maximum; otherwise "SNR too low" and the next attempt doubles the averaging). None: the fixed
+    /// `coarse_match.min_score`. `coarse_match.min_ratio` applies either way. Default: r0 0.35, p_fa 0.01, 3
+    /// sigma (r0: the lowest noise-free NCC of the tool, [`R0_COARSE`]).
+    pub coarse_rule: Option<SnrRule>,
+    /// The same for the windows (default r0 [`R0_FINE`]). None: the fixed `fine_match.min_score`.
+    pub fine_rule: Option<SnrRule>,
+    /// A window whose SNR is too low for a decision is retaken at twice the averaging, at most this many times
+    /// per acquisition (the raised averaging is kept when the window then grows). Default 2. Range 0 ..= 6,
+    /// window_avg 2^fine_retries <= 1024.
+    pub fine_retries: u32,
     /// Settle time the firmware waits after a view change (ms). Default 20 (the simulated SEM's
     /// `fov_settle_ms`). Range 0 ..= 10000.
     pub settle_ms: f64,
@@ -319,16 +332,19 @@ impl AcquireConfig {
             mode: Mode::Indirect { offset_nm: (35_000.0, 9_000.0) },
             coarse_view: View { fov_um: 1200.0, centre_nm: (0.0, 0.0) },
             coarse_pixels: 512,
-            coarse_avg: 2,
-            coarse_attempts: 2,
+            coarse_avg: 8,
+            coarse_attempts: 3,
             coarse_match: MatchConfig { min_score: 0.25, min_ratio: 1.2, exclusion_px: 0 },
             track_fov_um: 20.0,
             target_field_nm: (0.0, 0.0),
             window_nm: 10_000.0,
             window_pixel_nm: 62.5,
-            window_avg: 2,
+            window_avg: 8,
             grow: 2.0,
             fine_match: MatchConfig { min_score: 0.5, min_ratio: 1.1, exclusion_px: 0 },
+            coarse_rule: Some(SnrRule { r0: R0_COARSE, p_false_alarm: 0.01, sigmas: 3.0 }),
+            fine_rule: Some(SnrRule { r0: R0_FINE, p_false_alarm: 0.01, sigmas: 3.0 }),
+            fine_retries: 2,
             settle_ms: 20.0,
             budget: MatchBudget::default(),
             tracker_alpha: 0.4,
@@ -437,6 +453,14 @@ impl AcquireConfig {
         if !(b.per_mpixel_ms.is_finite() && (0.0..=100_000.0).contains(&b.per_mpixel_ms)) {
             return Err(bad("budget.per_mpixel_ms", b.per_mpixel_ms, "0 ..= 100000 ms"));
         }
+        if self.fine_retries > 6 || (self.window_avg as u64) << self.fine_retries > 1024 {
+            return Err(bad("fine_retries", self.fine_retries, "0 ..= 6 with window_avg 2^fine_retries <= 1024"));
+        }
+        for (f, r) in [("coarse_rule", &self.coarse_rule), ("fine_rule", &self.fine_rule)] {
+            if let Some(r) = r {
+                r.validate().map_err(|e| bad(f, e, "r0 in (0, 1], p_false_alarm in (0, 0.5], sigmas in [0, 10]"))?;
+            }
+        }
         self.coarse_match.validate().map_err(|e| bad("coarse_match", e, "min_score in [-1, 1], min_ratio >= 1"))?;
         self.fine_match.validate().map_err(|e| bad("fine_match", e, "min_score in [-1, 1], min_ratio >= 1"))?;
         Ok(())
@@ -470,6 +494,9 @@ pub struct MatchRecord {
     pub best_stage_nm: (f64, f64),
     /// Cycle at which the image was handed back.
     pub cycle: u64,
+    /// The derived threshold and the numbers behind it (None: the fixed `min_score` of the stage's
+    /// [`MatchConfig`]).
+    pub threshold: Option<Threshold>,
 }
 
 /// A found target.
@@ -514,10 +541,11 @@ enum St {
     Coarse {
         attempt: u32,
     },
-    /// Emit a window of side `side_nm` centred on stage `centre`.
+    /// Emit a window of side `side_nm` centred on stage `centre`, at window_avg 2^retry samples per pixel.
     Window {
         centre: (f64, f64),
         side_nm: f64,
+        retry: u32,
     },
     /// An image is being acquired.
     Awaiting {
@@ -533,8 +561,8 @@ enum St {
 #[derive(Clone, Debug)]
 pub struct Acquisition {
     cfg: AcquireConfig,
-    coarse_template: VisionImage,
-    fine_template: VisionImage,
+    coarse_template: Gray16,
+    fine_template: Gray16,
     state: St,
     /// The view the microscope is in (as this firmware last set it, or as it was given).
     view: View,
@@ -570,8 +598,8 @@ impl Acquisition {
         };
         Ok(Acquisition {
             cfg,
-            coarse_template: to_vision(&coarse_template),
-            fine_template: to_vision(&fine_template),
+            coarse_template,
+            fine_template,
             state,
             view: current,
             track_view: None,
@@ -599,7 +627,7 @@ impl Acquisition {
         let mut a = Acquisition::new(cfg, coarse_template, fine_template, track)?;
         a.track_view = Some(track);
         a.recovery = true;
-        a.state = St::Window { centre: track.field_to_stage(last_field_nm), side_nm: a.cfg.window_nm };
+        a.state = St::Window { centre: track.field_to_stage(last_field_nm), side_nm: a.cfg.window_nm, retry: 0 };
         Ok(a)
     }
 
@@ -608,7 +636,7 @@ impl Acquisition {
     }
 
     /// The coarse and the fine template.
-    pub fn templates(&self) -> (&VisionImage, &VisionImage) {
+    pub fn templates(&self) -> (&Gray16, &Gray16) {
         (&self.coarse_template, &self.fine_template)
     }
 
@@ -685,7 +713,7 @@ impl Acquisition {
                     self.state = St::Awaiting { req: req.clone(), since: now, attempt, centre: v.centre_nm };
                     return Some(Action::Image(req));
                 }
-                St::Window { centre, side_nm } => {
+                St::Window { centre, side_nm, retry } => {
                     let v = self.view;
                     let field = v.fov_um * 1000.0;
                     let px = self.cfg.window_pixel_nm;
@@ -695,12 +723,13 @@ impl Acquisition {
                     let (cx, cy) = v.stage_to_dac(centre);
                     let place = |c: f64| (c - side / 2.0).clamp(0.0, ROI_MAX - side);
                     let (x0, y0) = (place(cx), place(cy));
-                    let plan = ImagePlan::new(DacRect::new(x0, y0, x0 + side, y0 + side), n, n, self.cfg.window_avg);
+                    let plan =
+                        ImagePlan::new(DacRect::new(x0, y0, x0 + side, y0 + side), n, n, self.cfg.window_avg << retry);
                     let req = match ImageRequest::new(v, plan, Stage::Fine) {
                         Ok(r) => r,
                         Err(e) => return Some(Action::Done(self.fail(format!("window image: {e}")))),
                     };
-                    self.state = St::Awaiting { req: req.clone(), since: now, attempt: 0, centre };
+                    self.state = St::Awaiting { req: req.clone(), since: now, attempt: retry, centre };
                     return Some(Action::Image(req));
                 }
                 s @ St::Awaiting { .. } => {
@@ -721,11 +750,20 @@ impl Acquisition {
         if img.width() != w || img.height() != h {
             return Err(AcquireError::ImageSize { got_w: img.width(), got_h: img.height(), want_w: w, want_h: h });
         }
-        let (tpl, mc) = match req.stage {
-            Stage::Coarse => (&self.coarse_template, &self.cfg.coarse_match),
-            Stage::Fine => (&self.fine_template, &self.cfg.fine_match),
+        let (tpl, mc, rule) = match req.stage {
+            Stage::Coarse => (&self.coarse_template, &self.cfg.coarse_match, &self.cfg.coarse_rule),
+            Stage::Fine => (&self.fine_template, &self.cfg.fine_match, &self.cfg.fine_rule),
         };
-        let result = match_template(&to_vision(img), tpl, mc)?;
+        // The threshold: derived from this image's noise and the best peak's window, or the fixed one.
+        let (result, threshold) = match rule {
+            Some(r) => {
+                let (m, t) = match_derived(img, tpl, mc, r)?;
+                (m, Some(t))
+            }
+            None => (match_template(img, tpl, mc)?, None),
+        };
+        let too_noisy =
+            !result.found && threshold.is_some_and(|t| !t.decidable && (result.best.score as f64) < t.min_score);
         self.breakdown.imaging_cycles += now.saturating_sub(since);
         self.breakdown.images += 1;
         let mcyc = self.cfg.budget.cycles(w as u64 * h as u64);
@@ -735,7 +773,8 @@ impl Acquisition {
         let stage = req.stage;
         let view = req.view;
         let side = req.side_nm();
-        let rec = MatchRecord { stage, request: req, result: result.clone(), best_stage_nm: refp, cycle: now };
+        let rec =
+            MatchRecord { stage, request: req, result: result.clone(), best_stage_nm: refp, cycle: now, threshold };
         self.matches.push(rec.clone());
         let until = now + mcyc;
         let next = if !result.found {
@@ -744,10 +783,13 @@ impl Acquisition {
             match stage {
                 Stage::Coarse if attempt + 1 < self.cfg.coarse_attempts => St::Coarse { attempt: attempt + 1 },
                 Stage::Coarse => self.finish(Outcome::NotFound { reasons: self.reasons.clone() }),
+                Stage::Fine if too_noisy && attempt < self.cfg.fine_retries => {
+                    St::Window { centre, side_nm: side, retry: attempt + 1 }
+                }
                 Stage::Fine => {
                     let field = view.fov_um * 1000.0;
                     if side < field * 0.99 {
-                        St::Window { centre, side_nm: (side * self.cfg.grow).min(field) }
+                        St::Window { centre, side_nm: (side * self.cfg.grow).min(field), retry: attempt }
                     } else if self.coarse_rounds > 0 {
                         self.coarse_rounds -= 1;
                         self.coarse_found = None;
@@ -774,7 +816,10 @@ impl Acquisition {
                         }
                     };
                     self.coarse_found = Some(rec);
-                    St::SetView { view: tv, then: Box::new(St::Window { centre: target, side_nm: self.cfg.window_nm }) }
+                    St::SetView {
+                        view: tv,
+                        then: Box::new(St::Window { centre: target, side_nm: self.cfg.window_nm, retry: 0 }),
+                    }
                 }
                 Stage::Fine => {
                     let t = self.cfg.target_field_nm;

@@ -9,7 +9,6 @@ use clap::{Args, ValueEnum};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use scan_experiments::acquire::{self, AcquireRun, AcquireSettings, AcquireSweep, KeptImage, MedMax};
-use scan_firmware::acquire::to_vision;
 use scan_firmware::acquire::{AcquireConfig, Mode, Outcome};
 use sem_sim::Gray16;
 
@@ -98,6 +97,16 @@ pub struct AcquireArgs {
     /// Run the golden model alone instead of the RTL in lockstep with it (allowed for sweeps and single runs).
     #[arg(long)]
     pub golden_only: bool,
+    /// SE detector model: et (cascade + Everhart-Thornley gain noise, the default), et-poor, or ideal (contrast
+    /// readjusted to keep the background level); the templates are rendered with the same detector's model.
+    #[arg(long, default_value = "et", value_parser = crate::cmd_plot::parse_detector)]
+    pub detector: sem_sim::Detector,
+    /// Samples per coarse pixel (a power of two 1 ..= 1024; default: the firmware's, 8).
+    #[arg(long)]
+    pub coarse_avg: Option<u32>,
+    /// Samples per window pixel (a power of two 1 ..= 1024; default: the firmware's, 8).
+    #[arg(long)]
+    pub window_avg: Option<u32>,
     #[arg(long, value_enum, default_value_t = ModeArg::Indirect)]
     pub mode: ModeArg,
     /// Start of the tool's reference point (um, stage frame; negative: --start-um=-100,50), instead of the
@@ -143,7 +152,7 @@ pub struct AcquireArgs {
 
 /// The settings the options describe (every input checked before anything runs or is written).
 pub fn settings_of(a: &AcquireArgs) -> Result<AcquireSettings, Box<dyn Error>> {
-    let mut s = AcquireSettings::new(a.preset.into(), a.seed);
+    let mut s = AcquireSettings::new(a.preset.into(), a.seed).with_detector(a.detector);
     s.golden_only = a.golden_only;
     if a.link == LinkArg::Usb {
         s.link = acquire::Link::Usb(a.board.into());
@@ -162,6 +171,17 @@ pub fn settings_of(a: &AcquireArgs) -> Result<AcquireSettings, Box<dyn Error>> {
             return Err(format!("--coarse-fov-um {v}: allowed {lo} ..= 2000 um").into());
         }
         acq.coarse_view.fov_um = v;
+    }
+    for (opt, v, field) in
+        [("--coarse-avg", a.coarse_avg, &mut acq.coarse_avg), ("--window-avg", a.window_avg, &mut acq.window_avg)]
+    {
+        if let Some(v) = v {
+            let lo = if a.link == LinkArg::Usb { acquire::USB_MIN_AVG } else { 1 };
+            if !(v.is_power_of_two() && (lo..=1024).contains(&v)) {
+                return Err(format!("{opt} {v}: allowed a power of two in {lo} ..= 1024").into());
+            }
+            *field = v;
+        }
     }
     if let Some(n) = a.coarse_pixels {
         if !(16..=4096).contains(&n) {
@@ -210,8 +230,7 @@ pub fn settings_of(a: &AcquireArgs) -> Result<AcquireSettings, Box<dyn Error>> {
 
 /// A template file: readable, greyscale, no larger than the image it is matched in.
 fn load(p: &Path, opt: &str, w: u32, h: u32) -> Result<Gray16, Box<dyn Error>> {
-    let v = scan_vision::load_template(p).map_err(|e| format!("{opt} {}: {e}", p.display()))?;
-    let t = Gray16::from_raw(v.width(), v.height(), v.into_raw()).expect("same size");
+    let t = scan_vision::load_template(p).map_err(|e| format!("{opt} {}: {e}", p.display()))?;
     if t.width() > w || t.height() > h {
         return Err(format!(
             "{opt} {}: template of {} x {} pixels is larger than the {w} x {h} image it is matched in (allowed 1 ..= {w} x 1 ..= {h})",
@@ -398,6 +417,13 @@ fn medmax(m: &MedMax) -> serde_json::Value {
     serde_json::json!({"median": num(m.median), "max": num(m.max), "n": m.n})
 }
 
+/// A derived threshold's numbers (`scan_vision::snr`).
+fn threshold_json(t: scan_vision::Threshold) -> serde_json::Value {
+    serde_json::json!({"noise_lsb": num(t.noise.sigma), "rho": num(t.noise.rho), "snr": num(t.snr),
+        "expected": num(t.expected), "expected_low": num(t.expected_low), "floor": num(t.floor), "n_eff": num(t.n_eff),
+        "min_score": num(t.min_score), "decidable": t.decidable})
+}
+
 fn run_detail(r: &AcquireRun) -> serde_json::Value {
     let t = &r.times;
     serde_json::json!({
@@ -412,7 +438,8 @@ fn run_detail(r: &AcquireRun) -> serde_json::Value {
             "stage": format!("{:?}", m.stage).to_lowercase(), "found": m.result.found,
             "score": m.result.best.score, "ratio": m.result.ratio, "reason": m.result.reason,
             "at_um": xy(m.best_stage_nm.0 / 1000.0, m.best_stage_nm.1 / 1000.0),
-            "pixels": {"width": m.request.plan.width, "height": m.request.plan.height}, "pixel_nm": m.request.pixel_nm()})).collect::<Vec<_>>(),
+            "pixels": {"width": m.request.plan.width, "height": m.request.plan.height}, "pixel_nm": m.request.pixel_nm(),
+            "avg": m.request.plan.avg, "threshold": m.threshold.map(threshold_json)})).collect::<Vec<_>>(),
         "matching_wall_ms": r.driven.matching_wall_ms, "pixdrop": r.driven.pixdrop, "failure": r.failure,
     })
 }
@@ -420,7 +447,7 @@ fn run_detail(r: &AcquireRun) -> serde_json::Value {
 fn run_json(s: &AcquireSettings, r: &AcquireRun) -> serde_json::Value {
     let one = |v: Option<f64>| serde_json::json!({"median": v.map(num), "max": v.map(num)});
     serde_json::json!({
-        "mode": mode_name(s), "preset": s.preset.name(),
+        "mode": mode_name(s), "preset": s.preset.name(), "detector": s.sem.detector.name(),
         "seeds": {"start": r.seed, "end": r.seed + 1}, "success_rate": if r.success { 1.0 } else { 0.0 },
         "false_locks": r.false_lock as u32, "lock_time_ms": one(r.lock_time_ms), "lock_error_nm": one(r.lock_error_nm),
         "run": run_detail(r), "stats": stats_json(&r.stats),
@@ -429,7 +456,7 @@ fn run_json(s: &AcquireSettings, r: &AcquireRun) -> serde_json::Value {
 
 fn sweep_json(s: &AcquireSettings, sw: &AcquireSweep) -> serde_json::Value {
     serde_json::json!({
-        "mode": mode_name(s), "preset": s.preset.name(),
+        "mode": mode_name(s), "preset": s.preset.name(), "detector": s.sem.detector.name(),
         "seeds": {"start": sw.seeds.0, "end": sw.seeds.1}, "runs": sw.runs.len(), "success_rate": sw.success_rate,
         "false_locks": sw.false_locks, "not_found": sw.not_found,
         "lock_time_ms": medmax(&sw.lock_time_ms), "lock_error_nm": medmax(&sw.lock_error_nm),
@@ -453,11 +480,23 @@ fn print_run(s: &AcquireSettings, r: &AcquireRun) {
         r.truth_nm.1 / 1000.0
     );
     for m in &r.driven.matches {
+        let thr = match m.threshold {
+            Some(t) => format!(
+                " (derived min {:.3}{}: expected {:.3}, floor {:.3}, s {:.2})",
+                t.min_score,
+                if t.decidable { "" } else { ", SNR low" },
+                t.expected,
+                t.floor,
+                t.snr
+            ),
+            None => String::new(),
+        };
         println!(
-            "  {:?} image {} x {} at {:.1} nm/pixel: peak NCC {:.3}, ratio {:.2} -> {} at ({:.2}, {:.2}) um",
+            "  {:?} image {} x {} x {} at {:.1} nm/pixel: peak NCC {:.3}{thr}, ratio {:.2} -> {} at ({:.2}, {:.2}) um",
             m.stage,
             m.request.plan.width,
             m.request.plan.height,
+            m.request.plan.avg,
             m.request.pixel_nm(),
             m.result.best.score,
             m.result.ratio,
@@ -615,7 +654,7 @@ fn figures(dir: &Path, s: &AcquireSettings, r: &AcquireRun, zoom: f64) -> Result
         let svg = crate::figure!(&p, size, |root| coarse_figure(&root, k, r, sc));
         out.extend([p, svg]);
         let p = dir.join("acquire_ncc.png");
-        let map = scan_vision::ncc_map(&to_vision(&k.image), &k.template)?;
+        let map = scan_vision::ncc_map(&k.image, &k.template)?;
         let sc = fit(map.width(), map.height(), room, 2.0);
         let size = (fig::WIDTH, (map.height() as f64 * sc) as u32 + 150);
         let svg = crate::figure!(&p, size, |root| ncc_figure(&root, &map, k, sc));

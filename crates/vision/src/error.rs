@@ -15,6 +15,9 @@ pub enum VisionError {
     /// The image is larger than the matcher's working buffers are sized for.
     #[error("image {width} x {height} px is too large: width and height must each be <= {max}")]
     ImageTooLarge { width: u32, height: u32, max: u32 },
+    /// The image is too small for the noise estimate (it needs pixel pairs along both axes).
+    #[error("image {width} x {height} px is too small for the noise estimate: width and height must each be >= {min}")]
+    TooSmallForNoise { width: u32, height: u32, min: u32 },
     /// The image or the template has no pixels.
     #[error("{what} is empty ({width} x {height} px): width and height must both be >= 1")]
     Empty { what: &'static str, width: u32, height: u32 },

@@ -42,6 +42,10 @@
 //! * **Decision**: `found = best.score >= min_score && ratio >= min_ratio`; otherwise `found == false` and
 //!   `reason` says which test failed, with the numbers. Not found is an outcome, never an error or a panic, and
 //!   `best` is still reported (for figures) but must not be used as a lock.
+//! * **Derived thresholds** ([`snr`]): instead of a fixed `min_score`, a caller can derive it from the noise of
+//!   the image at hand ([`estimate_noise`]) and the template's contrast ([`derive_threshold`]): the lower bound
+//!   of the NCC a true target is expected to reach at that SNR, if it is above the noise-only maximum (else the
+//!   image is too noisy for a decision). The firmware's acquisition does this by default.
 //!
 //! # Why the FFT NCC and not imageproc's `match_template`
 //!
@@ -83,10 +87,12 @@
 
 mod error;
 mod ncc;
+pub mod snr;
 
 pub use error::VisionError;
 /// Re-exported so that users build [`Gray16`] images with exactly the `image` version this crate uses.
 pub use image;
+pub use snr::{derive_threshold, estimate_noise, NoiseEstimate, SnrRule, Threshold};
 
 use serde::{Deserialize, Serialize};
 use std::path::Path;
