@@ -271,9 +271,13 @@ pub struct AcquireConfig {
     /// Coarse image: pixels per side (square over the whole DAC range). Default 512 (2.34 um pixels at
     /// 1200 um). Range 16 ..= 4096.
     pub coarse_pixels: u32,
-    /// Samples per coarse pixel. Default 2 (21 ms for 512 x 512 at 25 MSps). Range: a power of two 1 ..= 1024.
+    /// Samples per coarse pixel. Default 8 (84 ms for 512 x 512 at 25 MSps): on the `et` detector the tool's
+    /// signal-to-noise s in the coarse image is 0.5 .. 1.0 at 8 samples (0.4 .. 1.0 at 2, where the detector's
+    /// low-pass also correlates neighbouring pixels, rho 0.4, and raises the noise floor from 0.19 to 0.29;
+    /// `scangen acquire --golden-only --seeds 1..21 --coarse-avg 2|8`). Range: a power of two 1 ..= 1024.
     pub coarse_avg: u32,
-    /// Coarse attempts before giving up; each further one doubles the averaging. Default 2. Range 1 ..= 8.
+    /// Coarse attempts before giving up; each further one doubles the averaging, and the odd ones shift the
+    /// raster by half a pixel (another sampling phase). Default 3. Range 1 ..= 8.
     pub coarse_attempts: u32,
     /// Found / not found in the coarse image. Indirect default: peak NCC >= 0.25, peak-to-second >= 1.2. The
     /// low-magnification image samples the tool's 1 um rim and 8 um jaws with 2.34 um pixels (points along y,
@@ -294,7 +298,8 @@ pub struct AcquireConfig {
     pub window_nm: f64,
     /// Pixel size of the windows (nm; the fine template is drawn at it). Default 62.5 (160 pixels for 10 um).
     pub window_pixel_nm: f64,
-    /// Samples per window pixel. Default 2. Range: a power of two 1 ..= 1024.
+    /// Samples per window pixel. Default 8 (2.6 ms for 160 x 160): the ring's s on `et` is 0.6 .. 0.7 at 8
+    /// (expected NCC 0.45 .. 0.5 against a noise floor of 0.12). Range: a power of two 1 ..= 1024.
     pub window_avg: u32,
     /// Window growth per miss. Default 2. Range > 1 ..= 10.
     pub grow: f64,
@@ -705,7 +710,13 @@ impl Acquisition {
                 St::Coarse { attempt } => {
                     let v = self.cfg.coarse_view;
                     let n = self.cfg.coarse_pixels;
-                    let plan = ImagePlan::new(DacRect::full(), n, n, self.cfg.coarse_avg << attempt);
+                    // Odd attempts shift the raster by half a pixel in x and y: the rows point-sample the tool's
+                    // 1 um rim at 2.34 um pitch, so its noise-free NCC depends on the sampling phase (0.35 ..
+                    // 0.91 over random starts); a second phase rescues a bad one that more averaging cannot.
+                    let full = DacRect::full();
+                    let half = 0.5 * full.x1 / n as f64;
+                    let roi = if attempt % 2 == 1 { DacRect::new(half, half, full.x1, full.y1) } else { full };
+                    let plan = ImagePlan::new(roi, n, n, self.cfg.coarse_avg << attempt);
                     let req = match ImageRequest::new(v, plan, Stage::Coarse) {
                         Ok(r) => r,
                         Err(e) => return Some(Action::Done(self.fail(format!("coarse image: {e}")))),
@@ -985,7 +996,7 @@ mod tests {
         // Actions: coarse view, coarse image, tracking view, one window.
         assert!(matches!(seen[0], Action::SetView(v) if v == c.coarse_view));
         assert!(
-            matches!(&seen[1], Action::Image(r) if r.stage == Stage::Coarse && r.plan.width == 512 && r.plan.avg == 2)
+            matches!(&seen[1], Action::Image(r) if r.stage == Stage::Coarse && r.plan.width == 512 && r.plan.avg == 8)
         );
         assert!(matches!(seen[2], Action::SetView(v) if v == lock.view));
         assert!(matches!(&seen[3], Action::Image(r) if r.stage == Stage::Fine && r.plan.width == 160));
@@ -1009,10 +1020,14 @@ mod tests {
         let mut a = Acquisition::new(c.clone(), ct, ft, c.coarse_view).unwrap();
         let (o, seen, _) = drive(&mut a, &world, 10);
         let Outcome::NotFound { reasons } = o else { panic!("locked on a blank field: {o:?}") };
-        assert_eq!(reasons.len(), 2, "{reasons:?}");
+        assert_eq!(reasons.len(), 3, "{reasons:?}");
         // Already in the coarse view: no view change; two coarse images, the second with twice the averaging.
         let avgs: Vec<u32> = seen.iter().map(|s| if let Action::Image(r) = s { r.plan.avg } else { 0 }).collect();
-        assert_eq!(avgs, vec![2, 4]);
+        assert_eq!(avgs, vec![8, 16, 32]);
+        // The second attempt samples another phase: the raster shifted by half a 32-code pixel.
+        let y0: Vec<f64> =
+            seen.iter().filter_map(|s| if let Action::Image(r) = s { Some(r.plan.roi.y0) } else { None }).collect();
+        assert!(y0[0] == 0.0 && (y0[1] - 16383.0 / 1024.0).abs() < 1e-9 && y0[2] == 0.0, "{y0:?}");
         assert!(a.matches().iter().all(|m| !m.result.found));
     }
 

@@ -36,8 +36,11 @@
 //!
 //! with probability at most p_fa: the noise floor. The threshold is [`Threshold::min_score`] = max(F, E_lo):
 //! above the noise floor (false alarms from noise at most p_fa per image) and consistent with the target's
-//! expected score. When a peak misses it while E_lo < F ([`Threshold::decidable`] false), the image could not
-//! have shown even a worst-phase target reliably: "SNR too low", and the caller takes a new image with more
+//! expected score. When a peak misses it while the image could not have shown even a worst-phase target
+//! reliably ([`Threshold::decidable`] false: E_lo < F at s' = max(s, sd_T / sigma), the larger of the peak
+//! window's SNR and the template's own, so that a window without any target, s = 0, is "not there" rather than
+//! "too noisy" when the template's contrast would have stood out): "SNR too low", and the caller takes a new
+//! image with more
 //! averaging (s^2 grows with the samples per pixel as long as shot noise dominates). Structured look-alikes
 //! (another ring, the distractor) are not noise: the peak-to-second ratio test stays in front of them.
 
@@ -140,7 +143,8 @@ pub fn match_derived(
     let (tw, th) = template.dimensions();
     let (bx, by) = (r.best.x.round().max(0.0) as u32, r.best.y.round().max(0.0) as u32);
     let var_w = window_variance(image, bx, by, tw, th);
-    let t = derive_threshold((tw, th), image.dimensions(), var_w, &noise, rule)?;
+    let var_t = window_variance(template, 0, 0, tw, th);
+    let t = derive_threshold((tw, th), image.dimensions(), var_w, var_t, &noise, rule)?;
     let (score, at) = (r.best.score as f64, (r.best.x, r.best.y));
     r.reason = match t.min_score {
         m if score < m && !t.decidable => Some(format!(
@@ -212,12 +216,13 @@ pub fn window_variance(img: &Gray16, x: u32, y: u32, w: u32, h: u32) -> f64 {
     (s2 / n - (s1 / n).powi(2)).max(0.0)
 }
 
-/// The threshold for matching a `tw x th` template in an image of `image_w x image_h` pixels with `noise`, for
-/// a window of variance `window_var` (module docs).
+/// The threshold for matching a `tw x th` template of variance `template_var` in an image of `image_w x image_h`
+/// pixels with `noise`, for a window of variance `window_var` (module docs).
 pub fn derive_threshold(
     (tw, th): (u32, u32),
     (image_w, image_h): (u32, u32),
     window_var: f64,
+    template_var: f64,
     noise: &NoiseEstimate,
     rule: &SnrRule,
 ) -> Result<Threshold, VisionError> {
@@ -227,12 +232,16 @@ pub fn derive_threshold(
     }
     let n = (tw * th) as f64;
     let var_s = (window_var - noise.sigma * noise.sigma).max(0.0);
-    let snr = if noise.sigma > 0.0 { var_s.sqrt() / noise.sigma } else { f64::INFINITY };
-    let f = if snr.is_finite() { snr / (1.0 + snr * snr).sqrt() } else { 1.0 };
-    let expected = rule.r0 * f;
+    let ratio = |v: f64| if noise.sigma > 0.0 { v.sqrt() / noise.sigma } else { f64::INFINITY };
+    let snr = ratio(var_s);
     let rho = noise.rho.clamp(0.0, RHO_MAX);
     let n_eff = n * (1.0 - rho) / (1.0 + rho);
-    let expected_low = expected - rule.sigmas * (1.0 - expected * expected) / n_eff.sqrt();
+    let low = |s: f64| {
+        let e = rule.r0 * if s.is_finite() { s / (1.0 + s * s).sqrt() } else { 1.0 };
+        (e, e - rule.sigmas * (1.0 - e * e) / n_eff.sqrt())
+    };
+    let (expected, expected_low) = low(snr);
+    let (_, low_decidable) = low(snr.max(ratio(template_var.max(0.0))));
     let positions = ((image_w - tw + 1) as f64) * ((image_h - th + 1) as f64);
     let floor = normal_upper_quantile(rule.p_false_alarm / positions) / n_eff.sqrt();
     Ok(Threshold {
@@ -243,7 +252,7 @@ pub fn derive_threshold(
         floor,
         n_eff,
         min_score: expected_low.max(floor),
-        decidable: expected_low >= floor,
+        decidable: low_decidable >= floor,
     })
 }
 
@@ -313,7 +322,7 @@ mod tests {
         let t = (20, 20);
         let noise = NoiseEstimate { sigma: 100.0, rho: 0.0 };
         let rule = SnrRule { r0: 0.8, p_false_alarm: 0.01, sigmas: 3.0 };
-        let th = derive_threshold(t, (119, 119), 2e4, &noise, &rule).unwrap();
+        let th = derive_threshold(t, (119, 119), 2e4, 0.0, &noise, &rule).unwrap();
         assert!((th.snr - 1.0).abs() < 1e-12);
         let e = 0.8 / 2f64.sqrt();
         assert!((th.expected - e).abs() < 1e-12);
@@ -323,11 +332,14 @@ mod tests {
         assert_eq!(th.min_score, th.expected_low);
         assert!(th.decidable);
         // Correlated noise: fewer independent pixels, higher floor; 4x the noise: no decision.
-        let c = derive_threshold(t, (119, 119), 2e4, &NoiseEstimate { sigma: 100.0, rho: 0.6 }, &rule).unwrap();
+        let c = derive_threshold(t, (119, 119), 2e4, 0.0, &NoiseEstimate { sigma: 100.0, rho: 0.6 }, &rule).unwrap();
         assert!((c.n_eff - 400.0 * 0.4 / 1.6).abs() < 1e-9 && c.floor > th.floor);
-        let low =
-            derive_threshold(t, (119, 119), 1e4 + 160_000.0, &NoiseEstimate { sigma: 400.0, rho: 0.0 }, &rule).unwrap();
+        let n400 = NoiseEstimate { sigma: 400.0, rho: 0.0 };
+        let low = derive_threshold(t, (119, 119), 1e4 + 160_000.0, 0.0, &n400, &rule).unwrap();
         assert!(!low.decidable && low.min_score == low.floor, "{low:?}");
+        // A window without signal in an image where the template's contrast would stand out: decidable.
+        let blank = derive_threshold(t, (119, 119), 160_000.0, 4e6, &n400, &rule).unwrap();
+        assert!(blank.decidable && blank.snr == 0.0 && blank.min_score == blank.floor, "{blank:?}");
         assert!(SnrRule { r0: 1.5, ..rule }.validate().is_err());
     }
 
