@@ -27,10 +27,13 @@ fn image_and_match_ms(s: &AcquireSettings, roi: DacRect, n: u32, avg: u32) -> (f
 
 #[test]
 fn acquisition_from_random_starts_locks_on_the_ring_in_the_modelled_time() {
-    for seed in [3u64, 17, 42] {
-        let s = settings(seed);
+    // Every detector model (the default et first); the thresholds are derived from each image's noise, nothing
+    // is set per detector.
+    for (det, seed) in [("et", 3u64), ("et", 17), ("et", 42), ("et-poor", 3), ("et-poor", 42), ("ideal", 17)] {
+        let s = settings(seed).with_detector(sem_sim::Detector::by_name(det).unwrap());
+        let seed = format!("{det} seed {seed}");
         let r = acquire::run(&s).unwrap();
-        assert!(r.success, "seed {seed}: {:?}", r.failure);
+        assert!(r.success, "{seed}: {:?}", r.failure);
         assert!(!r.false_lock);
         assert_eq!(r.locked_on, Some(LockedOn::Target));
         // The start really is random over the working range (not near the origin for all three).
@@ -61,12 +64,20 @@ fn acquisition_from_random_starts_locks_on_the_ring_in_the_modelled_time() {
                 r.times.imaging_ms + r.times.matching_ms + r.times.zoom_ms + r.times.priming_ms + r.times.other_ms;
             assert!((lock - sum).abs() < 1e-6 && r.times.other_ms >= 0.0 && r.times.other_ms < 0.1, "{:?}", r.times);
         }
-        assert!(r.lock_time_ms.unwrap() <= 300.0, "seed {seed}: {:?}", r.times);
+        // At most every coarse attempt (8, 16, 32 samples per pixel: 7 x 84 ms) and window retakes: the
+        // longest path the firmware can take to a lock, with its budgets, is under 1 s.
+        assert!(r.lock_time_ms.unwrap() <= 1000.0, "{seed}: {:?}", r.times);
         // Error at lock: the first tracked position against the truth. The hand-over from a 62.5 nm-pixel match
-        // is within a quarter pixel; the tracker's noise on the tool's top is about 20 nm (1 sigma, per axis),
-        // so 5 sigma in 2-D bounds it well inside the 600 nm capture range.
-        assert!(r.handover_error_nm.unwrap() < 62.5 / 4.0 * std::f64::consts::SQRT_2, "seed {seed}: {r:?}");
-        assert!(r.lock_error_nm.unwrap() < 5.0 * 20.0 * std::f64::consts::SQRT_2, "seed {seed}");
+        // is within a quarter pixel on every detector; the tracker's noise on the tool's top is about 20 nm
+        // (1 sigma, per axis) on the ideal detector, so 5 sigma in 2-D bounds it there; on et it is several
+        // times that (the tracker's business, not the acquisition's), bounded by the 600 nm capture range that
+        // `success` checks.
+        assert!(r.handover_error_nm.unwrap() < 62.5 / 4.0 * std::f64::consts::SQRT_2, "{seed}: {r:?}");
+        if det == "ideal" {
+            assert!(r.lock_error_nm.unwrap() < 5.0 * 20.0 * std::f64::consts::SQRT_2, "{seed}");
+        }
+        // Every match had a derived threshold at or above its noise floor.
+        assert!(r.driven.matches.iter().all(|m| m.threshold.is_some_and(|t| t.min_score >= t.floor)), "{seed}");
         assert_eq!(r.driven.pixdrop, 0);
     }
 }
@@ -138,7 +149,6 @@ fn a_forced_slip_is_recovered_by_images_and_the_path_finishes() {
     // A 4 um square at 200 um/s (20 ms per edge), image initialisation, a 2 um slip across the first edge at
     // 10 ms path time (mid-edge), towards the field's centre.
     let mut cfg = SquareConfig::new(Preset::Tungsten, 3);
-    cfg.sem = cfg.sem.clone().with_detector(sem_sim::Detector::Ideal);
     cfg.golden_only = true;
     cfg.path = PathSpec::Square { origin_nm: None, side_nm: 4000.0, edge_s: 0.020 };
     cfg.init = Init::image();
@@ -169,7 +179,6 @@ fn a_forced_slip_is_recovered_by_images_and_the_path_finishes() {
 fn truth_runs_do_not_recover() {
     // Without a scene there is nothing to image: a lost pattern ends the run as before.
     let mut cfg = SquareConfig::new(Preset::Tungsten, 3);
-    cfg.sem = cfg.sem.clone().with_detector(sem_sim::Detector::Ideal);
     cfg.golden_only = true;
     cfg.path = PathSpec::Square { origin_nm: None, side_nm: 4000.0, edge_s: 0.020 };
     cfg.slip = Some(Slip { at_s: 0.010, dx_nm: 0.0, dy_nm: 2000.0 });

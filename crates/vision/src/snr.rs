@@ -34,7 +34,10 @@
 //!
 //!   F = z / sqrt(n_eff),   P(Z > z) = p_fa / N      (p_fa = [`SnrRule::p_false_alarm`], a union bound)
 //!
-//! with probability at most p_fa: the noise floor. The threshold is [`Threshold::min_score`] = max(F, E_lo):
+//! with probability at most p_fa: the noise floor. Texture, clutter and the tool's own structure are not white
+//! noise and widen that null distribution: [`match_derived`] takes z times the larger of 1 / sqrt(n_eff) and
+//! the NCC map's own robust spread (1.4826 MAD over all positions; the target covers few of them). The
+//! threshold is [`Threshold::min_score`] = max(F, E_lo):
 //! above the noise floor (false alarms from noise at most p_fa per image) and consistent with the target's
 //! expected score. When a peak misses it while the image could not have shown even a worst-phase target
 //! reliably ([`Threshold::decidable`] false: E_lo < F at s' = max(s, sd_T / sigma), the larger of the peak
@@ -138,13 +141,20 @@ pub fn match_derived(
     cfg: &crate::MatchConfig,
     rule: &SnrRule,
 ) -> Result<(crate::MatchResult, Threshold), VisionError> {
-    let mut r = crate::match_template(image, template, &crate::MatchConfig { min_score: -1.0, ..*cfg })?;
-    let noise = estimate_noise(image)?;
+    let map = crate::ncc_map(image, template)?;
     let (tw, th) = template.dimensions();
+    let mut r = crate::peaks_from_map(&map, tw, th, &crate::MatchConfig { min_score: -1.0, ..*cfg })?;
+    // The map's own spread: texture and clutter are not white, so pure noise may underrate the null's width.
+    let mut v: Vec<f32> = map.as_raw().clone();
+    let k = v.len() / 2;
+    let med = *v.select_nth_unstable_by(k, f32::total_cmp).1;
+    let mut dev: Vec<f32> = v.iter().map(|x| (x - med).abs()).collect();
+    let mad = *dev.select_nth_unstable_by(k, f32::total_cmp).1 as f64;
+    let noise = estimate_noise(image)?;
     let (bx, by) = (r.best.x.round().max(0.0) as u32, r.best.y.round().max(0.0) as u32);
     let var_w = window_variance(image, bx, by, tw, th);
     let var_t = window_variance(template, 0, 0, tw, th);
-    let t = derive_threshold((tw, th), image.dimensions(), var_w, var_t, &noise, rule)?;
+    let t = derive_threshold((tw, th), image.dimensions(), var_w, var_t, 1.4826 * mad, &noise, rule)?;
     let (score, at) = (r.best.score as f64, (r.best.x, r.best.y));
     r.reason = match t.min_score {
         m if score < m && !t.decidable => Some(format!(
@@ -177,6 +187,9 @@ pub struct Threshold {
     pub floor: f64,
     /// n (1 - rho) / (1 + rho).
     pub n_eff: f64,
+    /// The NCC map's robust standard deviation 1.4826 MAD (as given to [`derive_threshold`]): the floor is
+    /// z max(1 / sqrt(n_eff), null_sd).
+    pub null_sd: f64,
     /// max(F, E_lo).
     pub min_score: f64,
     /// E_lo >= F: a target at the worst sampling phase would clear the noise floor.
@@ -217,12 +230,14 @@ pub fn window_variance(img: &Gray16, x: u32, y: u32, w: u32, h: u32) -> f64 {
 }
 
 /// The threshold for matching a `tw x th` template of variance `template_var` in an image of `image_w x image_h`
-/// pixels with `noise`, for a window of variance `window_var` (module docs).
+/// pixels with `noise`, for a window of variance `window_var`, with the NCC's measured null spread `null_sd`
+/// (0: white noise only) (module docs).
 pub fn derive_threshold(
     (tw, th): (u32, u32),
     (image_w, image_h): (u32, u32),
     window_var: f64,
     template_var: f64,
+    null_sd: f64,
     noise: &NoiseEstimate,
     rule: &SnrRule,
 ) -> Result<Threshold, VisionError> {
@@ -243,7 +258,7 @@ pub fn derive_threshold(
     let (expected, expected_low) = low(snr);
     let (_, low_decidable) = low(snr.max(ratio(template_var.max(0.0))));
     let positions = ((image_w - tw + 1) as f64) * ((image_h - th + 1) as f64);
-    let floor = normal_upper_quantile(rule.p_false_alarm / positions) / n_eff.sqrt();
+    let floor = normal_upper_quantile(rule.p_false_alarm / positions) * (1.0 / n_eff.sqrt()).max(null_sd);
     Ok(Threshold {
         noise: *noise,
         snr,
@@ -251,6 +266,7 @@ pub fn derive_threshold(
         expected_low,
         floor,
         n_eff,
+        null_sd,
         min_score: expected_low.max(floor),
         decidable: low_decidable >= floor,
     })
@@ -322,7 +338,7 @@ mod tests {
         let t = (20, 20);
         let noise = NoiseEstimate { sigma: 100.0, rho: 0.0 };
         let rule = SnrRule { r0: 0.8, p_false_alarm: 0.01, sigmas: 3.0 };
-        let th = derive_threshold(t, (119, 119), 2e4, 0.0, &noise, &rule).unwrap();
+        let th = derive_threshold(t, (119, 119), 2e4, 0.0, 0.0, &noise, &rule).unwrap();
         assert!((th.snr - 1.0).abs() < 1e-12);
         let e = 0.8 / 2f64.sqrt();
         assert!((th.expected - e).abs() < 1e-12);
@@ -332,14 +348,18 @@ mod tests {
         assert_eq!(th.min_score, th.expected_low);
         assert!(th.decidable);
         // Correlated noise: fewer independent pixels, higher floor; 4x the noise: no decision.
-        let c = derive_threshold(t, (119, 119), 2e4, 0.0, &NoiseEstimate { sigma: 100.0, rho: 0.6 }, &rule).unwrap();
+        let c =
+            derive_threshold(t, (119, 119), 2e4, 0.0, 0.0, &NoiseEstimate { sigma: 100.0, rho: 0.6 }, &rule).unwrap();
         assert!((c.n_eff - 400.0 * 0.4 / 1.6).abs() < 1e-9 && c.floor > th.floor);
         let n400 = NoiseEstimate { sigma: 400.0, rho: 0.0 };
-        let low = derive_threshold(t, (119, 119), 1e4 + 160_000.0, 0.0, &n400, &rule).unwrap();
+        let low = derive_threshold(t, (119, 119), 1e4 + 160_000.0, 0.0, 0.0, &n400, &rule).unwrap();
         assert!(!low.decidable && low.min_score == low.floor, "{low:?}");
         // A window without signal in an image where the template's contrast would stand out: decidable.
-        let blank = derive_threshold(t, (119, 119), 160_000.0, 4e6, &n400, &rule).unwrap();
+        let blank = derive_threshold(t, (119, 119), 160_000.0, 4e6, 0.0, &n400, &rule).unwrap();
         assert!(blank.decidable && blank.snr == 0.0 && blank.min_score == blank.floor, "{blank:?}");
+        // A measured null spread wider than white noise's 1/sqrt(n) = 0.05 raises the floor to z times it.
+        let wide = derive_threshold(t, (119, 119), 2e4, 0.0, 0.08, &noise, &rule).unwrap();
+        assert!((wide.floor - 4.753424 * 0.08).abs() < 1e-5, "{wide:?}");
         assert!(SnrRule { r0: 1.5, ..rule }.validate().is_err());
     }
 
