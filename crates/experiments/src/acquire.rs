@@ -427,7 +427,7 @@ pub fn run(s: &AcquireSettings) -> Result<AcquireRun, ExpError> {
         let c0 = c.cycle();
         crate::progress::begin("acquisition (simulated ms)", 0);
         let d = drive(c, &mut acq, s.keep_images, &mut |_, now| {
-            if (now - c0) % 25_000 == 0 {
+            if (now - c0).is_multiple_of(25_000) {
                 crate::progress::advance((now - c0) / 25_000);
             }
         })?;

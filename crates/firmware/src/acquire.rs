@@ -279,7 +279,8 @@ pub struct AcquireConfig {
     /// Coarse attempts before giving up; each further one doubles the averaging, and the odd ones shift the
     /// raster by half a pixel (another sampling phase). Default 3. Range 1 ..= 8.
     pub coarse_attempts: u32,
-    /// Found / not found in the coarse image. Indirect default: peak NCC >= 0.25, peak-to-second >= 1.2. The
+    /// Found / not found in the coarse image: `min_ratio` always; `min_score` only without `coarse_rule` (the fixed
+    /// threshold of the ideal-detector calibration). Indirect default: peak NCC >= 0.25, peak-to-second >= 1.2. The
     /// low-magnification image samples the tool's 1 um rim and 8 um jaws with 2.34 um pixels (points along y,
     /// two samples along x), while the template averages each pixel's footprint, so the true tool scores only
     /// 0.28 ... 0.65 (`scangen acquire --golden-only --seeds 0..200`: with min_score 0.5, 24 of 200 starts were
