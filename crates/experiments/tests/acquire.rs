@@ -177,8 +177,11 @@ fn a_forced_slip_is_recovered_by_images_and_the_path_finishes() {
 
 #[test]
 fn truth_runs_do_not_recover() {
-    // Without a scene there is nothing to image: a lost pattern ends the run as before.
+    // Without a scene there is nothing to image: a lost pattern ends the run as before. On the ideal detector,
+    // where this seed's slip is known to lose the ring (no acquisition runs here, so the detector is the
+    // tracker's matter: on et the same slip is not lost at this seed).
     let mut cfg = SquareConfig::new(Preset::Tungsten, 3);
+    cfg.sem = cfg.sem.clone().with_detector(sem_sim::Detector::Ideal);
     cfg.golden_only = true;
     cfg.path = PathSpec::Square { origin_nm: None, side_nm: 4000.0, edge_s: 0.020 };
     cfg.slip = Some(Slip { at_s: 0.010, dx_nm: 0.0, dy_nm: 2000.0 });
