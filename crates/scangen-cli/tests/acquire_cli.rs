@@ -47,7 +47,17 @@ fn golden_run_prints_the_keys_and_writes_the_figures() {
     let lt = j["lock_time_ms"]["median"].as_f64().unwrap();
     assert!(lt > 40.0 && lt <= 300.0, "{lt}");
     assert_eq!(j["lock_time_ms"]["max"], j["lock_time_ms"]["median"]);
-    assert!(j["lock_error_nm"]["max"].as_f64().unwrap() < 100.0);
+    // The default detector is et; there the tracker's first position scatters by about 100 nm (README), so the
+    // bound is the 600 nm capture range; the acquisition's own hand-over is within a quarter of a 62.5 nm pixel.
+    assert_eq!(j["detector"], "et");
+    assert!(j["lock_error_nm"]["max"].as_f64().unwrap() < 600.0);
+    assert!(j["run"]["handover_error_nm"].as_f64().unwrap() < 62.5 / 4.0 * std::f64::consts::SQRT_2, "{j}");
+    // Every match reports the derived threshold it was decided with, at or above its noise floor.
+    for m in j["run"]["matches"].as_array().unwrap() {
+        let t = &m["threshold"];
+        assert!(t["min_score"].as_f64().unwrap() >= t["floor"].as_f64().unwrap(), "{m}");
+        assert_eq!(m["avg"], 8, "{m}");
+    }
     let bd = &j["run"]["breakdown_ms"];
     let sum: f64 = ["imaging", "matching", "zoom", "priming", "other"].iter().map(|k| bd[k].as_f64().unwrap()).sum();
     assert!((sum - lt).abs() < 1e-6, "{bd} vs {lt}");
@@ -112,6 +122,9 @@ fn fields_of_view_and_regions_out_of_range_name_the_value_and_the_range() {
     rejected(&["acquire", "--start-um", "600,0"], &out, &["--start-um 600,0", "+-500 um"]);
     rejected(&["acquire", "--coarse-pixels", "8"], &out, &["--coarse-pixels 8", "16 ..= 4096"]);
     rejected(&["acquire", "--seeds", "5..5"], &out, &["5..5", "A < B"]);
+    rejected(&["acquire", "--coarse-avg", "3"], &out, &["--coarse-avg 3", "a power of two in 1 ..= 1024"]);
+    rejected(&["acquire", "--window-avg", "2048"], &out, &["--window-avg 2048", "a power of two in 1 ..= 1024"]);
+    rejected(&["acquire", "--detector", "foo"], &out, &["unknown detector `foo`", "et, et-poor, ideal"]);
     rejected(&["square", "--start-um", "1,2"], &out, &["--init image"]);
     rejected(&["square", "--init", "image", "--start-um=-501,0"], &out, &["--start-um -501,0", "+-500 um"]);
 }
