@@ -56,22 +56,23 @@
 //! of a failed match is kept for figures but never used. Errors ([`AcquireError`]) are bad settings, a template
 //! that does not fit the image, or an image of the wrong size.
 
-use scan_vision::{match_template, MatchConfig, MatchResult};
+use scan_vision::snr::match_derived;
+use scan_vision::{match_template, MatchConfig, MatchResult, SnrRule, Threshold};
 
-/// The project's 16-bit images (those [`crate::imaging`] assembles and `sem_sim` renders).
+/// The project's 16-bit images (those [`crate::imaging`] assembles and `sem_sim` renders); `scan-vision` matches
+/// the same type (one `image` version in the workspace), so images go to the matcher without a copy.
 pub use crate::imaging::Gray16;
-/// The image type of `scan-vision`: the same `image` 0.25 buffer as [`Gray16`] since the workspace uses one
-/// `image` version; [`to_vision`] is the (copying) boundary between firmware and matcher.
-pub type VisionImage = scan_vision::Gray16;
-
-/// The same pixels as `scan-vision`'s image type.
-pub fn to_vision(img: &Gray16) -> VisionImage {
-    VisionImage::from_raw(img.width(), img.height(), img.as_raw().clone()).expect("same size")
-}
 
 use crate::config::{SettingsError, CLOCK_HZ};
 use crate::coords::{Calibration, CalibrationError};
 use crate::imaging::{DacRect, ImageError, ImagePlan, PlannedImage, ROI_MAX};
+
+/// Noise-free NCC of the default tool template against the coarse image at the worst sampling phase seen,
+/// rounded down: the lowest over the starts of `cargo test --release -p scan-experiments --test acquire
+/// stated_r0_is_the_noise_free_floor` (noise-free SEM: no shot or amplifier noise, no texture).
+pub const R0_COARSE: f64 = 0.35;
+/// The same for the ring template in the windows.
+pub const R0_FINE: f64 = 0.85;
 
 /// DAC codes per axis (14 bits).
 pub const DAC_CODES: f64 = 16384.0;
@@ -270,11 +271,16 @@ pub struct AcquireConfig {
     /// Coarse image: pixels per side (square over the whole DAC range). Default 512 (2.34 um pixels at
     /// 1200 um). Range 16 ..= 4096.
     pub coarse_pixels: u32,
-    /// Samples per coarse pixel. Default 2 (21 ms for 512 x 512 at 25 MSps). Range: a power of two 1 ..= 1024.
+    /// Samples per coarse pixel. Default 8 (84 ms for 512 x 512 at 25 MSps): on the `et` detector the tool's
+    /// signal-to-noise s in the coarse image is 0.5 .. 1.0 at 8 samples (0.4 .. 1.0 at 2, where the detector's
+    /// low-pass also correlates neighbouring pixels, rho 0.4, and raises the noise floor from 0.19 to 0.29;
+    /// `scangen acquire --golden-only --seeds 1..21 --coarse-avg 2|8`). Range: a power of two 1 ..= 1024.
     pub coarse_avg: u32,
-    /// Coarse attempts before giving up; each further one doubles the averaging. Default 2. Range 1 ..= 8.
+    /// Coarse attempts before giving up; each further one doubles the averaging, and the odd ones shift the
+    /// raster by half a pixel (another sampling phase). Default 3. Range 1 ..= 8.
     pub coarse_attempts: u32,
-    /// Found / not found in the coarse image. Indirect default: peak NCC >= 0.25, peak-to-second >= 1.2. The
+    /// Found / not found in the coarse image: `min_ratio` always; `min_score` only without `coarse_rule` (the fixed
+    /// threshold of the ideal-detector calibration). Indirect default: peak NCC >= 0.25, peak-to-second >= 1.2. The
     /// low-magnification image samples the tool's 1 um rim and 8 um jaws with 2.34 um pixels (points along y,
     /// two samples along x), while the template averages each pixel's footprint, so the true tool scores only
     /// 0.28 ... 0.65 (`scangen acquire --golden-only --seeds 0..200`: with min_score 0.5, 24 of 200 starts were
@@ -293,11 +299,24 @@ pub struct AcquireConfig {
     pub window_nm: f64,
     /// Pixel size of the windows (nm; the fine template is drawn at it). Default 62.5 (160 pixels for 10 um).
     pub window_pixel_nm: f64,
-    /// Samples per window pixel. Default 2. Range: a power of two 1 ..= 1024.
+    /// Samples per window pixel. Default 8 (2.6 ms for 160 x 160): the ring's s on `et` is 0.6 .. 0.7 at 8
+    /// (expected NCC 0.45 .. 0.5 against a noise floor of 0.12). Range: a power of two 1 ..= 1024.
     pub window_avg: u32,
     /// Window growth per miss. Default 2. Range > 1 ..= 10.
     pub grow: f64,
     pub fine_match: MatchConfig,
+    /// Coarse match threshold derived from each image's own noise and the template's contrast
+    /// ([`scan_vision::snr`]: the lower 3-sigma bound of the true target's expected NCC, if it clears the
+    /// noise-only maximum; otherwise "SNR too low" and the next attempt doubles the averaging). None: the fixed
+    /// `coarse_match.min_score`. `coarse_match.min_ratio` applies either way. Default: r0 0.35, p_fa 0.01, 3
+    /// sigma (r0: the lowest noise-free NCC of the tool, [`R0_COARSE`]).
+    pub coarse_rule: Option<SnrRule>,
+    /// The same for the windows (default r0 [`R0_FINE`]). None: the fixed `fine_match.min_score`.
+    pub fine_rule: Option<SnrRule>,
+    /// A window whose SNR is too low for a decision is retaken at twice the averaging, at most this many times
+    /// per acquisition (the raised averaging is kept when the window then grows). Default 2. Range 0 ..= 6,
+    /// window_avg 2^fine_retries <= 1024.
+    pub fine_retries: u32,
     /// Settle time the firmware waits after a view change (ms). Default 20 (the simulated SEM's
     /// `fov_settle_ms`). Range 0 ..= 10000.
     pub settle_ms: f64,
@@ -319,16 +338,19 @@ impl AcquireConfig {
             mode: Mode::Indirect { offset_nm: (35_000.0, 9_000.0) },
             coarse_view: View { fov_um: 1200.0, centre_nm: (0.0, 0.0) },
             coarse_pixels: 512,
-            coarse_avg: 2,
-            coarse_attempts: 2,
+            coarse_avg: 8,
+            coarse_attempts: 3,
             coarse_match: MatchConfig { min_score: 0.25, min_ratio: 1.2, exclusion_px: 0 },
             track_fov_um: 20.0,
             target_field_nm: (0.0, 0.0),
             window_nm: 10_000.0,
             window_pixel_nm: 62.5,
-            window_avg: 2,
+            window_avg: 8,
             grow: 2.0,
             fine_match: MatchConfig { min_score: 0.5, min_ratio: 1.1, exclusion_px: 0 },
+            coarse_rule: Some(SnrRule { r0: R0_COARSE, p_false_alarm: 0.01, sigmas: 3.0 }),
+            fine_rule: Some(SnrRule { r0: R0_FINE, p_false_alarm: 0.01, sigmas: 3.0 }),
+            fine_retries: 2,
             settle_ms: 20.0,
             budget: MatchBudget::default(),
             tracker_alpha: 0.4,
@@ -437,6 +459,14 @@ impl AcquireConfig {
         if !(b.per_mpixel_ms.is_finite() && (0.0..=100_000.0).contains(&b.per_mpixel_ms)) {
             return Err(bad("budget.per_mpixel_ms", b.per_mpixel_ms, "0 ..= 100000 ms"));
         }
+        if self.fine_retries > 6 || (self.window_avg as u64) << self.fine_retries > 1024 {
+            return Err(bad("fine_retries", self.fine_retries, "0 ..= 6 with window_avg 2^fine_retries <= 1024"));
+        }
+        for (f, r) in [("coarse_rule", &self.coarse_rule), ("fine_rule", &self.fine_rule)] {
+            if let Some(r) = r {
+                r.validate().map_err(|e| bad(f, e, "r0 in (0, 1], p_false_alarm in (0, 0.5], sigmas in [0, 10]"))?;
+            }
+        }
         self.coarse_match.validate().map_err(|e| bad("coarse_match", e, "min_score in [-1, 1], min_ratio >= 1"))?;
         self.fine_match.validate().map_err(|e| bad("fine_match", e, "min_score in [-1, 1], min_ratio >= 1"))?;
         Ok(())
@@ -470,6 +500,9 @@ pub struct MatchRecord {
     pub best_stage_nm: (f64, f64),
     /// Cycle at which the image was handed back.
     pub cycle: u64,
+    /// The derived threshold and the numbers behind it (None: the fixed `min_score` of the stage's
+    /// [`MatchConfig`]).
+    pub threshold: Option<Threshold>,
 }
 
 /// A found target.
@@ -514,10 +547,11 @@ enum St {
     Coarse {
         attempt: u32,
     },
-    /// Emit a window of side `side_nm` centred on stage `centre`.
+    /// Emit a window of side `side_nm` centred on stage `centre`, at window_avg 2^retry samples per pixel.
     Window {
         centre: (f64, f64),
         side_nm: f64,
+        retry: u32,
     },
     /// An image is being acquired.
     Awaiting {
@@ -533,8 +567,8 @@ enum St {
 #[derive(Clone, Debug)]
 pub struct Acquisition {
     cfg: AcquireConfig,
-    coarse_template: VisionImage,
-    fine_template: VisionImage,
+    coarse_template: Gray16,
+    fine_template: Gray16,
     state: St,
     /// The view the microscope is in (as this firmware last set it, or as it was given).
     view: View,
@@ -570,8 +604,8 @@ impl Acquisition {
         };
         Ok(Acquisition {
             cfg,
-            coarse_template: to_vision(&coarse_template),
-            fine_template: to_vision(&fine_template),
+            coarse_template,
+            fine_template,
             state,
             view: current,
             track_view: None,
@@ -599,7 +633,7 @@ impl Acquisition {
         let mut a = Acquisition::new(cfg, coarse_template, fine_template, track)?;
         a.track_view = Some(track);
         a.recovery = true;
-        a.state = St::Window { centre: track.field_to_stage(last_field_nm), side_nm: a.cfg.window_nm };
+        a.state = St::Window { centre: track.field_to_stage(last_field_nm), side_nm: a.cfg.window_nm, retry: 0 };
         Ok(a)
     }
 
@@ -608,7 +642,7 @@ impl Acquisition {
     }
 
     /// The coarse and the fine template.
-    pub fn templates(&self) -> (&VisionImage, &VisionImage) {
+    pub fn templates(&self) -> (&Gray16, &Gray16) {
         (&self.coarse_template, &self.fine_template)
     }
 
@@ -677,7 +711,13 @@ impl Acquisition {
                 St::Coarse { attempt } => {
                     let v = self.cfg.coarse_view;
                     let n = self.cfg.coarse_pixels;
-                    let plan = ImagePlan::new(DacRect::full(), n, n, self.cfg.coarse_avg << attempt);
+                    // Odd attempts shift the raster by half a pixel in x and y: the rows point-sample the tool's
+                    // 1 um rim at 2.34 um pitch, so its noise-free NCC depends on the sampling phase (0.35 ..
+                    // 0.91 over random starts); a second phase rescues a bad one that more averaging cannot.
+                    let full = DacRect::full();
+                    let half = 0.5 * full.x1 / n as f64;
+                    let roi = if attempt % 2 == 1 { DacRect::new(half, half, full.x1, full.y1) } else { full };
+                    let plan = ImagePlan::new(roi, n, n, self.cfg.coarse_avg << attempt);
                     let req = match ImageRequest::new(v, plan, Stage::Coarse) {
                         Ok(r) => r,
                         Err(e) => return Some(Action::Done(self.fail(format!("coarse image: {e}")))),
@@ -685,7 +725,7 @@ impl Acquisition {
                     self.state = St::Awaiting { req: req.clone(), since: now, attempt, centre: v.centre_nm };
                     return Some(Action::Image(req));
                 }
-                St::Window { centre, side_nm } => {
+                St::Window { centre, side_nm, retry } => {
                     let v = self.view;
                     let field = v.fov_um * 1000.0;
                     let px = self.cfg.window_pixel_nm;
@@ -695,12 +735,13 @@ impl Acquisition {
                     let (cx, cy) = v.stage_to_dac(centre);
                     let place = |c: f64| (c - side / 2.0).clamp(0.0, ROI_MAX - side);
                     let (x0, y0) = (place(cx), place(cy));
-                    let plan = ImagePlan::new(DacRect::new(x0, y0, x0 + side, y0 + side), n, n, self.cfg.window_avg);
+                    let plan =
+                        ImagePlan::new(DacRect::new(x0, y0, x0 + side, y0 + side), n, n, self.cfg.window_avg << retry);
                     let req = match ImageRequest::new(v, plan, Stage::Fine) {
                         Ok(r) => r,
                         Err(e) => return Some(Action::Done(self.fail(format!("window image: {e}")))),
                     };
-                    self.state = St::Awaiting { req: req.clone(), since: now, attempt: 0, centre };
+                    self.state = St::Awaiting { req: req.clone(), since: now, attempt: retry, centre };
                     return Some(Action::Image(req));
                 }
                 s @ St::Awaiting { .. } => {
@@ -721,11 +762,20 @@ impl Acquisition {
         if img.width() != w || img.height() != h {
             return Err(AcquireError::ImageSize { got_w: img.width(), got_h: img.height(), want_w: w, want_h: h });
         }
-        let (tpl, mc) = match req.stage {
-            Stage::Coarse => (&self.coarse_template, &self.cfg.coarse_match),
-            Stage::Fine => (&self.fine_template, &self.cfg.fine_match),
+        let (tpl, mc, rule) = match req.stage {
+            Stage::Coarse => (&self.coarse_template, &self.cfg.coarse_match, &self.cfg.coarse_rule),
+            Stage::Fine => (&self.fine_template, &self.cfg.fine_match, &self.cfg.fine_rule),
         };
-        let result = match_template(&to_vision(img), tpl, mc)?;
+        // The threshold: derived from this image's noise and the best peak's window, or the fixed one.
+        let (result, threshold) = match rule {
+            Some(r) => {
+                let (m, t) = match_derived(img, tpl, mc, r)?;
+                (m, Some(t))
+            }
+            None => (match_template(img, tpl, mc)?, None),
+        };
+        let too_noisy =
+            !result.found && threshold.is_some_and(|t| !t.decidable && (result.best.score as f64) < t.min_score);
         self.breakdown.imaging_cycles += now.saturating_sub(since);
         self.breakdown.images += 1;
         let mcyc = self.cfg.budget.cycles(w as u64 * h as u64);
@@ -735,7 +785,8 @@ impl Acquisition {
         let stage = req.stage;
         let view = req.view;
         let side = req.side_nm();
-        let rec = MatchRecord { stage, request: req, result: result.clone(), best_stage_nm: refp, cycle: now };
+        let rec =
+            MatchRecord { stage, request: req, result: result.clone(), best_stage_nm: refp, cycle: now, threshold };
         self.matches.push(rec.clone());
         let until = now + mcyc;
         let next = if !result.found {
@@ -744,10 +795,13 @@ impl Acquisition {
             match stage {
                 Stage::Coarse if attempt + 1 < self.cfg.coarse_attempts => St::Coarse { attempt: attempt + 1 },
                 Stage::Coarse => self.finish(Outcome::NotFound { reasons: self.reasons.clone() }),
+                Stage::Fine if too_noisy && attempt < self.cfg.fine_retries => {
+                    St::Window { centre, side_nm: side, retry: attempt + 1 }
+                }
                 Stage::Fine => {
                     let field = view.fov_um * 1000.0;
                     if side < field * 0.99 {
-                        St::Window { centre, side_nm: (side * self.cfg.grow).min(field) }
+                        St::Window { centre, side_nm: (side * self.cfg.grow).min(field), retry: attempt }
                     } else if self.coarse_rounds > 0 {
                         self.coarse_rounds -= 1;
                         self.coarse_found = None;
@@ -774,7 +828,10 @@ impl Acquisition {
                         }
                     };
                     self.coarse_found = Some(rec);
-                    St::SetView { view: tv, then: Box::new(St::Window { centre: target, side_nm: self.cfg.window_nm }) }
+                    St::SetView {
+                        view: tv,
+                        then: Box::new(St::Window { centre: target, side_nm: self.cfg.window_nm, retry: 0 }),
+                    }
                 }
                 Stage::Fine => {
                     let t = self.cfg.target_field_nm;
@@ -940,7 +997,7 @@ mod tests {
         // Actions: coarse view, coarse image, tracking view, one window.
         assert!(matches!(seen[0], Action::SetView(v) if v == c.coarse_view));
         assert!(
-            matches!(&seen[1], Action::Image(r) if r.stage == Stage::Coarse && r.plan.width == 512 && r.plan.avg == 2)
+            matches!(&seen[1], Action::Image(r) if r.stage == Stage::Coarse && r.plan.width == 512 && r.plan.avg == 8)
         );
         assert!(matches!(seen[2], Action::SetView(v) if v == lock.view));
         assert!(matches!(&seen[3], Action::Image(r) if r.stage == Stage::Fine && r.plan.width == 160));
@@ -964,10 +1021,14 @@ mod tests {
         let mut a = Acquisition::new(c.clone(), ct, ft, c.coarse_view).unwrap();
         let (o, seen, _) = drive(&mut a, &world, 10);
         let Outcome::NotFound { reasons } = o else { panic!("locked on a blank field: {o:?}") };
-        assert_eq!(reasons.len(), 2, "{reasons:?}");
+        assert_eq!(reasons.len(), 3, "{reasons:?}");
         // Already in the coarse view: no view change; two coarse images, the second with twice the averaging.
         let avgs: Vec<u32> = seen.iter().map(|s| if let Action::Image(r) = s { r.plan.avg } else { 0 }).collect();
-        assert_eq!(avgs, vec![2, 4]);
+        assert_eq!(avgs, vec![8, 16, 32]);
+        // The second attempt samples another phase: the raster shifted by half a 32-code pixel.
+        let y0: Vec<f64> =
+            seen.iter().filter_map(|s| if let Action::Image(r) = s { Some(r.plan.roi.y0) } else { None }).collect();
+        assert!(y0[0] == 0.0 && (y0[1] - 16383.0 / 1024.0).abs() < 1e-9 && y0[2] == 0.0, "{y0:?}");
         assert!(a.matches().iter().all(|m| !m.result.found));
     }
 
