@@ -422,12 +422,19 @@ pub fn mean_std(v: &[f64]) -> (f64, f64) {
     (m, var.sqrt())
 }
 
-/// The simulated SEM as the firmware's CRLB detector model.
+/// The simulated SEM as the firmware's detector model (CRLB, refinement templates). Positions are in the field
+/// frame of [`calibration_of`] (nm from the view centre, what the firmware's calibration gives for a DAC code);
+/// the SEM's specimen is in stage coordinates, so the view centre is added (0 in the truth runs, the acquired view
+/// in image runs: before, a template taken after the acquisition's view shift showed the specimen beside the ring,
+/// and every line of `scangen square --init image` fell back to the CoG).
 pub struct SemModel<'a>(pub &'a Sem);
 
 impl scan_firmware::DetectorModel for SemModel<'_> {
     fn mean_at(&self, beam_nm: nalgebra::Point2<f64>) -> f64 {
-        self.0.expected_signal_at(beam_nm.x, beam_nm.y)
+        // Field -> stage: the same DAC code in both frames (Sem::dac_to_nm / Sem::dac_to_stage_nm).
+        let (sx, sy) = self.0.dac_to_stage_nm(0.0, 0.0);
+        let f0 = self.0.dac_to_nm(0.0);
+        self.0.expected_signal_at(beam_nm.x + (sx - f0), beam_nm.y + (sy - f0))
     }
     fn covariance(&self, mean: f64, lag: u32) -> f64 {
         self.0.noise_covariance(mean, lag)

@@ -140,6 +140,10 @@ impl TrackerConfig {
             if !(m > 0.0 && m < 1.0) {
                 return Err(bad("refine.min_match", m, "0 < min_match < 1 (of the template's contrast)"));
             }
+            let sm = t.strong_match;
+            if !(sm.is_finite() && sm >= m) {
+                return Err(bad("refine.strong_match", sm, format!(">= refine.min_match ({m}), finite")));
+            }
         }
         Ok(())
     }
@@ -209,6 +213,10 @@ mod tests {
         ] {
             let refine = Some(crate::refine::RefineTemplate { max_disagree_px: d_px, min_match: m, ..t.clone() });
             cases.push((TrackerConfig { refine, ..d() }, field));
+        }
+        for sm in [0.2, f64::NAN, f64::INFINITY] {
+            let refine = Some(crate::refine::RefineTemplate { strong_match: sm, ..t.clone() });
+            cases.push((TrackerConfig { refine, ..d() }, "refine.strong_match"));
         }
         for (c, field) in cases {
             let e = c.validate(&cal()).unwrap_err();

@@ -15,7 +15,12 @@
 //! # When the CoG is used instead ([`Fallback`])
 //! Not refined by the hardware (EN off, or A < K: "too short a dwell"), the best candidate at the edge of the
 //! search (the pattern may lie beyond it), a singular fit (too few pixels under the template), an offset outside the linear range (|delta| > 1 pixel), or the refined and the CoG positions more
-//! than `max_disagree_px` apart (a deviating shape or a cut-off pattern that the template does not describe).
+//! than `max_disagree_px` apart while the fit's contrast is below `strong_match` (a deviating shape or a cut-off
+//! pattern that the template does not describe). A strong match (contrast >= `strong_match`, default 0.6 of the
+//! template's) inside the search is kept whatever the CoG says: on a noisy detector the thresholded CoG is the
+//! worse estimator by far (`et`, the ring on the tool's top of `scangen square --init image`: 3 of 458 lines had
+//! the CoG 17 pixels, 240 nm, from a fit with full contrast, and falling back to it put 283 nm spikes into the
+//! square's deviation).
 //!
 //! # When the pattern is lost ([`Fallback::NoMatch`])
 //! The fitted contrast relative to the template's, `b sf` (1 when the line shows the pattern as the template was
@@ -44,7 +49,7 @@ pub enum Fallback {
     Singular,
     /// The Gauss-Newton step is larger than one pixel.
     OutOfLinearRange { delta: f64 },
-    /// The refined position is more than `max_disagree_px` from the CoG.
+    /// The refined position is more than `max_disagree_px` from the CoG and the match is not strong.
     Disagrees { refined: f64, cog: f64 },
     /// The fitted contrast relative to the template's is below `min_match`: the line does not show the pattern.
     /// Not a fallback: the tracker reports the pattern lost.
@@ -70,7 +75,14 @@ pub struct RefineTemplate {
     /// Smallest fitted contrast relative to the template's (0 < min_match < 1) that counts as the pattern; below
     /// it the pattern is lost ([`Fallback::NoMatch`]). [`DEFAULT_MIN_MATCH`] unless set.
     pub min_match: f64,
+    /// Fitted contrast (relative to the template's) from which the fit is kept even when the CoG disagrees
+    /// (>= `min_match`; above about 2, never: the CoG always has its veto). [`DEFAULT_STRONG_MATCH`] unless set.
+    pub strong_match: f64,
 }
+
+/// Default `strong_match`: 0.6 of the template's contrast, 4 sigma below the fit's 0.98 +- 0.10 at 5-10 pA on `et`
+/// (module doc), far above the no-pattern 0 +- 0.1.
+pub const DEFAULT_STRONG_MATCH: f64 = 0.6;
 
 /// Noise-free pixel means of a line and their derivative with respect to the pattern's displacement along `axis`
 /// (LSB per nm), with the pattern moved by `theta_nm` from where the model has it: the same sampling as
@@ -125,7 +137,15 @@ impl RefineTemplate {
         let q = |x: f64| x.round().clamp(-32768.0, 32767.0) as i16;
         let template = phi.iter().zip(&dphi).map(|(&f, &g)| (q(f * sf), q(g * sg))).collect();
         let config = RefineConfig::new(candidates, base, template)?;
-        Ok(RefineTemplate { config, c0, sf, sg, max_disagree_px, min_match: DEFAULT_MIN_MATCH })
+        Ok(RefineTemplate {
+            config,
+            c0,
+            sf,
+            sg,
+            max_disagree_px,
+            min_match: DEFAULT_MIN_MATCH,
+            strong_match: DEFAULT_STRONG_MATCH,
+        })
     }
 
     /// The refined position (pixel coordinate, like the CoG's) of a line of `n` pixels from the unit's sums, or
@@ -174,7 +194,7 @@ impl RefineTemplate {
             return Err(Fallback::OutOfLinearRange { delta });
         }
         let refined = self.c0 + rs.k as f64 + delta;
-        if (refined - cog_px).abs() > self.max_disagree_px {
+        if contrast_rel < self.strong_match && (refined - cog_px).abs() > self.max_disagree_px {
             return Err(Fallback::Disagrees { refined, cog: cog_px });
         }
         Ok(refined)
@@ -326,7 +346,10 @@ mod tests {
         let rs = refine_sums_of_pixels(&p, &t.config);
         assert_eq!(t.estimate(256, &RefineSums { ok: false, ..rs }, 128.0), Err(Fallback::NotRefined));
         assert_eq!(t.estimate(256, &RefineSums { k: 2, ..rs }, 128.0), Err(Fallback::AtSearchEdge { k: 2 }));
-        assert!(matches!(t.estimate(256, &rs, 140.0), Err(Fallback::Disagrees { .. })));
+        // A CoG 12 pixels away: vetoes a weak match (strong_match above the fit's contrast of 1), not a strong one.
+        let weak = RefineTemplate { strong_match: 1.5, ..t.clone() };
+        assert!(matches!(weak.estimate(256, &rs, 140.0), Err(Fallback::Disagrees { .. })));
+        assert!((t.estimate(256, &rs, 140.0).unwrap() - 128.0).abs() < 0.05);
         // A flat line, an inverted pattern: no position (no match, or k* on the search edge where the CoG decides).
         let no_match = |r: Result<f64, Fallback>| matches!(r, Err(Fallback::NoMatch { .. }));
         let flat = vec![3000u16; 256];
