@@ -538,13 +538,19 @@ fn print_run(s: &AcquireSettings, r: &AcquireRun) {
     match s.link {
         acquire::Link::Direct => println!("{}", stats_lines(&r.stats)),
         acquire::Link::Usb(b) => println!(
-            "  core: inside the {} board over the USB link, {} cycles ({:.3} s simulated) in {:.2} s wall; not compared \
-             cycle by cycle (the board binding does not show the core's ports; its packets are checked against the \
-             golden core in crates/scan-host/tests)",
+            "  core: inside the {} board over the USB link, {} cycles ({:.3} s simulated) in {:.2} s wall; {}",
             b.name(),
             r.stats.cycles,
             r.stats.cycles as f64 * 40e-9,
-            r.stats.wall_s
+            r.stats.wall_s,
+            if r.stats.lockstep {
+                format!(
+                    "the board's core in lockstep with the golden model on every clock: {} mismatching cycles",
+                    r.stats.mismatching_cycles
+                )
+            } else {
+                "not compared cycle by cycle (this board's binding does not show the core's ports)".to_string()
+            }
         ),
     }
 }
