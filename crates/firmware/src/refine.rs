@@ -14,9 +14,10 @@
 //!
 //! # When the CoG is used instead ([`Fallback`])
 //! Not refined by the hardware (EN off, or A < K: "too short a dwell"), the best candidate at the edge of the
-//! search (the pattern may lie beyond it), a singular fit (too few pixels under the template), an offset outside the linear range (|delta| > 1 pixel), or the refined and the CoG positions more
-//! than `max_disagree_px` apart while the fit's contrast is below `strong_match` (a deviating shape or a cut-off
-//! pattern that the template does not describe). A strong match (contrast >= `strong_match`, default 0.6 of the
+//! search (the pattern may lie beyond it), a singular fit (too few pixels under the template), an offset outside
+//! the linear range (|delta| > 1 pixel), or the refined and the CoG positions more than `max_disagree_px` apart
+//! while the fit's contrast is below `strong_match` (a deviating shape or a cut-off pattern that the template does
+//! not describe). A strong match (contrast >= `strong_match`, default 0.6 of the
 //! template's) inside the search is kept whatever the CoG says: on a noisy detector the thresholded CoG is the
 //! worse estimator by far (`et`, the ring on the tool's top of `scangen square --init image`: 3 of 458 lines had
 //! the CoG 17 pixels, 240 nm, from a fit with full contrast, and falling back to it put 283 nm spikes into the
