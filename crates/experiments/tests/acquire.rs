@@ -222,3 +222,19 @@ fn stated_r0_is_the_noise_free_floor() {
     assert!(R0_COARSE <= coarse && R0_COARSE >= coarse - 0.1, "R0_COARSE {R0_COARSE} vs lowest {coarse:.3}");
     assert!(R0_FINE <= fine && R0_FINE >= fine - 0.1, "R0_FINE {R0_FINE} vs lowest {fine:.3}");
 }
+
+/// The main job's set-up (`make run`: `square --init image`, seed 1, `et`, the refined estimator), golden model:
+/// after the acquisition's view shift the refinement template must come from where the ring is in the field
+/// (`rig::SemModel` maps the firmware's field frame to the SEM's stage frame). With the template taken beside the
+/// ring every line fell back to the CoG: 84 / 67 nm noise at rest, 482 nm max deviation.
+#[test]
+fn image_runs_track_with_the_refinement_on_the_realistic_detector() {
+    let mut cfg = SquareConfig::new(Preset::Tungsten, 1);
+    cfg.golden_only = true;
+    cfg.init = Init::image();
+    let r = square::run(&cfg).unwrap();
+    assert!(r.lost.is_empty(), "{:?}", r.lost);
+    let (nx, ny) = r.rest_noise_nm;
+    assert!(nx < 3.0 && ny < 3.0, "noise at rest {nx:.1} / {ny:.1} nm: the CoG's, not the fit's");
+    assert!(r.deviation_true.max_nm < 60.0, "max deviation {:.1} nm", r.deviation_true.max_nm);
+}
