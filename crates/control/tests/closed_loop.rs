@@ -107,6 +107,21 @@ struct Measured {
     saturated: bool,
 }
 
+impl Measured {
+    /// Scores the robot's position `x` at path time `tau`: deviation from the polyline, tracking error, and the
+    /// deviation within an edge (5 ms after its corner to 2 ms before the next).
+    fn score(&mut self, path: &Path, x: (f64, f64), tau: f64) {
+        let sp = path.set_point(tau).position_nm;
+        let dev = path.distance_to_polyline_nm(x);
+        self.path_dev = self.path_dev.max(dev);
+        self.track_err = self.track_err.max((sp.0 - x.0).hypot(sp.1 - x.1));
+        let into_edge = tau.rem_euclid(EDGE);
+        if tau > 0.0 && tau < path.duration_s() && (0.005..=EDGE - 0.002).contains(&into_edge) {
+            self.edge_dev = self.edge_dev.max(dev);
+        }
+    }
+}
+
 /// Drives the square from the origin, path time 0 at `t0`; tracking updates at k T with the robot's exact
 /// position; the deviation is evaluated every 10 us.
 fn drive_square(robot_cfg: RobotConfig, ctl_cfg: ControllerConfig, seed: u64, t0: f64) -> Measured {
@@ -123,16 +138,7 @@ fn drive_square(robot_cfg: RobotConfig, ctl_cfg: ControllerConfig, seed: u64, t0
             for j in 1..=sub {
                 let t = (k - 1) as f64 * T + j as f64 * T / sub as f64;
                 robot.advance_to(t).unwrap();
-                let x = robot.position_nm();
-                let tau = t - t0;
-                let sp = path.set_point(tau).position_nm;
-                let dev = path.distance_to_polyline_nm(x);
-                m.path_dev = m.path_dev.max(dev);
-                m.track_err = m.track_err.max((sp.0 - x.0).hypot(sp.1 - x.1));
-                let into_edge = tau.rem_euclid(EDGE);
-                if tau > 0.0 && tau < path.duration_s() && (0.005..=EDGE - 0.002).contains(&into_edge) {
-                    m.edge_dev = m.edge_dev.max(dev);
-                }
+                m.score(&path, robot.position_nm(), t - t0);
             }
         }
         let out = ctl.update(tk, robot.position_nm()).unwrap();
@@ -343,16 +349,7 @@ fn drive_square_compensated(robot_cfg: RobotConfig, ctl_cfg: ControllerConfig, s
                 let t = (k - 1) as f64 * T + j as f64 * T / sub as f64;
                 give(&mut robot, &mut knots, t);
                 robot.advance_to(t).unwrap();
-                let x = robot.position_nm();
-                let tau = t - t0;
-                let sp = path.set_point(tau).position_nm;
-                let dev = path.distance_to_polyline_nm(x);
-                m.path_dev = m.path_dev.max(dev);
-                m.track_err = m.track_err.max((sp.0 - x.0).hypot(sp.1 - x.1));
-                let into_edge = tau.rem_euclid(EDGE);
-                if tau > 0.0 && tau < path.duration_s() && (0.005..=EDGE - 0.002).contains(&into_edge) {
-                    m.edge_dev = m.edge_dev.max(dev);
-                }
+                m.score(&path, robot.position_nm(), t - t0);
             }
         }
         give(&mut robot, &mut knots, tk);
