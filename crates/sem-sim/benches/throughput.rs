@@ -17,6 +17,9 @@
 //! * `sem workcell`: the tungsten preset looking at the work-cell scene ([`sem_sim::SemConfig::workcell`]) at a
 //!   20 um field centred on the tool's first ring, the same line pair through that ring: the cost of the scene
 //!   (tool outline, rings on it, grid look-up, texture) for tracking; its ratio to the default is printed.
+//!
+//! Each row ends with `codes`, the wrapping sum of every code the source returned: a change that is meant to
+//! make the simulator faster without changing its seeded output must leave it equal.
 
 use std::hint::black_box;
 use std::time::Instant;
@@ -93,45 +96,46 @@ fn main() {
     println!("rates in M samples/s per wall second and per CPU second of the benchmark thread (the CPU-time figure");
     println!("is the one-core speed when the machine is shared); ratios use the CPU-time rates where available");
 
-    let mut results: Vec<(&str, f64, Option<f64>, u64)> = Vec::new();
-    let (w, c, _) = run(&mut HashSource(1), &codes, n);
-    results.push(("hash (baseline)", w, c, 0));
+    let mut results: Vec<(&str, f64, Option<f64>, u64, u64)> = Vec::new();
+    let (w, c, h) = run(&mut HashSource(1), &codes, n);
+    results.push(("hash (baseline)", w, c, 0, h));
     let quiet_cfg = SemConfig { shot_noise: false, amplifier_noise_lsb: 0.0, ..SemConfig::tungsten() };
     let mut quiet = Sem::new(quiet_cfg, 1).expect("valid");
-    let (w, c, _) = run(&mut quiet, &codes, n);
-    results.push(("sem tungsten, noise off", w, c, quiet.clipped_samples()));
+    let (w, c, h) = run(&mut quiet, &codes, n);
+    results.push(("sem tungsten, noise off", w, c, quiet.clipped_samples(), h));
     let mut sem = tungsten;
-    let (w, c, _) = run(&mut sem, &codes, n);
-    results.push(("sem tungsten (default)", w, c, sem.clipped_samples()));
+    let (w, c, h) = run(&mut sem, &codes, n);
+    results.push(("sem tungsten (default)", w, c, sem.clipped_samples(), h));
     let mut ideal = Sem::new(SemConfig::ideal(), 1).expect("valid");
-    let (w, c, _) = run(&mut ideal, &codes, n);
-    results.push(("sem ideal detector", w, c, ideal.clipped_samples()));
+    let (w, c, h) = run(&mut ideal, &codes, n);
+    results.push(("sem ideal detector", w, c, ideal.clipped_samples(), h));
     let mut noisy = Sem::new(SemConfig::noisy(), 1).expect("valid");
-    let (w, c, _) = run(&mut noisy, &codes, n);
-    results.push(("sem noisy", w, c, noisy.clipped_samples()));
+    let (w, c, h) = run(&mut noisy, &codes, n);
+    results.push(("sem noisy", w, c, noisy.clipped_samples(), h));
     let mut clean = Sem::new(SemConfig::clean(), 1).expect("valid");
-    let (w, c, _) = run(&mut clean, &codes, n);
-    results.push(("sem clean", w, c, clean.clipped_samples()));
+    let (w, c, h) = run(&mut clean, &codes, n);
+    results.push(("sem clean", w, c, clean.clipped_samples(), h));
     let mut cell = Sem::new(SemConfig { fov_settle_ms: 0.0, ..SemConfig::workcell() }, 1).expect("valid");
     let ring = cell.pattern_positions_nm()[0];
     cell.set_field_of_view_um(20.0).expect("valid");
     cell.set_view_centre_nm(ring.0, ring.1).expect("valid");
-    let (w, c, _) = run(&mut cell, &codes, n);
-    results.push(("sem workcell (tool ring)", w, c, cell.clipped_samples()));
+    let (w, c, h) = run(&mut cell, &codes, n);
+    results.push(("sem workcell (tool ring)", w, c, cell.clipped_samples(), h));
 
-    let best = |r: &(&str, f64, Option<f64>, u64)| r.2.unwrap_or(r.1);
+    let best = |r: &(&str, f64, Option<f64>, u64, u64)| r.2.unwrap_or(r.1);
     let hash = best(&results[0]);
     let quiet_rate = best(&results[1]);
     for r in &results {
         let cpu = r.2.map(|c| format!("{:8.2}", c / 1e6)).unwrap_or_else(|| "     n/a".into());
         println!(
-            "{:<26} wall {:8.2}  cpu {}   ratio to hash {:.4}  to noise-off {:.3}  clipped {}",
+            "{:<26} wall {:8.2}  cpu {}   ratio to hash {:.4}  to noise-off {:.3}  clipped {:<6} codes {:016x}",
             r.0,
             r.1 / 1e6,
             cpu,
             best(r) / hash,
             best(r) / quiet_rate,
-            r.3
+            r.3,
+            r.4
         );
     }
     let t = &results[2];

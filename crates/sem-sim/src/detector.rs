@@ -328,11 +328,18 @@ impl CompoundTable {
         Some(CompoundTable { levels, entries })
     }
 
-    /// One compound count for per-primary mean `m` (0 <= m <= [`COMPOUND_MAX_M`]; the caller checks).
+    /// One compound count for per-primary mean `m`, or `None` (no draw made) unless 0 <= m <=
+    /// [`COMPOUND_MAX_M`] (the caller then draws the two stages).
     #[inline(always)]
-    pub(crate) fn sample<R: rand::RngCore + ?Sized>(&self, rng: &mut R, m: f64) -> u32 {
+    pub(crate) fn sample<R: rand::RngCore + ?Sized>(&self, rng: &mut R, m: f64) -> Option<u32> {
+        // A predictable branch instead of a clamp on the sample's dependency chain (a saturating conversion adds
+        // a min, a max and a NaN test to it).
+        if !(0.0..=COMPOUND_MAX_M).contains(&m) {
+            return None;
+        }
         let t = m * (1.0 / COMPOUND_STEP);
-        let j = t as i32 as usize;
+        // SAFETY: 0 <= t <= COMPOUND_MAX_M / COMPOUND_STEP = 512 (checked above, NaN excluded), in u32's range.
+        let j = unsafe { t.to_int_unchecked::<u32>() } as usize;
         let frac = t - j as f64;
         // First draw: the mixture's coin (53 bits); second: the alias column (high 32 bits) and keep coin (low 32).
         let coin = (rng.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64);
@@ -341,11 +348,9 @@ impl CompoundTable {
         let r2 = rng.next_u64();
         let i = (((r2 >> 32) * len as u64) >> 32) as usize;
         let e = self.entries[off as usize + i];
-        if (r2 as u32) < e.keep {
-            i as u32
-        } else {
-            e.alias
-        }
+        // The keep coin is data-random: a select, not a branch (a mispredicted branch per sample cost more than
+        // the rest of the draw).
+        Some(std::hint::select_unpredictable((r2 as u32) < e.keep, i as u32, e.alias))
     }
 }
 
@@ -450,7 +455,7 @@ mod tests {
             let n = 400_000;
             let (mut s, mut s2) = (0.0, 0.0);
             for _ in 0..n {
-                let d = t.sample(&mut rng, m) as f64;
+                let d = t.sample(&mut rng, m).expect("m in the table's range") as f64;
                 s += d;
                 s2 += d * d;
             }

@@ -130,7 +130,9 @@ impl PoissonSampler {
             return 0;
         }
         let t = lambda * (1.0 / LEVEL_STEP);
-        let j = t as i32 as usize; // floor: 0 < t <= 512
+        // SAFETY: 0 < t <= 512 (lambda in (0, TABLE_MAX_MEAN], NaN excluded above), in u32's range; truncation
+        // is floor.
+        let j = unsafe { t.to_int_unchecked::<u32>() } as usize;
         let delta = lambda - j as f64 * LEVEL_STEP;
         let k0 = self.table_sample(rng, j);
         // Poisson(delta): the arrivals of a unit-rate Poisson process in the next `delta` of its time axis.
@@ -152,11 +154,7 @@ impl PoissonSampler {
         let r = rng.next_u64();
         let i = (((r >> 32) * len as u64) >> 32) as usize;
         let e = self.t.entries[off as usize + i];
-        if (r as u32) < e.keep {
-            i as u32
-        } else {
-            e.alias
-        }
+        std::hint::select_unpredictable((r as u32) < e.keep, i as u32, e.alias)
     }
 
     fn log_factorial(&self, k: u64) -> f64 {

@@ -7,7 +7,7 @@ use crate::config::{
     alpha_of, check_detector_gain, check_pose, check_unit, pose_ok, ConfigError, SemConfig, CODES, CODE_MAX,
     QUANTISATION_VARIANCE_LSB2, SAMPLE_PERIOD_NS,
 };
-use crate::detector::{CompoundTable, Detector, PulseSum, COMPOUND_MAX_M};
+use crate::detector::{CompoundTable, Detector, PulseSum};
 use crate::error::check_range;
 use crate::law4;
 use crate::poisson::PoissonSampler;
@@ -36,7 +36,7 @@ struct Settle {
 }
 
 /// The cascade detector's samplers: the compound count's tables (per-primary means up to
-/// [`COMPOUND_MAX_M`]), else primaries then detected counts (two Poisson draws; the primaries' sampler keeps its
+/// [`crate::detector::COMPOUND_MAX_M`]), else primaries then detected counts (two Poisson draws; the primaries' sampler keeps its
 /// own fractional-part process), and the pulse-height sum.
 #[derive(Clone, Debug)]
 struct Cascade {
@@ -678,9 +678,9 @@ impl Sem {
             // The compound count of detected electrons (table, or primaries then detected electrons given the
             // primaries), then their summed pulse heights.
             let m = lambda * c.inv_primaries;
-            let d = match &c.table {
-                Some(t) if m <= COMPOUND_MAX_M => t.sample(&mut self.rng, m),
-                _ => {
+            let d = match c.table.as_ref().and_then(|t| t.sample(&mut self.rng, m)) {
+                Some(d) => d,
+                None => {
                     let np = c.primaries.sample(&mut self.rng, self.primaries);
                     if np == 0 {
                         0
@@ -699,17 +699,19 @@ impl Sem {
             let n: f64 = StandardNormal.sample(&mut self.rng);
             p += self.cfg.amplifier_noise_lsb * n;
         }
-        // Round to nearest (halves up) and clip; (p + 0.5) as u16 truncates, which is floor for p >= -0.5.
-        if p < -0.5 {
-            self.clipped_low += 1;
-            self.clip_flag = true;
-            0
+        // Round to nearest (halves up) and clip; truncating p + 0.5 is floor for p >= -0.5.
+        if p >= -0.5 && p < CODE_MAX as f64 + 0.5 {
+            // SAFETY: 0 <= p + 0.5 < 16384 (NaN fails the test), in u16's range.
+            unsafe { (p + 0.5).to_int_unchecked::<u16>() }
         } else if p >= CODE_MAX as f64 + 0.5 {
             self.clipped_high += 1;
             self.clip_flag = true;
             CODE_MAX
         } else {
-            (p + 0.5) as i32 as u16 // -0.5 <= p < 16383.5: truncation is floor
+            // below -0.5 (or NaN, which no finite configuration produces)
+            self.clipped_low += 1;
+            self.clip_flag = true;
+            0
         }
     }
 }

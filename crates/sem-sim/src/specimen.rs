@@ -437,8 +437,10 @@ pub(crate) struct ProfileTable {
 impl ProfileTable {
     #[inline(always)]
     pub(crate) fn lookup(&self, d: f64) -> f64 {
-        let t = ((d - self.d0) * self.inv_step).clamp(0.0, self.last);
-        let i = t as i32 as usize; // 0 <= t <= last < 2^31
+        // max then min (not clamp): a NaN d gives 0, not NaN.
+        let t = ((d - self.d0) * self.inv_step).max(0.0).min(self.last);
+        // SAFETY: 0 <= t <= last < 2^31 (the tables are far shorter), in u32's range; not NaN (max above).
+        let i = unsafe { t.to_int_unchecked::<u32>() } as usize;
         let f = t - i as f64;
         // i + 1 <= last + 1 < len
         let v0 = self.values[i] as f64;
