@@ -7,7 +7,7 @@ use scan_iface::{AdcSource, Outputs, ScanCoreModel};
 
 use crate::coverage::Coverage;
 use crate::driver::Driver;
-use crate::lockstep::{Lockstep, OverlapLockstep, Report, RunInfo, Unchecked};
+use crate::lockstep::{LeadLockstep, Lockstep, OverlapLockstep, Piped, Report, RunInfo, Unchecked};
 use crate::source::SyntheticSource;
 use crate::stimulus::{RandomStream, StreamConfig};
 
@@ -107,38 +107,43 @@ impl<S: AdcSource, D: ScanCoreModel, R: ScanCoreModel> Cosim<S, D, R> {
     }
 }
 
-/// A driver feeding the overlapped lockstep ([`OverlapLockstep`]): the device on this thread, the reference
-/// and the compare on a second one. The same driving API as [`Cosim`]; the mismatch count lags until
-/// [`OverlapCosim::sync`] or [`OverlapCosim::finish`].
-pub struct OverlapCosim<S: AdcSource, D: ScanCoreModel = RtlCore, R: ScanCoreModel + Send + 'static = Golden> {
-    pub ls: OverlapLockstep<D, R>,
+/// A driver feeding an overlapped lockstep ([`Piped`]: [`OverlapLockstep`], the device on this thread and the
+/// reference and compare on a second one, or [`LeadLockstep`], the reference here and the device and compare
+/// there). The same driving API as [`Cosim`]; the mismatch count lags until [`OverlapCosim::sync`] or
+/// [`OverlapCosim::finish`].
+pub struct OverlapCosim<S: AdcSource, L: Piped = OverlapLockstep<RtlCore, Golden>> {
+    pub ls: L,
     pub drv: Driver<S>,
     prev: Outputs,
 }
 
-impl<S: AdcSource> OverlapCosim<S, RtlCore, Golden> {
+impl<S: AdcSource> OverlapCosim<S, OverlapLockstep<RtlCore, Golden>> {
     /// The Verilated RTL against the golden model (on a second thread), after one reset edge.
     pub fn rtl_vs_golden(source: S, info: RunInfo) -> Self {
         let rtl = RtlCore::new().expect("rtl-sim layout");
-        OverlapCosim::new(rtl, Golden::new(), source, info)
+        OverlapCosim::new(OverlapLockstep::new(rtl, Golden::new(), info.clone()), source, info)
     }
 }
 
-impl<S: AdcSource, D: ScanCoreModel, R: ScanCoreModel + Send + 'static> OverlapCosim<S, D, R> {
-    /// Wire up and apply one reset edge (edge 0).
-    pub fn new(dut: D, reference: R, source: S, info: RunInfo) -> Self {
-        let seed = info.seed;
-        let mut c = OverlapCosim {
-            ls: OverlapLockstep::new(dut, reference, info),
-            drv: Driver::new(source, seed),
-            prev: Outputs::default(),
-        };
+impl<S: AdcSource> OverlapCosim<S, LeadLockstep<RtlCore, Golden>> {
+    /// The golden model leading the environment, the Verilated RTL and the compare on a second thread, after
+    /// one reset edge.
+    pub fn golden_leads_rtl(source: S, info: RunInfo) -> Self {
+        let rtl = RtlCore::new().expect("rtl-sim layout");
+        OverlapCosim::new(LeadLockstep::new(rtl, Golden::new(), info.clone()), source, info)
+    }
+}
+
+impl<S: AdcSource, L: Piped> OverlapCosim<S, L> {
+    /// Wire up and apply one reset edge (edge 0); `info` is the run's (its seed seeds the driver).
+    pub fn new(ls: L, source: S, info: RunInfo) -> Self {
+        let mut c = OverlapCosim { ls, drv: Driver::new(source, info.seed), prev: Outputs::default() };
         c.drv.push_reset(0);
         c.step();
         c
     }
 
-    /// One edge. Returns the device's outputs after it.
+    /// One edge. Returns the outputs of the model on this thread after it.
     #[inline]
     pub fn step(&mut self) -> Outputs {
         let i = self.drv.inputs(&self.prev);

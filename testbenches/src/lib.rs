@@ -26,7 +26,7 @@ pub use cosim::{
     RandomRunStats,
 };
 pub use coverage::Coverage;
-pub use lockstep::{Lockstep, Mismatch, Mode, OverlapLockstep, Report, RunInfo, Unchecked};
+pub use lockstep::{LeadLockstep, Lockstep, Mismatch, Mode, OverlapLockstep, Piped, Report, RunInfo, Unchecked};
 
 /// The seed of a test: `SCAN_SEED` from the environment if set (to replay a failure), else `default`.
 pub fn seed_or(default: u64) -> u64 {

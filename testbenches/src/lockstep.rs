@@ -14,7 +14,7 @@ use scan_iface::{Inputs, Outputs, ScanCoreModel, INPUT_PORTS, OUTPUT_PORTS};
 
 pub mod overlap;
 pub mod window;
-pub use overlap::{Mode, OverlapLockstep};
+pub use overlap::{LeadLockstep, Mode, OverlapLockstep, Piped};
 pub use window::{WaveSummary, Windows, WINDOW};
 
 /// 64-bit words of [`Outputs`].

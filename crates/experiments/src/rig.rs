@@ -8,7 +8,7 @@ use scan_firmware::{Event, FirmwareError, Tracker};
 use scan_golden::Golden;
 use scan_iface::{HwTask, Outputs, Pixel, ResultRecord, ScanCoreModel, REG_DELAY};
 use scan_testbench::driver::RegWrite;
-use scan_testbench::{Cosim, Mode, OverlapCosim, Report, RunInfo, Unchecked};
+use scan_testbench::{Cosim, Mode, OverlapCosim, Piped, Report, RunInfo, Unchecked};
 use sem_sim::{ConfigError, Sem, SemConfig};
 
 /// Why an experiment could not run (as opposed to what it measured).
@@ -252,7 +252,7 @@ impl<D: ScanCoreModel, R: ScanCoreModel> CoreLoop for Cosim<Sem, D, R> {
     core_loop_impl!(Cosim, self => self.ls.mismatching_cycles());
 }
 
-impl CoreLoop for OverlapCosim<Sem, RtlCore, Golden> {
+impl<L: Piped> CoreLoop for OverlapCosim<Sem, L> {
     // The checker runs behind the stepping thread: wait for it to reach the current cycle first.
     core_loop_impl!(OverlapCosim, self => {
         self.ls.sync();
@@ -274,25 +274,38 @@ pub fn with_core<T>(
         c.ls.set_vcd_dir(None);
         program_delay(&mut c, delay)?;
         f(&mut c)
-    } else if lockstep_mode() == Mode::Overlap {
-        let mut c: OverlapCosim<Sem, RtlCore, Golden> = OverlapCosim::rtl_vs_golden(sem, info);
-        program_delay(&mut c, delay)?;
-        f(&mut c)
     } else {
-        let mut c: Cosim<Sem, RtlCore, Golden> = Cosim::rtl_vs_golden(sem, info);
-        program_delay(&mut c, delay)?;
-        f(&mut c)
+        match lockstep_mode() {
+            Mode::Lead => {
+                let mut c = OverlapCosim::golden_leads_rtl(sem, info);
+                program_delay(&mut c, delay)?;
+                f(&mut c)
+            }
+            Mode::Overlap => {
+                let mut c = OverlapCosim::rtl_vs_golden(sem, info);
+                program_delay(&mut c, delay)?;
+                f(&mut c)
+            }
+            Mode::Single | Mode::Auto => {
+                let mut c: Cosim<Sem, RtlCore, Golden> = Cosim::rtl_vs_golden(sem, info);
+                program_delay(&mut c, delay)?;
+                f(&mut c)
+            }
+        }
     }
 }
 
-/// How the experiments run the RTL-golden lockstep: `SCAN_LOCKSTEP` = `single` (one thread), `overlap` (golden
-/// model and compare on a second thread) or `auto` (the default: overlap when the machine has two hardware
-/// threads). Results are identical; only the speed differs. An unknown value panics with the allowed ones.
-/// [`set_lockstep_mode`] overrides it for the whole process (the benchmark measures both modes in one run).
+/// How the experiments run the RTL-golden lockstep (never [`Mode::Auto`]): `SCAN_LOCKSTEP` = `single` (one
+/// thread), `overlap` (RTL with the SEM and firmware, golden model and compare on a second thread), `lead`
+/// (golden model with the SEM and firmware, RTL and compare on a second thread) or `auto` (the default: `lead`
+/// when the machine has two hardware threads, else `single`). Results are identical; only the speed differs.
+/// An unknown value panics with the allowed ones. [`set_lockstep_mode`] overrides it for the whole process (the
+/// benchmark measures every mode in one run).
 pub fn lockstep_mode() -> Mode {
     match MODE_OVERRIDE.load(std::sync::atomic::Ordering::Relaxed) {
         1 => Mode::Single,
         2 => Mode::Overlap,
+        3 => Mode::Lead,
         _ => Mode::from_env().unwrap_or_else(|e| panic!("{e}")).resolve(),
     }
 }
@@ -304,7 +317,8 @@ pub fn set_lockstep_mode(mode: Option<Mode>) {
     let v = match mode.map(Mode::resolve) {
         None => 0,
         Some(Mode::Single) => 1,
-        Some(_) => 2,
+        Some(Mode::Overlap) => 2,
+        Some(Mode::Lead | Mode::Auto) => 3,
     };
     MODE_OVERRIDE.store(v, std::sync::atomic::Ordering::Relaxed);
 }

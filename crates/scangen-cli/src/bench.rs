@@ -1,6 +1,6 @@
 //! `scangen bench`: lockstep speed against the practical ceiling, a plain C++ Verilator main loop over the same
 //! RTL and the same input trace, all measured in the same run, plus the closed loop of the track experiment
-//! (simulated SEM + firmware + lockstep) in both lockstep modes. Each row has a short `id` (the JSON key).
+//! (simulated SEM + firmware + lockstep) in each lockstep mode. Each row has a short `id` (the JSON key).
 
 use std::time::Instant;
 
@@ -14,7 +14,7 @@ use scan_iface::{Inputs, Outputs, ScanCoreModel};
 use scan_testbench::driver::Driver;
 use scan_testbench::source::SyntheticSource;
 use scan_testbench::stimulus::{RandomStream, StreamConfig};
-use scan_testbench::{drive_random, Cosim, Lockstep, Mode, OverlapLockstep, RunInfo};
+use scan_testbench::{drive_random, Cosim, LeadLockstep, Lockstep, Mode, OverlapLockstep, RunInfo};
 
 #[derive(Args)]
 pub struct BenchArgs {
@@ -218,6 +218,20 @@ pub fn run(a: BenchArgs) -> Result<i32, Box<dyn std::error::Error>> {
             }),
         ),
         (
+            "lockstep_lead",
+            "lockstep, golden leads, RTL + compare on a second thread",
+            Box::new(move || {
+                let mut ls = LeadLockstep::with_batch(RtlCore::new()?, Golden::new(), RunInfo::default(), batch)?;
+                ls.set_vcd_dir(None);
+                timed(|| {
+                    replay(tr, n, |i| {
+                        ls.step(i);
+                    });
+                    (n, ls.finish().mismatching_cycles)
+                })
+            }),
+        ),
+        (
             "stimulus_lockstep",
             "random stimulus + synthetic ADC + lockstep",
             Box::new(move || {
@@ -236,9 +250,14 @@ pub fn run(a: BenchArgs) -> Result<i32, Box<dyn std::error::Error>> {
             Box::new(move || track_loop(n, seed, Mode::Single)),
         ),
         (
-            "closed_loop",
-            "closed loop (track): SEM + firmware + overlapped lockstep",
+            "closed_loop_overlap",
+            "closed loop: SEM + firmware + RTL; golden on 2nd thread",
             Box::new(move || track_loop(n, seed, Mode::Overlap)),
+        ),
+        (
+            "closed_loop",
+            "closed loop: SEM + firmware + golden; RTL on 2nd thread",
+            Box::new(move || track_loop(n, seed, Mode::Lead)),
         ),
     ];
     // Progress in measured loops; no steady tick, so the bar is drawn only between measurements and no drawing
@@ -296,7 +315,10 @@ pub fn run(a: BenchArgs) -> Result<i32, Box<dyn std::error::Error>> {
                 cpu_rate(r) / cpp_cpu_rate
             );
         }
-        println!("cycles/s: wall clock; /cpu-s: per CPU second of the calling thread (overlap: its second thread not counted)");
+        println!(
+            "cycles/s: wall clock; /cpu-s: per CPU second of the calling thread (overlap and lead: the second \
+             thread not counted, so for lead rows, where the RTL runs there, only the wall clock is the loop's speed)"
+        );
         if mism != 0 {
             println!("WARNING: {mism} mismatching cycles during the bench");
         }

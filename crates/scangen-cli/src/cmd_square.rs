@@ -254,6 +254,10 @@ impl SquareObserver for Watch {
     fn wake_at(&self) -> Option<u64> {
         self.vcd.as_ref().filter(|_| self.tracing).map(|(_, until)| *until)
     }
+
+    fn wants_rtl(&self) -> bool {
+        self.vcd.is_some()
+    }
 }
 
 pub fn run(a: SquareArgs) -> Result<i32, Box<dyn Error>> {

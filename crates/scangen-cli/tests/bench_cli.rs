@@ -24,8 +24,10 @@ fn bench_json_has_every_row_with_rate_and_ratio() {
             "golden",
             "lockstep",
             "lockstep_overlap",
+            "lockstep_lead",
             "stimulus_lockstep",
             "closed_loop_single",
+            "closed_loop_overlap",
             "closed_loop"
         ]
     );
@@ -40,7 +42,9 @@ fn bench_json_has_every_row_with_rate_and_ratio() {
         assert!((rate - cycles as f64 / r["seconds"].as_f64().unwrap()).abs() <= 1e-6 * rate, "{r}");
     }
     // The closed loops run the track experiment: at least 1 ms (25 000 cycles) of simulated time.
-    assert!(rows[7]["cycles"].as_u64().unwrap() >= 25_000);
+    for r in &rows[7..] {
+        assert!(r["cycles"].as_u64().unwrap() >= 25_000, "{r}");
+    }
 }
 
 #[test]

@@ -53,20 +53,10 @@ fn cosim_single_and_covered_seed_ranges() {
 fn scan_and_bench() {
     validated("scan", &["scan", "--mode", "both", "--n", "16"]);
     let j = validated("bench", &["bench", "--cycles", "1000", "--trace", "1000", "--reps", "1"]);
-    let ids: Vec<&str> = j["rows"].as_array().unwrap().iter().map(|r| r["id"].as_str().unwrap()).collect();
-    assert_eq!(
-        ids,
-        [
-            "plain_cpp",
-            "rtl",
-            "golden",
-            "lockstep",
-            "lockstep_overlap",
-            "stimulus_lockstep",
-            "closed_loop_single",
-            "closed_loop"
-        ]
-    );
+    // The ids are the schema's (validated); their order and completeness are `tests/bench_cli.rs`'s to check.
+    let ids: std::collections::BTreeSet<&str> =
+        j["rows"].as_array().unwrap().iter().map(|r| r["id"].as_str().unwrap()).collect();
+    assert_eq!(ids.len(), j["rows"].as_array().unwrap().len(), "one row per id");
 }
 
 #[test]

@@ -1,19 +1,27 @@
-//! The overlapped lockstep: the device under test (the RTL) runs on the calling thread, the reference model and
-//! the comparison run on a second thread, fed through a bounded queue of batches of per-cycle inputs and
-//! device outputs.
+//! The overlapped locksteps: one model runs on the calling thread, the other model and the comparison on a
+//! second thread, fed through a bounded queue of batches of per-cycle inputs and the first model's outputs.
+//! Two directions:
 //!
-//! The checking side is an ordinary [`Lockstep`] whose device is a [`Recorded`] model that replays the outputs the
-//! real device produced, so mismatch collection, cycle numbers, the [`Report`] and the bounded mismatch waveform
-//! windows are exactly those of the single-thread lockstep: a mismatch still reports its exact cycle.
+//! * [`OverlapLockstep`]: the device under test (the RTL) on the calling thread, the reference (the golden model)
+//!   and the compare on the second; the environment sees the device's outputs.
+//! * [`LeadLockstep`]: the reference on the calling thread, the device and the compare on the second; the
+//!   environment sees the reference's outputs (equal to the device's on every port until a mismatch, which is
+//!   reported). Faster when the environment costs much (the experiments' SEM and firmware): the Verilated
+//!   model then runs alone on its core. [`Mode::Auto`] picks it.
 //!
-//! Bounds: at most [`QUEUE_BATCHES`] full batches wait in the queue (the device blocks when the checker is that
-//! far behind), plus the one being filled and the one being checked, each of [`BATCH`] cycles; the buffers are
-//! recycled, so memory does not grow with run length.
+//! The checking side is an ordinary [`Lockstep`] one of whose models is a [`Recorded`] model that replays the
+//! outputs the calling thread's model produced, so mismatch collection, cycle numbers, the [`Report`] and the
+//! bounded mismatch waveform windows are exactly those of the single-thread lockstep: a mismatch still reports
+//! its exact cycle.
 //!
-//! Results lag: [`OverlapLockstep::mismatching_cycles`] counts what the checker has finished so far;
-//! [`OverlapLockstep::sync`] waits for everything stepped so far, and [`OverlapLockstep::finish`] always does.
-//! Use the single-thread [`Lockstep`] where the reference must be read in step with the device (the coverage
-//! monitor reads the golden model's probe) or where no second core is free (see [`Mode`]).
+//! Bounds: at most [`QUEUE_BATCHES`] full batches wait in the queue (the calling thread blocks when the checker
+//! is that far behind), plus the one being filled and the one being checked, each of [`BATCH`] cycles; the
+//! buffers are recycled, so memory does not grow with run length.
+//!
+//! Results lag: `mismatching_cycles` counts what the checker has finished so far; `sync` waits for everything
+//! stepped so far, and `finish` always does. Use the single-thread [`Lockstep`] where both models must be read
+//! in step (the coverage monitor reads the golden model's probe) or where no second core is free (see
+//! [`Mode`]).
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -38,14 +46,16 @@ pub const QUEUE_BATCHES: usize = 8;
 pub enum Mode {
     /// Both models and the compare on the calling thread.
     Single,
-    /// Reference model and compare on a second thread ([`OverlapLockstep`]).
+    /// Device on the calling thread, reference model and compare on a second thread ([`OverlapLockstep`]).
     Overlap,
-    /// [`Mode::Overlap`] if the machine has at least two hardware threads, else [`Mode::Single`].
+    /// Reference model on the calling thread, device and compare on a second thread ([`LeadLockstep`]).
+    Lead,
+    /// [`Mode::Lead`] if the machine has at least two hardware threads, else [`Mode::Single`].
     Auto,
 }
 
 impl Mode {
-    /// The mode from `SCAN_LOCKSTEP` (`single`, `overlap` or `auto`; unset: `auto`). An unknown value is an
+    /// The mode from `SCAN_LOCKSTEP` (`single`, `overlap`, `lead` or `auto`; unset: `auto`). An unknown value is an
     /// error naming the variable and the allowed values.
     pub fn from_env() -> Result<Mode, String> {
         match std::env::var("SCAN_LOCKSTEP") {
@@ -59,7 +69,7 @@ impl Mode {
         match self {
             Mode::Auto => {
                 if std::thread::available_parallelism().map(|n| n.get() >= 2).unwrap_or(false) {
-                    Mode::Overlap
+                    Mode::Lead
                 } else {
                     Mode::Single
                 }
@@ -75,8 +85,9 @@ impl std::str::FromStr for Mode {
         match s {
             "single" => Ok(Mode::Single),
             "overlap" => Ok(Mode::Overlap),
+            "lead" => Ok(Mode::Lead),
             "auto" => Ok(Mode::Auto),
-            _ => Err(format!("SCAN_LOCKSTEP = `{s}`: allowed single, overlap, auto")),
+            _ => Err(format!("SCAN_LOCKSTEP = `{s}`: allowed single, overlap, lead, auto")),
         }
     }
 }
@@ -113,29 +124,24 @@ struct Shared {
     mismatching: AtomicU64,
 }
 
-/// The device on this thread, the reference and the compare on a second one (see the module documentation).
-pub struct OverlapLockstep<D: ScanCoreModel, R: ScanCoreModel + Send + 'static> {
-    pub dut: D,
+/// The queue to the second thread and that thread, which runs an ordinary [`Lockstep`] `ls` over each queued
+/// (inputs, outputs of the model on the calling thread) pair: `feed(ls, outputs)` puts the outputs into the
+/// lockstep's [`Recorded`] side, then `ls.step(inputs)` steps the other side and compares. Both directions of
+/// the overlap ([`OverlapLockstep`], [`LeadLockstep`]) are this pipe with the [`Recorded`] model on the other
+/// side.
+struct Pipe<D: ScanCoreModel + Send + 'static, R: ScanCoreModel + Send + 'static> {
     batch: Batch,
     tx: Option<SyncSender<Msg>>,
     /// Emptied batches coming back for reuse.
     free: Receiver<Batch>,
-    worker: Option<JoinHandle<Lockstep<Recorded, R>>>,
+    worker: Option<JoinHandle<Lockstep<D, R>>>,
     shared: Arc<Shared>,
-    info: RunInfo,
-    cycle: u64,
     /// Cycles per batch.
     batch_len: usize,
 }
 
-impl<D: ScanCoreModel, R: ScanCoreModel + Send + 'static> OverlapLockstep<D, R> {
-    pub fn new(dut: D, reference: R, info: RunInfo) -> Self {
-        Self::with_batch(dut, reference, info, BATCH).expect("the default batch size is in range")
-    }
-
-    /// [`OverlapLockstep::new`] with `batch` cycles per hand-over ([`BATCH_RANGE`]; else an error naming it):
-    /// the checker sees the same cycles in the same order whatever the size, only the speed differs.
-    pub fn with_batch(dut: D, reference: R, info: RunInfo, batch: usize) -> Result<Self, String> {
+impl<D: ScanCoreModel + Send + 'static, R: ScanCoreModel + Send + 'static> Pipe<D, R> {
+    fn new(mut ls: Lockstep<D, R>, batch: usize, feed: fn(&mut Lockstep<D, R>, &Outputs)) -> Result<Self, String> {
         if !BATCH_RANGE.contains(&batch) {
             return Err(format!("overlap batch = {batch}: allowed {}..={}", BATCH_RANGE.start(), BATCH_RANGE.end()));
         }
@@ -143,7 +149,6 @@ impl<D: ScanCoreModel, R: ScanCoreModel + Send + 'static> OverlapLockstep<D, R> 
         let (free_tx, free) = sync_channel::<Batch>(QUEUE_BATCHES + 2);
         let shared = Arc::new(Shared::default());
         let sh = Arc::clone(&shared);
-        let mut ls = Lockstep::new(Recorded::default(), reference, info.clone());
         let worker = std::thread::Builder::new()
             .name("lockstep-check".into())
             .spawn(move || {
@@ -151,7 +156,7 @@ impl<D: ScanCoreModel, R: ScanCoreModel + Send + 'static> OverlapLockstep<D, R> 
                     match m {
                         Msg::Batch(mut b) => {
                             for (i, o) in &b {
-                                ls.dut.next = *o;
+                                feed(&mut ls, o);
                                 ls.step(i);
                             }
                             sh.mismatching.store(ls.mismatching_cycles(), Ordering::Relaxed);
@@ -169,38 +174,23 @@ impl<D: ScanCoreModel, R: ScanCoreModel + Send + 'static> OverlapLockstep<D, R> 
                 ls
             })
             .expect("spawn the lockstep checking thread");
-        Ok(OverlapLockstep {
-            dut,
+        Ok(Pipe {
             batch: Vec::with_capacity(batch),
             tx: Some(tx),
             free,
             worker: Some(worker),
             shared,
-            info,
-            cycle: 0,
             batch_len: batch,
         })
     }
 
-    /// Where the mismatch waveform goes (`None`: write none).
-    pub fn set_vcd_dir(&mut self, dir: Option<PathBuf>) {
-        self.send(Msg::SetVcdDir(dir));
-    }
-
-    pub fn info(&self) -> &RunInfo {
-        &self.info
-    }
-
-    /// Apply one edge to the device and queue it for the check. Returns the device's outputs.
-    #[inline]
-    pub fn step(&mut self, inputs: &Inputs) -> Outputs {
-        let d = self.dut.step(inputs);
-        self.batch.push((*inputs, d));
-        self.cycle += 1;
+    /// Queue one edge: its inputs and the calling thread's model's outputs.
+    #[inline(always)]
+    fn push(&mut self, inputs: &Inputs, outputs: Outputs) {
+        self.batch.push((*inputs, outputs));
         if self.batch.len() == self.batch_len {
             self.flush();
         }
-        d
     }
 
     /// Hand the partly filled batch to the checker.
@@ -234,8 +224,7 @@ impl<D: ScanCoreModel, R: ScanCoreModel + Send + 'static> OverlapLockstep<D, R> 
         panic!("the lockstep checking thread stopped");
     }
 
-    /// Wait until every edge stepped so far has been checked.
-    pub fn sync(&mut self) {
+    fn sync(&mut self) {
         self.flush();
         let (ack_tx, ack) = sync_channel(1);
         self.send(Msg::Sync(ack_tx));
@@ -244,30 +233,7 @@ impl<D: ScanCoreModel, R: ScanCoreModel + Send + 'static> OverlapLockstep<D, R> 
         }
     }
 
-    /// Edges applied to the device so far.
-    pub fn cycles(&self) -> u64 {
-        self.cycle
-    }
-
-    /// Edges the checker has compared so far (at most [`OverlapLockstep::cycles`]).
-    pub fn checked_cycles(&self) -> u64 {
-        self.shared.checked.load(Ordering::Acquire)
-    }
-
-    /// Mismatching cycles among those checked so far (call [`OverlapLockstep::sync`] first for all of them).
-    pub fn mismatching_cycles(&self) -> u64 {
-        self.shared.mismatching.load(Ordering::Relaxed)
-    }
-
-    /// Always true: a reference model is compared.
-    pub fn compares(&self) -> bool {
-        true
-    }
-
-    /// End the run: check everything still queued, stop the checking thread, write the waveform windows if there
-    /// was a mismatch, and return the report (the same as the single-thread [`Lockstep::finish`]'s). The last
-    /// call: stepping after it panics.
-    pub fn finish(&mut self) -> Report {
+    fn finish(&mut self) -> Report {
         self.flush();
         self.tx = None; // the checker leaves its loop once the queue is drained
         let h = self.worker.take().expect("finish is called once");
@@ -278,11 +244,182 @@ impl<D: ScanCoreModel, R: ScanCoreModel + Send + 'static> OverlapLockstep<D, R> 
     }
 }
 
-impl<D: ScanCoreModel, R: ScanCoreModel + Send + 'static> Drop for OverlapLockstep<D, R> {
+impl<D: ScanCoreModel + Send + 'static, R: ScanCoreModel + Send + 'static> Drop for Pipe<D, R> {
     fn drop(&mut self) {
         self.tx = None;
         if let Some(h) = self.worker.take() {
             let _ = h.join();
         }
     }
+}
+
+/// What the experiments' co-simulation needs of a lockstep whose check runs on a second thread
+/// ([`OverlapLockstep`], [`LeadLockstep`]); see [`OverlapLockstep`] for each method.
+pub trait Piped {
+    /// Apply one edge; returns the outputs of the model on the calling thread.
+    fn step(&mut self, inputs: &Inputs) -> Outputs;
+    fn set_vcd_dir(&mut self, dir: Option<PathBuf>);
+    fn sync(&mut self);
+    fn cycles(&self) -> u64;
+    fn checked_cycles(&self) -> u64;
+    fn mismatching_cycles(&self) -> u64;
+    fn compares(&self) -> bool {
+        true
+    }
+    fn finish(&mut self) -> Report;
+}
+
+/// The [`Piped`] methods both directions implement alike through their `pipe` and `cycle` fields.
+macro_rules! piped_common {
+    () => {
+        /// Where the mismatch waveform goes (`None`: write none).
+        pub fn set_vcd_dir(&mut self, dir: Option<PathBuf>) {
+            self.pipe.send(Msg::SetVcdDir(dir));
+        }
+
+        pub fn info(&self) -> &RunInfo {
+            &self.info
+        }
+
+        /// Wait until every edge stepped so far has been checked.
+        pub fn sync(&mut self) {
+            self.pipe.sync();
+        }
+
+        /// Edges applied so far.
+        pub fn cycles(&self) -> u64 {
+            self.cycle
+        }
+
+        /// Edges the checker has compared so far (at most `cycles()`).
+        pub fn checked_cycles(&self) -> u64 {
+            self.pipe.shared.checked.load(Ordering::Acquire)
+        }
+
+        /// Mismatching cycles among those checked so far (call `sync()` first for all of them).
+        pub fn mismatching_cycles(&self) -> u64 {
+            self.pipe.shared.mismatching.load(Ordering::Relaxed)
+        }
+
+        /// Always true: a reference model is compared.
+        pub fn compares(&self) -> bool {
+            true
+        }
+
+        /// End the run: check everything still queued, stop the checking thread, write the waveform windows if
+        /// there was a mismatch, and return the report (the same as the single-thread [`Lockstep::finish`]'s).
+        /// The last call: stepping after it panics.
+        pub fn finish(&mut self) -> Report {
+            self.pipe.finish()
+        }
+    };
+}
+
+macro_rules! piped_impl {
+    () => {
+        fn step(&mut self, inputs: &Inputs) -> Outputs {
+            Self::step(self, inputs)
+        }
+        fn set_vcd_dir(&mut self, dir: Option<PathBuf>) {
+            Self::set_vcd_dir(self, dir)
+        }
+        fn sync(&mut self) {
+            Self::sync(self)
+        }
+        fn cycles(&self) -> u64 {
+            Self::cycles(self)
+        }
+        fn checked_cycles(&self) -> u64 {
+            Self::checked_cycles(self)
+        }
+        fn mismatching_cycles(&self) -> u64 {
+            Self::mismatching_cycles(self)
+        }
+        fn finish(&mut self) -> Report {
+            Self::finish(self)
+        }
+    };
+}
+
+/// The device on this thread, the reference and the compare on a second one (see the module documentation).
+pub struct OverlapLockstep<D: ScanCoreModel, R: ScanCoreModel + Send + 'static> {
+    pub dut: D,
+    pipe: Pipe<Recorded, R>,
+    info: RunInfo,
+    cycle: u64,
+}
+
+impl<D: ScanCoreModel, R: ScanCoreModel + Send + 'static> OverlapLockstep<D, R> {
+    pub fn new(dut: D, reference: R, info: RunInfo) -> Self {
+        Self::with_batch(dut, reference, info, BATCH).expect("the default batch size is in range")
+    }
+
+    /// [`OverlapLockstep::new`] with `batch` cycles per hand-over ([`BATCH_RANGE`]; else an error naming it):
+    /// the checker sees the same cycles in the same order whatever the size, only the speed differs.
+    pub fn with_batch(dut: D, reference: R, info: RunInfo, batch: usize) -> Result<Self, String> {
+        let ls = Lockstep::new(Recorded::default(), reference, info.clone());
+        let pipe = Pipe::new(ls, batch, |ls, o| ls.dut.next = *o)?;
+        Ok(OverlapLockstep { dut, pipe, info, cycle: 0 })
+    }
+
+    /// Apply one edge to the device and queue it for the check. Returns the device's outputs.
+    #[inline]
+    pub fn step(&mut self, inputs: &Inputs) -> Outputs {
+        let d = self.dut.step(inputs);
+        self.pipe.push(inputs, d);
+        self.cycle += 1;
+        d
+    }
+
+    piped_common!();
+}
+
+impl<D: ScanCoreModel, R: ScanCoreModel + Send + 'static> Piped for OverlapLockstep<D, R> {
+    piped_impl!();
+}
+
+/// The other direction: the reference model on this thread (its outputs are what [`LeadLockstep::step`]
+/// returns, so it leads the environment), the device under test and the compare on a second thread. The
+/// check is the same [`Lockstep`] with the device stepped for real and the reference's outputs replayed, so the
+/// report, the first-mismatch cycle and the waveform windows are the single-thread lockstep's.
+///
+/// This is the faster direction when the environment is expensive: the closed loops run their simulated SEM
+/// and firmware on the calling thread beside the golden model, about a fifth of the Verilated model's cost,
+/// while the Verilated model runs alone on the other core. What differs from [`OverlapLockstep`]: after a
+/// mismatch, the environment keeps following the reference, not the device (until the first mismatch the two
+/// are equal on every port, so the run is the device's), and the device must be [`Send`].
+pub struct LeadLockstep<D: ScanCoreModel + Send + 'static, R: ScanCoreModel> {
+    pub reference: R,
+    pipe: Pipe<D, Recorded>,
+    info: RunInfo,
+    cycle: u64,
+}
+
+impl<D: ScanCoreModel + Send + 'static, R: ScanCoreModel> LeadLockstep<D, R> {
+    pub fn new(dut: D, reference: R, info: RunInfo) -> Self {
+        Self::with_batch(dut, reference, info, BATCH).expect("the default batch size is in range")
+    }
+
+    /// [`LeadLockstep::new`] with `batch` cycles per hand-over ([`BATCH_RANGE`]; else an error naming it).
+    pub fn with_batch(dut: D, reference: R, info: RunInfo, batch: usize) -> Result<Self, String> {
+        let ls = Lockstep::new(dut, Recorded::default(), info.clone());
+        let pipe = Pipe::new(ls, batch, |ls, o| ls.reference.next = *o)?;
+        Ok(LeadLockstep { reference, pipe, info, cycle: 0 })
+    }
+
+    /// Apply one edge to the reference and queue it for the device and the check. Returns the reference's
+    /// outputs.
+    #[inline]
+    pub fn step(&mut self, inputs: &Inputs) -> Outputs {
+        let r = self.reference.step(inputs);
+        self.pipe.push(inputs, r);
+        self.cycle += 1;
+        r
+    }
+
+    piped_common!();
+}
+
+impl<D: ScanCoreModel + Send + 'static, R: ScanCoreModel> Piped for LeadLockstep<D, R> {
+    piped_impl!();
 }

@@ -12,7 +12,7 @@ use scan_firmware::{Event, PositionUpdate, Tracker, CLOCK_HZ};
 use scan_golden::Golden;
 use scan_iface::REG_DELAY;
 use scan_testbench::driver::RegWrite;
-use scan_testbench::{Cosim, Mode, OverlapCosim, RunInfo, Unchecked};
+use scan_testbench::{Cosim, LeadLockstep, Mode, OverlapCosim, OverlapLockstep, RunInfo, Unchecked};
 use sem_sim::{PatternId, PatternSpec, PlacedPattern, Pose, Sem};
 
 use scan_firmware::acquire::{AcquireConfig, Acquisition, Outcome, View};
@@ -108,8 +108,13 @@ impl From<scan_firmware::SettingsError> for SquareError {
 pub trait SquareObserver {
     /// `done_s` of `total_s` simulated seconds are done.
     fn progress(&mut self, _done_s: f64, _total_s: f64) {}
-    /// The RTL model at `cycle` (e.g. to start or stop tracing it with [`RtlCore::trace_to`]).
+    /// The RTL model at `cycle` (e.g. to start or stop tracing it with [`RtlCore::trace_to`]); called only if
+    /// [`SquareObserver::wants_rtl`].
     fn rtl(&mut self, _core: &mut RtlCore, _cycle: u64, _last: bool) {}
+    /// Whether [`SquareObserver::rtl`] must be called: the run then keeps the RTL model on the calling thread.
+    fn wants_rtl(&self) -> bool {
+        false
+    }
     /// A cycle the observer wants to be called at besides the millisecond ticks (e.g. the end of a trace
     /// window, so that a 0.5 ms trace is 0.5 ms long); `None`: only the ticks.
     fn wake_at(&self) -> Option<u64> {
@@ -134,9 +139,17 @@ impl SquareCore for Cosim<Sem, RtlCore, Golden> {
     }
 }
 
-impl SquareCore for OverlapCosim<Sem, RtlCore, Golden> {
+impl SquareCore for OverlapCosim<Sem, OverlapLockstep<RtlCore, Golden>> {
     fn rtl(&mut self) -> Option<&mut RtlCore> {
         Some(&mut self.ls.dut)
+    }
+}
+
+/// The RTL runs on the checking thread: the observer cannot reach it (runs whose observer asks for the model,
+/// [`SquareObserver::wants_rtl`], use [`Mode::Overlap`] instead).
+impl SquareCore for OverlapCosim<Sem, LeadLockstep<RtlCore, Golden>> {
+    fn rtl(&mut self) -> Option<&mut RtlCore> {
+        None
     }
 }
 
@@ -201,13 +214,22 @@ pub fn run_observed(cfg: &SquareConfig, obs: &mut dyn SquareObserver) -> Result<
     };
     let delay = sem.total_lag_samples();
     let parts = Parts { robot, path, init };
+    // An observer that reads the RTL model (its waveform) needs it on this thread.
+    let mode = match lockstep_mode() {
+        Mode::Lead if obs.wants_rtl() => Mode::Overlap,
+        m => m,
+    };
     if cfg.golden_only {
         let mut c: Cosim<Sem, Golden, Unchecked> = Cosim::golden_only(sem, info);
         c.ls.set_vcd_dir(None);
         program_delay(&mut c, delay)?;
         drive(&mut c, cfg, parts, obs)
-    } else if lockstep_mode() == Mode::Overlap {
-        let mut c: OverlapCosim<Sem, RtlCore, Golden> = OverlapCosim::rtl_vs_golden(sem, info);
+    } else if mode == Mode::Lead {
+        let mut c = OverlapCosim::golden_leads_rtl(sem, info);
+        program_delay(&mut c, delay)?;
+        drive(&mut c, cfg, parts, obs)
+    } else if mode == Mode::Overlap {
+        let mut c = OverlapCosim::rtl_vs_golden(sem, info);
         program_delay(&mut c, delay)?;
         drive(&mut c, cfg, parts, obs)
     } else {
