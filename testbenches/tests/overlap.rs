@@ -10,7 +10,7 @@ use scan_testbench::driver::Driver;
 use scan_testbench::lockstep::overlap::{BATCH, QUEUE_BATCHES};
 use scan_testbench::source::SyntheticSource;
 use scan_testbench::stimulus::{RandomStream, StreamConfig};
-use scan_testbench::{LeadLockstep, Lockstep, OverlapLockstep, Report, RunInfo};
+use scan_testbench::{LeadLockstep, Lockstep, OverlapLockstep, Piped, Report, RunInfo};
 
 /// Inputs of a seeded random run driven against the golden model.
 fn trace(len: usize, seed: u64) -> Vec<Inputs> {
@@ -187,42 +187,24 @@ impl ScanCoreModel for Panics {
 #[test]
 #[should_panic(expected = "reference model failed on purpose")]
 fn a_panic_of_the_reference_fails_the_run() {
-    let mut over = OverlapLockstep::new(Golden::new(), Panics(3 * BATCH as u64 + 7), RunInfo::default());
-    over.set_vcd_dir(None);
-    let i = Inputs { rst: 1, ..Inputs::default() };
-    for _ in 0..(QUEUE_BATCHES as u64 + 8) * BATCH as u64 {
-        over.step(&i);
-    }
-    over.finish();
+    step_past_the_panic(&mut OverlapLockstep::new(Golden::new(), Panics(3 * BATCH as u64 + 7), RunInfo::default()));
 }
 
 #[test]
 #[should_panic(expected = "reference model failed on purpose")]
 fn a_panic_of_the_device_on_the_second_thread_fails_the_lead_run() {
     // `Panics` as the device this time (its message says reference: it is the same model).
-    let mut lead = LeadLockstep::new(Panics(3 * BATCH as u64 + 7), Golden::new(), RunInfo::default());
-    lead.set_vcd_dir(None);
-    let i = Inputs { rst: 1, ..Inputs::default() };
-    for _ in 0..(QUEUE_BATCHES as u64 + 8) * BATCH as u64 {
-        lead.step(&i);
-    }
-    lead.finish();
+    step_past_the_panic(&mut LeadLockstep::new(Panics(3 * BATCH as u64 + 7), Golden::new(), RunInfo::default()));
 }
 
-#[test]
-fn the_queue_bounds_how_far_the_reference_leads() {
-    let tr = trace(40 * BATCH, 5);
-    let mut lead = LeadLockstep::new(Slow(Golden::new()), Golden::new(), RunInfo::default());
-    lead.set_vcd_dir(None);
-    let bound = ((QUEUE_BATCHES + 2) * BATCH) as u64;
-    let mut max_ahead = 0;
-    for i in &tr {
-        lead.step(i);
-        max_ahead = max_ahead.max(lead.cycles() - lead.checked_cycles());
+/// Steps well past the cycle at which the model on the second thread panics, then finishes.
+fn step_past_the_panic(p: &mut impl Piped) {
+    p.set_vcd_dir(None);
+    let i = Inputs { rst: 1, ..Inputs::default() };
+    for _ in 0..(QUEUE_BATCHES as u64 + 8) * BATCH as u64 {
+        p.step(&i);
     }
-    assert!(max_ahead <= bound, "the reference ran {max_ahead} cycles ahead of the device (bound {bound})");
-    assert!(max_ahead > BATCH as u64, "the slow device must fall behind by more than a batch: {max_ahead}");
-    assert!(lead.finish().passed());
+    p.finish();
 }
 
 /// A reference much slower than the device.
@@ -243,18 +225,29 @@ impl ScanCoreModel for Slow {
 }
 
 #[test]
+fn the_queue_bounds_how_far_the_reference_leads() {
+    let mut lead = LeadLockstep::new(Slow(Golden::new()), Golden::new(), RunInfo::default());
+    assert_the_queue_bounds_the_lead(&mut lead);
+}
+
+#[test]
 fn the_queue_bounds_how_far_the_device_runs_ahead() {
-    let tr = trace(40 * BATCH, 5);
     let mut over = OverlapLockstep::new(Golden::new(), Slow(Golden::new()), RunInfo::default());
-    over.set_vcd_dir(None);
-    // Queued batches, the one being checked, the one being filled.
+    assert_the_queue_bounds_the_lead(&mut over);
+}
+
+/// With the model on the second thread slowed down, the calling thread runs ahead by more than a batch but by no
+/// more than the queued batches, the one being checked and the one being filled.
+fn assert_the_queue_bounds_the_lead(p: &mut impl Piped) {
+    let tr = trace(40 * BATCH, 5);
+    p.set_vcd_dir(None);
     let bound = ((QUEUE_BATCHES + 2) * BATCH) as u64;
     let mut max_ahead = 0;
     for i in &tr {
-        over.step(i);
-        max_ahead = max_ahead.max(over.cycles() - over.checked_cycles());
+        p.step(i);
+        max_ahead = max_ahead.max(p.cycles() - p.checked_cycles());
     }
-    assert!(max_ahead <= bound, "device ran {max_ahead} cycles ahead of the checker (bound {bound})");
+    assert!(max_ahead <= bound, "the calling thread ran {max_ahead} cycles ahead of the checker (bound {bound})");
     assert!(max_ahead > BATCH as u64, "the slow checker must fall behind by more than a batch: {max_ahead}");
-    assert!(over.finish().passed());
+    assert!(p.finish().passed());
 }

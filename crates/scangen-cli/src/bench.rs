@@ -14,7 +14,7 @@ use scan_iface::{Inputs, Outputs, ScanCoreModel};
 use scan_testbench::driver::Driver;
 use scan_testbench::source::SyntheticSource;
 use scan_testbench::stimulus::{RandomStream, StreamConfig};
-use scan_testbench::{drive_random, Cosim, LeadLockstep, Lockstep, Mode, OverlapLockstep, RunInfo};
+use scan_testbench::{drive_random, Cosim, LeadLockstep, Lockstep, Mode, OverlapLockstep, Piped, RunInfo};
 
 #[derive(Args)]
 pub struct BenchArgs {
@@ -95,6 +95,18 @@ fn timed(f: impl FnOnce() -> (u64, u64)) -> Result<Rep, Box<dyn std::error::Erro
     let (cycles, mism) = f();
     let w = t.elapsed().as_secs_f64();
     Ok((w, thread_cpu_s() - c, cycles, mism))
+}
+
+/// An overlapped lockstep (either direction) replaying `trace` for `n` edges; the time includes its `finish`, which
+/// waits for the second thread.
+fn piped(trace: &[Inputs], n: u64, mut ls: impl Piped) -> Result<Rep, Box<dyn std::error::Error>> {
+    ls.set_vcd_dir(None);
+    timed(|| {
+        replay(trace, n, |i| {
+            ls.step(i);
+        });
+        (n, ls.finish().mismatching_cycles)
+    })
 }
 
 /// The closed loop of the track experiment (SEM + firmware + RTL/golden lockstep), `cycles` edges long, in the
@@ -207,28 +219,14 @@ pub fn run(a: BenchArgs) -> Result<i32, Box<dyn std::error::Error>> {
             "lockstep_overlap",
             "lockstep, golden + compare on a second thread",
             Box::new(move || {
-                let mut ls = OverlapLockstep::with_batch(RtlCore::new()?, Golden::new(), RunInfo::default(), batch)?;
-                ls.set_vcd_dir(None);
-                timed(|| {
-                    replay(tr, n, |i| {
-                        ls.step(i);
-                    });
-                    (n, ls.finish().mismatching_cycles)
-                })
+                piped(tr, n, OverlapLockstep::with_batch(RtlCore::new()?, Golden::new(), RunInfo::default(), batch)?)
             }),
         ),
         (
             "lockstep_lead",
             "lockstep, golden leads, RTL + compare on a second thread",
             Box::new(move || {
-                let mut ls = LeadLockstep::with_batch(RtlCore::new()?, Golden::new(), RunInfo::default(), batch)?;
-                ls.set_vcd_dir(None);
-                timed(|| {
-                    replay(tr, n, |i| {
-                        ls.step(i);
-                    });
-                    (n, ls.finish().mismatching_cycles)
-                })
+                piped(tr, n, LeadLockstep::with_batch(RtlCore::new()?, Golden::new(), RunInfo::default(), batch)?)
             }),
         ),
         (

@@ -317,6 +317,7 @@ macro_rules! piped_common {
 
 macro_rules! piped_impl {
     () => {
+        #[inline]
         fn step(&mut self, inputs: &Inputs) -> Outputs {
             Self::step(self, inputs)
         }
