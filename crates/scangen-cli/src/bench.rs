@@ -83,6 +83,23 @@ struct Row {
     /// Best calling-thread CPU time of the reps (taken on its own: the rep with the least wall time need not be
     /// the one with the least CPU time on a shared machine).
     cpu_seconds: f64,
+    /// Wall time of each rep, in order.
+    walls: Vec<f64>,
+}
+
+/// The median over reps of (this row's rate in rep r) / (the plain C++ loop's rate in rep r): each rep's loops run
+/// one after the other, so a ratio within one rep sees nearly the same machine, and the median drops the reps a
+/// load change split. (The best-of-reps ratio can pair a lucky rep of one loop with an unlucky one of another.)
+fn median_rep_ratio(row: &Row, cpp: &Row) -> f64 {
+    let mut r: Vec<f64> =
+        row.walls.iter().zip(&cpp.walls).map(|(w, wc)| (row.cycles as f64 / w) / (cpp.cycles as f64 / wc)).collect();
+    r.sort_by(f64::total_cmp);
+    let k = r.len();
+    if k % 2 == 1 {
+        r[k / 2]
+    } else {
+        0.5 * (r[k / 2 - 1] + r[k / 2])
+    }
 }
 
 /// What one rep of a loop measured: wall seconds, calling-thread CPU seconds, simulated edges, mismatching cycles.
@@ -264,7 +281,14 @@ pub fn run(a: BenchArgs) -> Result<i32, Box<dyn std::error::Error>> {
     bar.disable_steady_tick();
     let mut rows: Vec<Row> = loops
         .iter()
-        .map(|(id, what, _)| Row { id, what, cycles: 0, seconds: f64::INFINITY, cpu_seconds: f64::INFINITY })
+        .map(|(id, what, _)| Row {
+            id,
+            what,
+            cycles: 0,
+            seconds: f64::INFINITY,
+            cpu_seconds: f64::INFINITY,
+            walls: Vec::with_capacity(a.reps as usize),
+        })
         .collect();
     let mut mism = 0;
     for _ in 0..a.reps {
@@ -274,6 +298,7 @@ pub fn run(a: BenchArgs) -> Result<i32, Box<dyn std::error::Error>> {
             // Every rep of a loop runs the same edges (fixed trace, seed and length).
             row.cycles = cycles;
             row.seconds = row.seconds.min(w);
+            row.walls.push(w);
             row.cpu_seconds = row.cpu_seconds.min(c);
             bar.inc(1);
         }
@@ -293,6 +318,7 @@ pub fn run(a: BenchArgs) -> Result<i32, Box<dyn std::error::Error>> {
                 "cycles_per_second": rate(r), "ratio_to_plain_cpp": rate(r) / cpp_rate,
                 "cpu_seconds": r.cpu_seconds, "cycles_per_cpu_second": cpu_rate(r),
                 "cpu_ratio_to_plain_cpp": cpu_rate(r) / cpp_cpu_rate,
+                "median_rep_ratio_to_plain_cpp": median_rep_ratio(r, &rows[0]),
             })).collect::<Vec<_>>(),
         });
         crate::json_out::print("bench", j)?;
@@ -301,21 +327,26 @@ pub fn run(a: BenchArgs) -> Result<i32, Box<dyn std::error::Error>> {
             "scangen bench: {n} cycles per loop, best of {} (round-robin), trace {} cycles, seed {}, overlap batch {batch}",
             a.reps, a.trace, a.seed
         );
-        println!("{:<19} {:<59} {:>11} {:>6} {:>11} {:>6}", "id", "loop", "cycles/s", "ratio", "/cpu-s", "ratio");
+        println!(
+            "{:<19} {:<59} {:>11} {:>6} {:>6} {:>11} {:>6}",
+            "id", "loop", "cycles/s", "ratio", "median", "/cpu-s", "ratio"
+        );
         for r in &rows {
             println!(
-                "{:<19} {:<59} {:>11.0} {:>6.3} {:>11.0} {:>6.3}",
+                "{:<19} {:<59} {:>11.0} {:>6.3} {:>6.3} {:>11.0} {:>6.3}",
                 r.id,
                 r.what,
                 rate(r),
                 rate(r) / cpp_rate,
+                median_rep_ratio(r, &rows[0]),
                 cpu_rate(r),
                 cpu_rate(r) / cpp_cpu_rate
             );
         }
         println!(
-            "cycles/s: wall clock; /cpu-s: per CPU second of the calling thread (overlap and lead: the second \
-             thread not counted, so for lead rows, where the RTL runs there, only the wall clock is the loop's speed)"
+            "cycles/s: wall clock, best rep; ratio: best over best; median: median over reps of the ratio within one \
+             rep; /cpu-s: per CPU second of the calling thread (overlap and lead: the second thread not counted, so \
+             for lead rows, where the RTL runs there, only the wall clock is the loop's speed)"
         );
         if mism != 0 {
             println!("WARNING: {mism} mismatching cycles during the bench");

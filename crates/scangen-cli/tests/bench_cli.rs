@@ -38,6 +38,9 @@ fn bench_json_has_every_row_with_rate_and_ratio() {
         let want = rate / cpp;
         let got = r["ratio_to_plain_cpp"].as_f64().unwrap();
         assert!((got - want).abs() <= 1e-9 * want, "{}: ratio {got}, rate / plain_cpp {want}", r["id"]);
+        // One rep: the median of the per-rep ratios is that rep's ratio, i.e. the best-over-best one.
+        let med = r["median_rep_ratio_to_plain_cpp"].as_f64().unwrap();
+        assert!((med - want).abs() <= 1e-9 * want, "{}: median rep ratio {med}, rate / plain_cpp {want}", r["id"]);
         let cycles = r["cycles"].as_u64().unwrap();
         assert!((rate - cycles as f64 / r["seconds"].as_f64().unwrap()).abs() <= 1e-6 * rate, "{r}");
     }
