@@ -141,3 +141,64 @@ fn credit_fault_is_reported_when_not_panicking() {
     assert!(v.message.contains("scan_core.v:"), "message names the source line: {}", v.message);
     assert!(v.cycle > 1 && v.cycle < 5_000 && v.count >= 1, "{v}");
 }
+
+/// The RTL's messages read the simulation time through Verilator's per-thread context: when the RTL runs on the
+/// overlap's second thread (`LeadLockstep`), the credit fault must stop the run with the same message, time
+/// included, as on the calling thread. (A model built after it makes another context the process's last one,
+/// which a thread that never set its own would use.)
+#[test]
+fn credit_fault_message_is_the_same_when_the_rtl_runs_on_the_second_thread() {
+    use scan_iface::Outputs;
+    use scan_testbench::driver::Driver;
+    use scan_testbench::stimulus::RandomStream;
+    use scan_testbench::{LeadLockstep, Lockstep};
+    use std::panic::{catch_unwind, AssertUnwindSafe};
+
+    // The result-stall stream's inputs, recorded against the golden model.
+    let cfg = result_stall();
+    let mut g = Golden::new();
+    let mut drv = Driver::new(SyntheticSource::new(5, 5), 5);
+    drv.keep_log = false;
+    drv.policy = cfg.policy;
+    let mut stream = RandomStream::new(cfg, 5);
+    drv.push_reset(0);
+    let mut prev = Outputs::default();
+    let tr: Vec<_> = (0..5_000)
+        .map(|_| {
+            stream.feed_after(&mut drv, Some(&prev));
+            let i = drv.inputs(&prev);
+            prev = g.step(&i);
+            i
+        })
+        .collect();
+    let info = || RunInfo { name: "credit_fault_threads".into(), seed: 5, replay: String::new() };
+    let message = |lead: bool| -> String {
+        let rtl = core(Variant::FaultCredit, RandReset::Zeros);
+        let _later = core(Variant::Default, RandReset::Zeros);
+        let r = catch_unwind(AssertUnwindSafe(|| {
+            if lead {
+                let mut ls = LeadLockstep::new(rtl, Golden::new(), info());
+                ls.set_vcd_dir(None);
+                tr.iter().for_each(|i| {
+                    ls.step(i);
+                });
+                ls.finish();
+            } else {
+                let mut ls = Lockstep::new(rtl, Golden::new(), info());
+                ls.set_vcd_dir(None);
+                tr.iter().for_each(|i| {
+                    ls.step(i);
+                });
+                ls.finish();
+            }
+        }));
+        let p = r.expect_err("the planted credit fault must stop the run");
+        p.downcast_ref::<String>().cloned().unwrap_or_else(|| format!("{:?}", p.downcast_ref::<&str>()))
+    };
+    let (a, b) = (message(false), message(true));
+    assert!(a.contains("SCAN_ASSERT credit"), "{a}");
+    // The check fires at the rising edge of edge k, half a 40 ns period into it; %0t prints ps.
+    let k: u64 = a.split("at edge ").nth(1).and_then(|t| t.split(':').next()).and_then(|t| t.parse().ok()).expect(&a);
+    assert!(a.contains(&format!(" at {} [", (k * 40 + 20) * 1000)), "the message's time is not edge {k}'s: {a}");
+    assert_eq!(a, b, "the same violation, at the same time, on either thread");
+}

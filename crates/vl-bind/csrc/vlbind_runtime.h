@@ -28,6 +28,16 @@ struct VlbInst {
 // Verilator calls without a model pointer, find it here.
 extern thread_local VlbInst* vlb_current;
 
+// Make `c` the instance being evaluated on this thread: the hooks' instance, and Verilator's thread context,
+// which `$time` in a `$display` reads (Verilated::threadContextp()->time()): without this, a thread that built
+// another model after this one, or never built one (the overlap's second thread), prints that other context's
+// time. Switched only when it differs: a thread-local compare per edge.
+inline void vlb_enter(VlbInst* c) {
+    vlb_current = c;
+    VerilatedContext* const ctx = c->ctx.get();
+    if (VL_UNLIKELY(Verilated::threadContextp() != ctx)) Verilated::threadContextp(ctx);
+}
+
 // One model construction at a time: with --x-initial unique the constructor draws initial values from the
 // thread's random state, which Verilator reseeds whenever any context calls randSeed.
 std::mutex& vlb_construct_mutex();

@@ -544,7 +544,7 @@ VLB_EXPORT Inst_{n}* {n}_new(int rand_reset, int seed) {{
     c->top.reset(new {p}{{ctx, "{top}"}});
     c->tscale = vlb_time_scale(ctx);
     c->top->{clk} = 0;
-    vlb_current = c;
+    vlb_enter(c);
     c->top->eval();
     return c;
 }}
@@ -553,7 +553,7 @@ VLB_EXPORT void {n}_free(Inst_{n}* c) {{
     if (!c) return;
     // The destructor unregisters scopes from the thread's context: make it this instance's.
     Verilated::threadContextp(c->ctx.get());
-{close_trace}    vlb_current = c;
+{close_trace}    vlb_enter(c);
     c->top->final();
     vlb_current = nullptr;
     c->top.reset();
@@ -562,7 +562,7 @@ VLB_EXPORT void {n}_free(Inst_{n}* c) {{
 
 VLB_EXPORT int {n}_step(Inst_{n}* c, const {n}_in* in, {n}_out* out) {{
     const uint64_t before = c->stops;
-    vlb_current = c;
+    vlb_enter(c);
     apply_{n}(c->top.get(), in);
     edge_{n}(c);
     ++c->cycles;
@@ -571,7 +571,7 @@ VLB_EXPORT int {n}_step(Inst_{n}* c, const {n}_in* in, {n}_out* out) {{
 }}
 
 VLB_EXPORT void {n}_eval(Inst_{n}* c, const {n}_in* in, {n}_out* out) {{
-    vlb_current = c;
+    vlb_enter(c);
     apply_{n}(c->top.get(), in);
     c->top->eval();
     collect_{n}(c->top.get(), out);
@@ -603,7 +603,7 @@ VLB_EXPORT int {n}_finished(const Inst_{n}* c) {{ return c->ctx->gotFinish() ? 1
 // `cycles` edges, folding outputs into a checksum so that nothing is optimised away.
 VLB_EXPORT uint64_t {n}_plain_loop(Inst_{n}* c, const {n}_in* tr, size_t n_in, uint64_t cycles) {{
     {p}* t = c->top.get();
-    vlb_current = c;
+    vlb_enter(c);
     uint64_t sum = 0;
     size_t k = 0;
     {n}_out o;
