@@ -250,12 +250,18 @@ impl PulseSum {
 
     /// The summed pulse heights of `d` detected electrons (mean d, variance d (F - 1)).
     #[inline]
-    pub fn sample<R: rand::Rng + ?Sized>(&self, rng: &mut R, d: u32) -> f64 {
-        if d == 0 || self.sd.is_empty() {
+    pub fn sample<R: rand::Rng + Clone>(&self, rng: &mut R, d: u32) -> f64 {
+        if self.sd.is_empty() {
             return d as f64;
         }
-        let z: f64 = StandardNormal.sample(rng);
+        // No draw for d = 0 (no pulses), one normal otherwise. `d == 0` is data-random (a third of the samples
+        // on the flat surface), so instead of branching on it the normal is drawn from a copy of the generator
+        // and the copy kept only for d > 0: the same stream as the branch, without its mispredictions.
+        let mut drawn = rng.clone();
+        let z: f64 = StandardNormal.sample(&mut drawn);
+        *rng = std::hint::select_unpredictable(d != 0, drawn, rng.clone());
         let sd = if (d as usize) < SQRT_TABLE { self.sd[d as usize] } else { (d as f64 * self.f_minus_1).sqrt() };
+        // sd = 0 for d = 0 (the table's first entry): the sum is 0.
         d as f64 + sd * z
     }
 }
