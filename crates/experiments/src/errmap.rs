@@ -32,16 +32,14 @@
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
 use nalgebra::Point2;
-use rtl_sim::RtlCore;
 use scan_firmware::{Event, Tracker, TrackerConfig};
-use scan_golden::Golden;
-use scan_iface::REG_DELAY;
-use scan_testbench::driver::RegWrite;
-use scan_testbench::{Cosim, RunInfo};
+use scan_testbench::{Mode, RunInfo};
 use sem_sim::{ParticlePattern, PatternSpec, PlacedPattern, Pose, Sem, SemConfig};
 
 use crate::refine::Estimator;
-use crate::rig::{calibration_of, mean_std, setting, with_core, CoreLoop, ExpError, Flow, Loop, Preset, RunStats};
+use crate::rig::{
+    calibration_of, lockstep_mode, mean_std, setting, with_core_in, ExpError, Flow, Loop, Preset, RunStats,
+};
 
 /// Default bound on the standard error of each point's mean, per axis (nm): see [`ErrmapConfig::new`].
 pub const DEFAULT_TARGET_STDERR_NM: f64 = 8.0;
@@ -354,30 +352,6 @@ fn merge_stats(into: &mut RunStats, s: &RunStats) {
     into.clipped_samples += s.clipped_samples;
 }
 
-/// The core pair for one offset: as [`with_core`], except that with several workers the RTL lockstep runs in
-/// the worker's own thread (each worker its own core; the overlapped lockstep would want a second one).
-fn with_offset_core<T>(
-    sem: Sem,
-    golden_only: bool,
-    single_thread: bool,
-    info: RunInfo,
-    f: impl FnOnce(&mut dyn CoreLoop) -> Result<T, ExpError>,
-) -> Result<T, ExpError> {
-    if golden_only || !single_thread {
-        return with_core(sem, golden_only, info, f);
-    }
-    let delay = sem.total_lag_samples();
-    let mut c: Cosim<Sem, RtlCore, Golden> = Cosim::rtl_vs_golden(sem, info);
-    c.push_reg(RegWrite { at_cycle: 1, addr: REG_DELAY, data: delay });
-    for _ in 0..4 {
-        c.step();
-    }
-    if c.outputs().delay as u32 != delay {
-        return Err(ExpError::Delay { wanted: delay, got: c.outputs().delay });
-    }
-    f(&mut c)
-}
-
 /// One offset, its own SEM (seed [`offset_seed`]), core and tracker: a priming pair, then the measured pairs.
 fn measure_offset(
     cfg: &ErrmapConfig,
@@ -402,7 +376,8 @@ fn measure_offset(
     };
     let centre = Point2::new(cfg.centre_nm.0, cfg.centre_nm.1);
     let max_pairs = if cfg.target_stderr_nm.is_some() { cfg.max_repeats } else { cfg.repeats };
-    with_offset_core(sem, cfg.golden_only, single_thread, info, |c| {
+    let mode = if single_thread { Mode::Single } else { lockstep_mode() };
+    with_core_in(sem, cfg.golden_only, mode, info, |c| {
         if let Some(t) = &tcfg.refine {
             crate::refine::program(c, &t.config)?;
         }

@@ -261,10 +261,22 @@ impl<L: Piped> CoreLoop for OverlapCosim<Sem, L> {
 }
 
 /// Build the co-simulation for `sem`, program DELAY = the SEM's total lag, and hand it to `f` (monomorphised
-/// for both model pairs).
+/// for each model pair), the lockstep run as [`lockstep_mode`] says.
 pub fn with_core<T>(
     sem: Sem,
     golden_only: bool,
+    info: RunInfo,
+    f: impl FnOnce(&mut dyn CoreLoop) -> Result<T, ExpError>,
+) -> Result<T, ExpError> {
+    with_core_in(sem, golden_only, lockstep_mode(), info, f)
+}
+
+/// [`with_core`] with the lockstep `mode` given (e.g. [`Mode::Single`] for a caller that already runs one
+/// co-simulation per core).
+pub fn with_core_in<T>(
+    sem: Sem,
+    golden_only: bool,
+    mode: Mode,
     info: RunInfo,
     f: impl FnOnce(&mut dyn CoreLoop) -> Result<T, ExpError>,
 ) -> Result<T, ExpError> {
@@ -275,7 +287,7 @@ pub fn with_core<T>(
         program_delay(&mut c, delay)?;
         f(&mut c)
     } else {
-        match lockstep_mode() {
+        match mode.resolve() {
             Mode::Lead => {
                 let mut c = OverlapCosim::golden_leads_rtl(sem, info);
                 program_delay(&mut c, delay)?;
@@ -324,7 +336,7 @@ pub fn set_lockstep_mode(mode: Option<Mode>) {
 }
 
 /// Write DELAY (the core is idle after reset) and check that it took.
-fn program_delay(c: &mut dyn CoreLoop, delay: u32) -> Result<(), ExpError> {
+pub(crate) fn program_delay(c: &mut dyn CoreLoop, delay: u32) -> Result<(), ExpError> {
     c.push_reg(RegWrite { at_cycle: 1, addr: REG_DELAY, data: delay });
     for _ in 0..4 {
         c.step();

@@ -10,8 +10,6 @@ use rtl_sim::RtlCore;
 use scan_control::{BcConfig, BrightnessContrastTracker, ControlError, Path, TrajectoryController};
 use scan_firmware::{Event, PositionUpdate, Tracker, CLOCK_HZ};
 use scan_golden::Golden;
-use scan_iface::REG_DELAY;
-use scan_testbench::driver::RegWrite;
 use scan_testbench::{Cosim, LeadLockstep, Mode, OverlapCosim, OverlapLockstep, RunInfo, Unchecked};
 use sem_sim::{PatternId, PatternSpec, PlacedPattern, Pose, Sem};
 
@@ -21,7 +19,7 @@ use sem_sim::Gray16;
 use super::config::Init;
 use super::scoring::{summarise, InitReport, LostEvent, Recovery, SeriesPoint, SquareResult, TruePoint};
 use super::{SquareConfig, LOST_GRACE_MS};
-use crate::rig::{calibration_of, lockstep_mode, CoreLoop, ExpError, Flow, Loop, RunStats};
+use crate::rig::{calibration_of, lockstep_mode, program_delay, CoreLoop, ExpError, Flow, Loop, RunStats};
 
 // ----- errors ------------------------------------------------------------------------------------------------
 
@@ -157,18 +155,6 @@ impl SquareCore for Cosim<Sem, Golden, Unchecked> {
     fn rtl(&mut self) -> Option<&mut RtlCore> {
         None
     }
-}
-
-/// As [`crate::rig::with_core`]'s DELAY programming: write DELAY (the core is idle after reset), check it took.
-fn program_delay(c: &mut dyn CoreLoop, delay: u32) -> Result<(), ExpError> {
-    c.push_reg(RegWrite { at_cycle: 1, addr: REG_DELAY, data: delay });
-    for _ in 0..4 {
-        c.step();
-    }
-    if c.outputs().delay as u32 != delay {
-        return Err(ExpError::Delay { wanted: delay, got: c.outputs().delay });
-    }
-    Ok(())
 }
 
 // ----- the run -----------------------------------------------------------------------------------------------
