@@ -121,7 +121,8 @@ impl<S: AdcSource> OverlapCosim<S, OverlapLockstep<RtlCore, Golden>> {
     /// The Verilated RTL against the golden model (on a second thread), after one reset edge.
     pub fn rtl_vs_golden(source: S, info: RunInfo) -> Self {
         let rtl = RtlCore::new().expect("rtl-sim layout");
-        OverlapCosim::new(OverlapLockstep::new(rtl, Golden::new(), info.clone()), source, info)
+        let seed = info.seed;
+        OverlapCosim::new(OverlapLockstep::new(rtl, Golden::new(), info), source, seed)
     }
 }
 
@@ -130,14 +131,15 @@ impl<S: AdcSource> OverlapCosim<S, LeadLockstep<RtlCore, Golden>> {
     /// one reset edge.
     pub fn golden_leads_rtl(source: S, info: RunInfo) -> Self {
         let rtl = RtlCore::new().expect("rtl-sim layout");
-        OverlapCosim::new(LeadLockstep::new(rtl, Golden::new(), info.clone()), source, info)
+        let seed = info.seed;
+        OverlapCosim::new(LeadLockstep::new(rtl, Golden::new(), info), source, seed)
     }
 }
 
 impl<S: AdcSource, L: Piped> OverlapCosim<S, L> {
-    /// Wire up and apply one reset edge (edge 0); `info` is the run's (its seed seeds the driver).
-    pub fn new(ls: L, source: S, info: RunInfo) -> Self {
-        let mut c = OverlapCosim { ls, drv: Driver::new(source, info.seed), prev: Outputs::default() };
+    /// Wire up and apply one reset edge (edge 0); `seed` seeds the driver (the run's seed, as in [`Cosim::new`]).
+    pub fn new(ls: L, source: S, seed: u64) -> Self {
+        let mut c = OverlapCosim { ls, drv: Driver::new(source, seed), prev: Outputs::default() };
         c.drv.push_reset(0);
         c.step();
         c

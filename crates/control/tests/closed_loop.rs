@@ -122,16 +122,31 @@ impl Measured {
     }
 }
 
+/// The square from the origin with its robot and controller (path time 0 at `t0`), the tracking updates to run
+/// (30 ms past the path's end) and the robot sub-steps per update.
+struct Square {
+    path: Path,
+    robot: Robot,
+    ctl: TrajectoryController,
+    n_updates: usize,
+    sub: usize,
+}
+
+impl Square {
+    fn new(robot_cfg: RobotConfig, ctl_cfg: ControllerConfig, seed: u64, t0: f64) -> Square {
+        let path = Path::square((0.0, 0.0), SIDE, EDGE).unwrap();
+        let robot = Robot::new(robot_cfg, seed).unwrap();
+        let ctl = TrajectoryController::new(ctl_cfg, path.clone(), t0).unwrap();
+        let n_updates = ((t0 + path.duration_s() + 0.030) / T).round() as usize;
+        Square { path, robot, ctl, n_updates, sub: 100 }
+    }
+}
+
 /// Drives the square from the origin, path time 0 at `t0`; tracking updates at k T with the robot's exact
 /// position; the deviation is evaluated every 10 us.
 fn drive_square(robot_cfg: RobotConfig, ctl_cfg: ControllerConfig, seed: u64, t0: f64) -> Measured {
-    let path = Path::square((0.0, 0.0), SIDE, EDGE).unwrap();
-    let mut robot = Robot::new(robot_cfg, seed).unwrap();
-    let mut ctl = TrajectoryController::new(ctl_cfg, path.clone(), t0).unwrap();
+    let Square { path, mut robot, mut ctl, n_updates, sub } = Square::new(robot_cfg, ctl_cfg, seed, t0);
     let mut m = Measured::default();
-    let end = t0 + path.duration_s();
-    let n_updates = ((end + 0.030) / T).round() as usize;
-    let sub = 100;
     for k in 0..=n_updates {
         let tk = k as f64 * T;
         if k > 0 {
@@ -327,13 +342,8 @@ fn moves_towards_set_point_in_all_quadrants() {
 /// the predicted error seen by the controller (for diagnostics).
 fn drive_square_compensated(robot_cfg: RobotConfig, ctl_cfg: ControllerConfig, seed: u64, t0: f64) -> Measured {
     let lat = robot_cfg.latency_s;
-    let path = Path::square((0.0, 0.0), SIDE, EDGE).unwrap();
-    let mut robot = Robot::new(robot_cfg, seed).unwrap();
-    let mut ctl = TrajectoryController::new(ctl_cfg, path.clone(), t0).unwrap();
+    let Square { path, mut robot, mut ctl, n_updates, sub } = Square::new(robot_cfg, ctl_cfg, seed, t0);
     let mut m = Measured::default();
-    let end = t0 + path.duration_s();
-    let n_updates = ((end + 0.030) / T).round() as usize;
-    let sub = 100;
     let mut knots: Vec<(f64, ActuationCommand)> = Vec::new();
     let give = |robot: &mut Robot, knots: &mut Vec<(f64, ActuationCommand)>, until: f64| {
         while let Some(&(at, cmd)) = knots.first().filter(|k| k.0 <= until) {
