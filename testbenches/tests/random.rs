@@ -86,3 +86,27 @@ fn every_stream_has_a_test() {
         assert!(src.contains(&format!("fn {}()", s.name)), "stream {} has no #[test] here", s.name);
     }
 }
+
+/// The one-eval edge of the untraced model (vl_bind::edge) against the two-eval edge of the traced one, every
+/// port at every edge, on the first 200 k cycles of each stream (DELAY writes, rails, refinement, resets, ...):
+/// the RTL itself, not only its agreement with the golden model, must not change with the edge.
+#[test]
+fn one_eval_edge_equals_the_two_eval_edge_on_every_stream() {
+    use rtl_sim::{Options, RtlCore};
+    use scan_testbench::{drive_random, random_source, Cosim, RunInfo};
+    if RtlCore::coverage_built() {
+        return; // the coverage build has one (traced) model only
+    }
+    for s in streams() {
+        let fast = RtlCore::new().unwrap();
+        let traced = RtlCore::with_options_traced(Options::default()).unwrap();
+        assert_eq!(fast.edge_evals().0, 1, "untraced scan_core: {}", fast.edge_evals().1);
+        assert_eq!(traced.edge_evals().0, 2, "traced scan_core: {}", traced.edge_evals().1);
+        let seed = seed_or(s.seed);
+        let info = RunInfo { name: format!("edges_{}", s.name), seed, replay: String::new() };
+        let mut c = Cosim::new(fast, traced, random_source(&s.cfg, seed), info);
+        let stats = drive_random(&mut c, s.cfg.clone(), seed, 200_000);
+        assert!(stats.tasks > 0 && stats.results > 0, "{}: the stream did nothing", s.name);
+        c.finish().assert_clean();
+    }
+}

@@ -371,6 +371,12 @@ impl RtlCore {
         with_model!(self.kind, m => unsafe { m::ffi::trace_close(self.raw as *mut m::ffi::Raw) });
     }
 
+    /// Evaluations of the Verilated model per clock edge (1: the one-eval edge of `vl_bind::edge`; 2: traced
+    /// models, or a design the analysis did not accept) and the reason.
+    pub fn edge_evals(&self) -> (u32, &'static str) {
+        with_model!(self.kind, m => (m::EDGE_EVALS, m::EDGE))
+    }
+
     /// Number of edges applied so far.
     pub fn cycles(&self) -> u64 {
         self.cycles
@@ -417,13 +423,21 @@ impl RtlCore {
     /// The benchmark ceiling: run `cycles` edges in a plain C++ loop, replaying `trace` (wrapping around), on
     /// this instance's model (the untraced one unless created traced). Returns a checksum of the outputs so the
     /// loop cannot be optimised away. A later [`RtlCore::trace_to`] is [`RtlError::TraceLate`] unless traced.
+    /// The loop uses the step's edge ([`RtlCore::edge_evals`]).
     pub fn plain_cpp_loop(&mut self, trace: &[Inputs], cycles: u64) -> u64 {
+        self.plain_cpp_loop_evals(trace, cycles, 1)
+    }
+
+    /// As [`RtlCore::plain_cpp_loop`] with `evals` 1 (the step's edge) or 2 (two evals per edge, the portable
+    /// edge, whatever the model's [`RtlCore::edge_evals`]): the bench's measure of the one-eval edge.
+    pub fn plain_cpp_loop_evals(&mut self, trace: &[Inputs], cycles: u64, evals: u32) -> u64 {
         assert!(!trace.is_empty(), "plain_cpp_loop needs a non-empty input trace");
+        assert!(evals == 1 || evals == 2, "plain_cpp_loop_evals: evals is 1 or 2, not {evals}");
         self.history = None;
         let raw = self.raw;
         // SAFETY: raw valid; the trace pointer/length describe a live slice of the model's input layout.
         let sum = with_model!(self.kind, m => unsafe {
-            let s = m::ffi::plain_loop(raw as *mut m::ffi::Raw, trace.as_ptr() as *const m::Inputs, trace.len(), cycles);
+            let s = m::ffi::plain_loop(raw as *mut m::ffi::Raw, trace.as_ptr() as *const m::Inputs, trace.len(), cycles, evals as i32);
             m::ffi::outputs(raw as *const m::ffi::Raw, &mut self.last as *mut Outputs as *mut m::Outputs);
             s
         });

@@ -174,6 +174,8 @@ pub fn run(a: BenchArgs) -> Result<i32, Box<dyn std::error::Error>> {
     }
     let n = a.cycles;
     let batch = a.overlap_batch as usize;
+    // Evaluations per edge of the untraced model every loop but plain_cpp_two_eval uses (vl_bind::edge).
+    let (evals, edge) = RtlCore::new()?.edge_evals();
     let tr = &trace[..];
     let seed = a.seed;
     // The loops, measured round-robin: rep r of every loop runs before rep r + 1 of any, so that a change of
@@ -181,11 +183,22 @@ pub fn run(a: BenchArgs) -> Result<i32, Box<dyn std::error::Error>> {
     let mut loops: Vec<(&'static str, &'static str, Measure)> = vec![
         (
             "plain_cpp",
-            "plain C++ Verilator loop (ceiling)",
+            "plain C++ Verilator loop, the step's edge (ceiling)",
             Box::new(move || {
                 let mut r = RtlCore::new()?;
                 timed(|| {
                     std::hint::black_box(r.plain_cpp_loop(tr, n));
+                    (n, 0)
+                })
+            }),
+        ),
+        (
+            "plain_cpp_two_eval",
+            "plain C++ loop, two evals per edge (the portable edge)",
+            Box::new(move || {
+                let mut r = RtlCore::new()?;
+                timed(|| {
+                    std::hint::black_box(r.plain_cpp_loop_evals(tr, n, 2));
                     (n, 0)
                 })
             }),
@@ -312,7 +325,7 @@ pub fn run(a: BenchArgs) -> Result<i32, Box<dyn std::error::Error>> {
     if a.json {
         let j = serde_json::json!({
             "cycles": n, "trace": a.trace, "reps": a.reps, "seed": a.seed, "mismatching_cycles": mism,
-            "overlap_batch": batch,
+            "overlap_batch": batch, "edge_evals": evals,
             "rows": rows.iter().map(|r| serde_json::json!({
                 "id": r.id, "loop": r.what, "cycles": r.cycles, "seconds": r.seconds,
                 "cycles_per_second": rate(r), "ratio_to_plain_cpp": rate(r) / cpp_rate,
@@ -327,6 +340,7 @@ pub fn run(a: BenchArgs) -> Result<i32, Box<dyn std::error::Error>> {
             "scangen bench: {n} cycles per loop, best of {} (round-robin), trace {} cycles, seed {}, overlap batch {batch}",
             a.reps, a.trace, a.seed
         );
+        println!("model edge: {edge}");
         println!(
             "{:<19} {:<59} {:>11} {:>6} {:>6} {:>11} {:>6}",
             "id", "loop", "cycles/s", "ratio", "median", "/cpu-s", "ratio"

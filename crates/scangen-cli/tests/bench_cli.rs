@@ -14,12 +14,15 @@ fn bench_json_has_every_row_with_rate_and_ratio() {
     let j: serde_json::Value = serde_json::from_slice(&o.stdout).expect("bench --json prints JSON");
     assert_eq!(j["mismatching_cycles"], 0);
     assert_eq!(j["overlap_batch"], 1024, "the default hand-over size is echoed");
+    // scan_core is triggered by its clock's rising edge alone: the untraced model evaluates once per edge.
+    assert_eq!(j["edge_evals"], 1);
     let rows = j["rows"].as_array().expect("rows");
     let ids: Vec<&str> = rows.iter().map(|r| r["id"].as_str().expect("id")).collect();
     assert_eq!(
         ids,
         [
             "plain_cpp",
+            "plain_cpp_two_eval",
             "rtl",
             "golden",
             "lockstep",
@@ -45,7 +48,7 @@ fn bench_json_has_every_row_with_rate_and_ratio() {
         assert!((rate - cycles as f64 / r["seconds"].as_f64().unwrap()).abs() <= 1e-6 * rate, "{r}");
     }
     // The closed loops run the track experiment: at least 1 ms (25 000 cycles) of simulated time.
-    for r in &rows[7..] {
+    for r in &rows[8..] {
         assert!(r["cycles"].as_u64().unwrap() >= 25_000, "{r}");
     }
 }

@@ -3,7 +3,7 @@
 use std::fmt::Write as _;
 
 use crate::header::{Dir, Port};
-use crate::{Error, TraceFormat, Verilated, Version};
+use crate::{EdgeEval, Error, TraceFormat, Verilated, Version};
 
 const RUST_KEYWORDS: &[&str] = &[
     "as", "break", "const", "continue", "crate", "else", "enum", "extern", "false", "fn", "for", "if", "impl", "in",
@@ -199,7 +199,9 @@ pub(crate) fn rust_module(v: &Verilated, tf: TraceFormat, version: Version) -> S
         s,
         "pub const TOP: &str = {:?};\npub const CLOCK: &str = {:?};\npub const RESET: &str = {:?};\npub const RESET_ACTIVE_LOW: bool = {};\n\
          /// Built with tracing (`trace_to` works).\npub const TRACED: bool = {traced};\n/// \"VCD\" or \"FST\" (traced models), \"\" otherwise.\npub const TRACE_FORMAT: &str = {:?};\n\
-         pub const COVERAGE: bool = {};\npub const PERIOD_NS: u64 = {};\npub const VERILATOR_VERSION: &str = \"{version}\";\n",
+         pub const COVERAGE: bool = {};\npub const PERIOD_NS: u64 = {};\npub const VERILATOR_VERSION: &str = \"{version}\";\n\
+         /// Evaluations per clock edge of `step` (1: the one-eval edge, see vl_bind::edge; 2: the clock low, then high).\n\
+         pub const EDGE_EVALS: u32 = {};\n/// Why the edge has that many evaluations.\npub const EDGE: &str = {:?};\n",
         m.top,
         v.clock,
         v.reset,
@@ -212,7 +214,9 @@ pub(crate) fn rust_module(v: &Verilated, tf: TraceFormat, version: Version) -> S
             "VCD"
         },
         m.coverage,
-        m.period_ns
+        m.period_ns,
+        v.edge.evals(),
+        v.edge.describe()
     )
     .unwrap();
     let n = &m.name;
@@ -254,9 +258,10 @@ pub mod ffi {{
         /// Write line/toggle coverage (coverage models; -1 otherwise).
         #[link_name = "{n}_coverage_write"]
         pub fn coverage_write(c: *mut Raw, path: *const c_char) -> i32;
-        /// Replay `n` inputs, wrapping, for `cycles` edges in C++; returns a checksum of the outputs.
+        /// Replay `n` inputs, wrapping, for `cycles` edges in C++; returns a checksum of the outputs. `evals` 1:
+        /// the step's edge ([`super::EDGE_EVALS`] evals); 2: two evals per edge whatever the design.
         #[link_name = "{n}_plain_loop"]
-        pub fn plain_loop(c: *mut Raw, trace: *const Inputs, n: usize, cycles: u64) -> u64;
+        pub fn plain_loop(c: *mut Raw, trace: *const Inputs, n: usize, cycles: u64, evals: i32) -> u64;
         /// sizeof of the C structs.
         #[link_name = "{n}_sizes"]
         pub fn sizes(i: *mut usize, o: *mut usize);
@@ -389,11 +394,19 @@ impl Model {{
         unsafe {{ ffi::finished(self.raw.as_ptr()) != 0 }}
     }}
 
-    /// Replay `trace` (wrapping) for `cycles` edges in a C++ loop; a checksum of the outputs.
+    /// Replay `trace` (wrapping) for `cycles` edges in a C++ loop, with the step's edge; a checksum of the
+    /// outputs.
     pub fn plain_loop(&mut self, trace: &[Inputs], cycles: u64) -> u64 {{
+        self.plain_loop_evals(trace, cycles, EDGE_EVALS)
+    }}
+
+    /// As [`Model::plain_loop`] with `evals` (1 or 2) evaluations per edge: 2 is the portable edge whatever
+    /// the design; 1 is the step's edge (which is two evals unless [`EDGE_EVALS`] is 1).
+    pub fn plain_loop_evals(&mut self, trace: &[Inputs], cycles: u64, evals: u32) -> u64 {{
         assert!(!trace.is_empty(), "plain_loop needs a non-empty trace");
+        assert!(evals == 1 || evals == 2, "plain_loop_evals: evals is 1 or 2, not {{evals}}");
         // SAFETY: raw valid; the slice is live.
-        let sum = unsafe {{ ffi::plain_loop(self.raw.as_ptr(), trace.as_ptr(), trace.len(), cycles) }};
+        let sum = unsafe {{ ffi::plain_loop(self.raw.as_ptr(), trace.as_ptr(), trace.len(), cycles, evals as i32) }};
         self.cycles += cycles;
         // SAFETY: raw valid.
         unsafe {{ ffi::outputs(self.raw.as_ptr(), &mut self.last) }};
@@ -495,10 +508,12 @@ pub(crate) fn cpp_unit(v: &Verilated, tf: TraceFormat) -> Result<String, Error> 
     writeln!(s, "}}\n").unwrap();
     let half = m.period_ns / 2;
     let clk = &v.clock;
+    // The two-eval edge: inputs settle with the clock low, then it rises. Every model has it (the plain loop's
+    // reference); it is the step's edge unless the one-eval edge applies (crate::edge).
     writeln!(
         s,
-        "// One rising edge: inputs settle with the clock low, then it rises. Traced: both half cycles dumped.\n\
-         inline void edge_{n}(Inst_{n}* c) {{\n    {p}* t = c->top.get();\n    t->rootp->{clk} = 0;\n    t->eval();"
+        "// One rising edge, two evals: inputs settle with the clock low, then it rises. Traced: both half cycles dumped.\n\
+         inline void edge2_{n}(Inst_{n}* c) {{\n    {p}* t = c->top.get();\n    t->rootp->{clk} = 0;\n    t->eval();"
     )
     .unwrap();
     if traced {
@@ -508,7 +523,22 @@ pub(crate) fn cpp_unit(v: &Verilated, tf: TraceFormat) -> Result<String, Error> 
     if traced {
         writeln!(s, "    if (c->trace) c->trace->dump(c->time + {half});").unwrap();
     }
-    writeln!(s, "    c->time += {};\n}}\n\n}}  // namespace\n", m.period_ns).unwrap();
+    writeln!(s, "    c->time += {};\n}}\n", m.period_ns).unwrap();
+    match &v.edge {
+        EdgeEval::One { prev } => writeln!(
+            s,
+            "// One rising edge, one eval ({}): the clock's previous value low, the clock high.\n\
+             inline void edge_{n}(Inst_{n}* c) {{\n    {p}* t = c->top.get();\n    t->rootp->{prev} = 0;\n    \
+             t->rootp->{clk} = 1;\n    c->ctx->time((c->time + {half}) * c->tscale);\n    t->eval();\n    c->time += {};\n}}\n",
+            v.edge.describe(),
+            m.period_ns
+        )
+        .unwrap(),
+        EdgeEval::Two { why } => {
+            writeln!(s, "// The step's edge: {why}.\ninline void edge_{n}(Inst_{n}* c) {{ edge2_{n}(c); }}\n").unwrap()
+        }
+    }
+    writeln!(s, "}}  // namespace\n").unwrap();
 
     let checksum: Vec<&Field> = match &m.checksum {
         Some(names) => names.iter().filter_map(|nm| fo.iter().find(|x| &x.port.name == nm)).collect(),
@@ -601,21 +631,32 @@ VLB_EXPORT int {n}_finished(const Inst_{n}* c) {{ return c->ctx->gotFinish() ? 1
 
 // A plain C++ main loop over the model (no tracing, no hooks per edge): replay `n_in` inputs, wrapping, for
 // `cycles` edges, folding outputs into a checksum so that nothing is optimised away.
-VLB_EXPORT uint64_t {n}_plain_loop(Inst_{n}* c, const {n}_in* tr, size_t n_in, uint64_t cycles) {{
+// `evals` 1: the step's edge (one eval where the design allows it, see EDGE_EVALS); 2: always two evals.
+VLB_EXPORT uint64_t {n}_plain_loop(Inst_{n}* c, const {n}_in* tr, size_t n_in, uint64_t cycles, int evals) {{
     {p}* t = c->top.get();
     vlb_enter(c);
     uint64_t sum = 0;
     size_t k = 0;
     {n}_out o;
-    for (uint64_t i = 0; i < cycles; ++i) {{
-        apply_{n}(t, &tr[k]);
-        t->rootp->{clk} = 0;
-        t->eval();
-        t->rootp->{clk} = 1;
-        t->eval();
-        collect_{n}(t, &o);
-        sum = sum * 31u + {sum_expr};
-        if (++k == n_in) k = 0;
+    if (evals == 2) {{
+        for (uint64_t i = 0; i < cycles; ++i) {{
+            apply_{n}(t, &tr[k]);
+            t->rootp->{clk} = 0;
+            t->eval();
+            t->rootp->{clk} = 1;
+            t->eval();
+            collect_{n}(t, &o);
+            sum = sum * 31u + {sum_expr};
+            if (++k == n_in) k = 0;
+        }}
+    }} else {{
+        for (uint64_t i = 0; i < cycles; ++i) {{
+            apply_{n}(t, &tr[k]);
+{plain_edge}
+            collect_{n}(t, &o);
+            sum = sum * 31u + {sum_expr};
+            if (++k == n_in) k = 0;
+        }}
     }}
     c->cycles += cycles;
     c->time += cycles * {period};
@@ -628,6 +669,12 @@ VLB_EXPORT uint64_t {n}_plain_loop(Inst_{n}* c, const {n}_in* tr, size_t n_in, u
         prefix = m.stop_prefix,
         top = m.top,
         period = m.period_ns,
+        plain_edge = match &v.edge {
+            EdgeEval::One { prev } => format!("            t->rootp->{prev} = 0;\n            t->rootp->{clk} = 1;\n            t->eval();"),
+            EdgeEval::Two { .. } => format!(
+                "            t->rootp->{clk} = 0;\n            t->eval();\n            t->rootp->{clk} = 1;\n            t->eval();"
+            ),
+        },
         close_trace = if traced { "    if (c->trace) c->trace->close();\n" } else { "" },
         trace_open = if traced {
             format!(

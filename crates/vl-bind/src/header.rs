@@ -101,6 +101,10 @@ fn declared_name(l: &str) -> String {
 fn parse_port_line(l: &str, top: &str) -> Result<Port, Error> {
     let unsupported =
         |why: &str| Error::UnsupportedPort { top: top.to_string(), port: declared_name(l), why: why.to_string() };
+    // Verilator 5.04x declares unpacked-array ports as `VlUnpacked<CData/*7:0*/, 4> &arr;` (5.006: `VL_IN8((&arr)[4], ..)`).
+    if l.starts_with("VlUnpacked<") {
+        return Err(unsupported("unpacked array port (only packed vectors of 1..64 bits are bound)"));
+    }
     let Some(rest) = l.strip_prefix("VL_") else {
         // e.g. `double &r;` (a real port) or a string.
         return Err(Error::UnsupportedPort {
@@ -183,6 +187,9 @@ mod tests {
     fn unsupported_ports_are_named() {
         let e = err("VL_IN8((&arr)[4],7,0);");
         assert!(e.contains("`arr`") && e.contains("unpacked array") && e.contains("top_x"), "{e}");
+        let h = "// PORTS\n    VL_IN8(&clk,0,0);\n    VlUnpacked<CData/*7:0*/, 4> &arr;\n\n";
+        let e = parse_ports(h, "top_y").unwrap_err().to_string();
+        assert!(e.contains("`arr`") && e.contains("unpacked array"), "{e}");
         let e = err("VL_INW(&wide,69,0,3);");
         assert!(e.contains("`wide`") && e.contains("70 bits"), "{e}");
         let e = err("double &r;");

@@ -9,7 +9,7 @@
 //!   the shim drives it), port tables, constants, the raw `ffi` functions and a safe `Model` wrapper;
 //! * a C++ shim per model (create, destroy, one clock edge, eval without an edge, trace on/off, `final`, coverage,
 //!   a plain C++ replay loop), `#include`d with every generated `.cpp` of the model into ONE translation unit, so
-//!   that the per-cycle path (apply inputs, two evals, collect outputs) is compiled with the model's code;
+//!   that the per-cycle path (apply inputs, one or two evals, collect outputs) is compiled with the model's code;
 //! * one static library with those units, the Verilator runtime and the $stop/$display hooks, linked into the
 //!   crate (`cargo:rustc-link-lib`).
 //!
@@ -64,7 +64,8 @@
 //!   same order has the same layout. Field names are the port names, or without an `_i`/`_o`/`_io` suffix with
 //!   [`Model::strip_port_suffixes`]. Bits above a port's width are ignored on the way in (masked in the shim).
 //! * `INPUT_PORTS` / `OUTPUT_PORTS` (`PortInfo`: Verilog name, field, width), `TOP`, `CLOCK`, `RESET`,
-//!   `RESET_ACTIVE_LOW`, `TRACED`, `TRACE_FORMAT`, `COVERAGE`, `PERIOD_NS`, `VERILATOR_VERSION`.
+//!   `RESET_ACTIVE_LOW`, `TRACED`, `TRACE_FORMAT`, `COVERAGE`, `PERIOD_NS`, `VERILATOR_VERSION`, `EDGE_EVALS`,
+//!   `EDGE`.
 //! * `assert_inputs_layout!(Theirs, name::Inputs)` / `assert_outputs_layout!(..)`: compile-time checks that
 //!   another struct has exactly these fields, types, offsets and size (a crate keeping its own port structs, as
 //!   the scan engine's `scan-iface`, is checked against the RTL at every build).
@@ -73,7 +74,10 @@
 //!   instance with its own `VerilatedContext` (`Send`, not `Sync`).
 //!
 //! One clock edge (`step`): inputs applied with the clock low, eval, (trace dump at `time`), clock high, eval,
-//! (dump at `time + PERIOD_NS / 2`), outputs collected; `time` advances by `PERIOD_NS`. The Verilog `$time` at
+//! (dump at `time + PERIOD_NS / 2`), outputs collected; `time` advances by `PERIOD_NS`. Untraced models of a
+//! design that only the clock's rising edge triggers, and that reads the clock nowhere else, skip the first eval
+//! (the [`edge`] module: decided from Verilator's generated code, a reason kept otherwise; `EDGE_EVALS` and
+//! `EDGE` in the generated module; [`Model::one_eval_edge`] turns it off). The Verilog `$time` at
 //! the rising edge is `time + PERIOD_NS / 2` ns. A `$stop` does not end the simulation: it is counted, its
 //! message kept (the last `$display` line before it that starts with [`Model::stop_message_prefix`]), and
 //! `step` returns 1 for that edge.
@@ -82,6 +86,7 @@
 //! the same runtime sources), so their instances can coexist; each instance has its own context.
 
 mod codegen;
+pub mod edge;
 pub mod header;
 
 use std::env;
@@ -90,6 +95,7 @@ use std::fs;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+pub use edge::EdgeEval;
 pub use header::{Dir, Port};
 
 /// Oldest Verilator the generated code is tested with.
@@ -344,6 +350,7 @@ pub struct Model {
     pub(crate) period_ns: u64,
     pub(crate) stop_prefix: String,
     pub(crate) checksum: Option<Vec<String>>,
+    pub(crate) one_eval: bool,
 }
 
 impl Model {
@@ -366,6 +373,7 @@ impl Model {
             period_ns: 10,
             stop_prefix: String::new(),
             checksum: None,
+            one_eval: true,
         }
     }
     /// A Verilog source (or a Verilator `.vlt` control file); a `rerun-if-changed` input.
@@ -453,6 +461,12 @@ impl Model {
         self.checksum = Some(ports.iter().map(|s| s.to_string()).collect());
         self
     }
+    /// Allow the one-eval edge (default `true`; see [`edge`]): untraced models of a design triggered only by the
+    /// clock's rising edge, which reads the clock nowhere else, evaluate once per edge. `false` keeps two evals.
+    pub fn one_eval_edge(mut self, on: bool) -> Model {
+        self.one_eval = on;
+        self
+    }
     pub fn name(&self) -> &str {
         &self.name
     }
@@ -470,6 +484,8 @@ pub struct Verilated {
     pub reset_active_low: bool,
     /// The Verilator that verilated it.
     pub version: Version,
+    /// The edge the shim uses (traced models always use two evals: both half cycles are dumped).
+    pub edge: EdgeEval,
 }
 
 fn is_ident(s: &str) -> bool {
@@ -697,6 +713,13 @@ impl Build {
             fs::read_to_string(&hpath).map_err(|e| Error::Header(format!("cannot read {}: {e}", hpath.display())))?;
         let ports = header::parse_ports(&h, &m.top)?;
         let (clock, reset, reset_active_low) = classify(m, &ports)?;
+        let edge = if m.traced {
+            EdgeEval::Two { why: "traced: both half cycles are dumped".into() }
+        } else if !m.one_eval {
+            EdgeEval::Two { why: "Model::one_eval_edge(false)".into() }
+        } else {
+            edge::analyse(&mdir, &prefix, &clock)
+        };
         let v = Verilated {
             model: m.clone(),
             prefix,
@@ -706,6 +729,7 @@ impl Build {
             reset,
             reset_active_low,
             version: self.verilator.version,
+            edge,
         };
         codegen::check_names(&v)?;
         Ok(v)

@@ -1,9 +1,10 @@
 //! The generator's checks on small Verilog fixtures (tests/fixtures/*.v), with the installed Verilator: every
-//! bad input is an error naming the file, port or setting, raised before any C++ is compiled.
+//! bad input is an error naming the file, port or setting, raised before any C++ is compiled; and the choice of
+//! the one-eval edge (vl_bind::edge), which must refuse every design it cannot prove safe.
 
 use std::path::PathBuf;
 
-use vl_bind::{Build, Error, Model, TraceFormat, Verilator};
+use vl_bind::{Build, EdgeEval, Error, Model, TraceFormat, Verilator};
 
 fn fixture(name: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures").join(name)
@@ -95,4 +96,32 @@ fn missing_files_and_bad_settings_are_named() {
     // A syntax error is Verilator's own message, under the model's name.
     let e = verilate("good", Model::new("absent_top", "absent_top").file(fixture("good.v"))).unwrap_err().to_string();
     assert!(e.contains("Verilator failed on model `absent_top`"), "{e}");
+}
+
+#[test]
+fn one_eval_edge_only_for_a_design_triggered_by_the_rising_clock_alone() {
+    let edge = |top: &str, m: Model| verilate(top, m).unwrap().edge;
+    // Rising-edge processes and combinational logic of inputs only: one eval.
+    let e = edge("good", model("good"));
+    assert!(matches!(&e, EdgeEval::One { prev } if prev.contains("clk")), "{e:?}");
+    assert_eq!(e.evals(), 1);
+    // The unused second clock input is data the design never reads.
+    assert_eq!(edge("two_clocks", model("two_clocks").clock("clk_a")).evals(), 1);
+    // Generated module constants say which.
+    let src = verilate("good", model("good")).unwrap().rust_source(TraceFormat::Vcd);
+    assert!(src.contains("pub const EDGE_EVALS: u32 = 1;"), "{src}");
+    // A falling-edge process, an asynchronous reset, the clock read as data: two evals, with the reason.
+    let e = edge("both_edges", model("both_edges"));
+    assert!(matches!(&e, EdgeEval::Two { why } if why.contains("@(negedge clk)")), "{e:?}");
+    let e = edge("async_reset", model("async_reset").reset("rst"));
+    assert!(matches!(&e, EdgeEval::Two { why } if why.contains("rst")), "{e:?}");
+    let e = edge("clock_data", model("clock_data"));
+    assert!(matches!(&e, EdgeEval::Two { why } if why.contains("reads the clock `clk` as data")), "{e:?}");
+    // Traced models dump both half cycles; the builder can refuse the one-eval edge.
+    let e = edge("good", model("good").traced(true));
+    assert!(matches!(&e, EdgeEval::Two { why } if why.contains("traced")), "{e:?}");
+    let e = edge("good", model("good").one_eval_edge(false));
+    assert!(matches!(&e, EdgeEval::Two { why } if why.contains("one_eval_edge(false)")), "{e:?}");
+    let src = verilate("good", model("good").one_eval_edge(false)).unwrap().rust_source(TraceFormat::Vcd);
+    assert!(src.contains("pub const EDGE_EVALS: u32 = 2;"), "{src}");
 }
