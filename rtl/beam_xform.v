@@ -110,59 +110,28 @@ module beam_xform #(
     assign reg_ok_o = wr;
 
     // Shadow set (written by the host, invisible until a commit).
-    reg [17:0] sh_m00_q, sh_m00_d;   // signed 2.16
-    reg [17:0] sh_m01_q, sh_m01_d;
-    reg [17:0] sh_m10_q, sh_m10_d;
-    reg [17:0] sh_m11_q, sh_m11_d;
-    reg [27:0] sh_cx_q, sh_cx_d;     // 14.14 unsigned
-    reg [27:0] sh_cy_q, sh_cy_d;
-    reg [15:0] sh_ox_q, sh_ox_d;     // signed integer, DAC LSB
-    reg [15:0] sh_oy_q, sh_oy_d;
+    reg [17:0] sh_m00_q;   // signed 2.16
+    reg [17:0] sh_m01_q;
+    reg [17:0] sh_m10_q;
+    reg [17:0] sh_m11_q;
+    reg [27:0] sh_cx_q;    // 14.14 unsigned
+    reg [27:0] sh_cy_q;
+    reg [15:0] sh_ox_q;    // signed integer, DAC LSB
+    reg [15:0] sh_oy_q;
 
     // Active set: centre as of the commit edge, matrix and offsets one edge later (see the header).
-    reg [27:0] cx_q, cx_d;           // 14.14 unsigned
-    reg [27:0] cy_q, cy_d;
-    reg        cmt_q;                // a commit was accepted at the last edge
-    reg [17:0] m00_q, m00_d;         // signed 2.16
-    reg [17:0] m01_q, m01_d;
-    reg [17:0] m10_q, m10_d;
-    reg [17:0] m11_q, m11_d;
-    reg [15:0] ox_q, ox_d;           // signed integer
-    reg [15:0] oy_q, oy_d;
+    reg [27:0] cx_q;       // 14.14 unsigned
+    reg [27:0] cy_q;
+    reg        cmt_q;      // a commit was accepted at the last edge
+    reg [17:0] m00_q;      // signed 2.16
+    reg [17:0] m01_q;
+    reg [17:0] m10_q;
+    reg [17:0] m11_q;
+    reg [15:0] ox_q;       // signed integer
+    reg [15:0] oy_q;
 
-    always @* begin
-        sh_m00_d = sh_m00_q;
-        sh_m01_d = sh_m01_q;
-        sh_m10_d = sh_m10_q;
-        sh_m11_d = sh_m11_q;
-        sh_cx_d  = sh_cx_q;
-        sh_cy_d  = sh_cy_q;
-        sh_ox_d  = sh_ox_q;
-        sh_oy_d  = sh_oy_q;
-        if (wr) begin
-            case (reg_addr_i)
-                ADDR_M00: sh_m00_d = reg_wdata_i[17:0];
-                ADDR_M01: sh_m01_d = reg_wdata_i[17:0];
-                ADDR_M10: sh_m10_d = reg_wdata_i[17:0];
-                ADDR_M11: sh_m11_d = reg_wdata_i[17:0];
-                ADDR_CX:  sh_cx_d  = reg_wdata_i[27:0];
-                ADDR_CY:  sh_cy_d  = reg_wdata_i[27:0];
-                ADDR_OX:  sh_ox_d  = reg_wdata_i[15:0];
-                ADDR_OY:  sh_oy_d  = reg_wdata_i[15:0];
-                default: ;   // XF_COMMIT changes no shadow register
-            endcase
-        end
-
-        cx_d  = commit ? sh_cx_q  : cx_q;
-        cy_d  = commit ? sh_cy_q  : cy_q;
-        m00_d = cmt_q  ? sh_m00_q : m00_q;
-        m01_d = cmt_q  ? sh_m01_q : m01_q;
-        m10_d = cmt_q  ? sh_m10_q : m10_q;
-        m11_d = cmt_q  ? sh_m11_q : m11_q;
-        ox_d  = cmt_q  ? sh_ox_q  : ox_q;
-        oy_d  = cmt_q  ? sh_oy_q  : oy_q;
-    end
-
+    // The next state is computed here, at the edges with an accepted write or a commit (every register holds
+    // otherwise): a simulator evaluates it once per edge, not whenever an input changes.
     always @(posedge clk_i) begin
         if (rst_i) begin
             sh_m00_q <= M_ONE;
@@ -183,23 +152,32 @@ module beam_xform #(
             ox_q     <= 16'd0;
             oy_q     <= 16'd0;
         end else begin
-            sh_m00_q <= sh_m00_d;
-            sh_m01_q <= sh_m01_d;
-            sh_m10_q <= sh_m10_d;
-            sh_m11_q <= sh_m11_d;
-            sh_cx_q  <= sh_cx_d;
-            sh_cy_q  <= sh_cy_d;
-            sh_ox_q  <= sh_ox_d;
-            sh_oy_q  <= sh_oy_d;
-            cx_q     <= cx_d;
-            cy_q     <= cy_d;
-            cmt_q    <= commit;
-            m00_q    <= m00_d;
-            m01_q    <= m01_d;
-            m10_q    <= m10_d;
-            m11_q    <= m11_d;
-            ox_q     <= ox_d;
-            oy_q     <= oy_d;
+            if (wr) begin
+                case (reg_addr_i)
+                    ADDR_M00: sh_m00_q <= reg_wdata_i[17:0];
+                    ADDR_M01: sh_m01_q <= reg_wdata_i[17:0];
+                    ADDR_M10: sh_m10_q <= reg_wdata_i[17:0];
+                    ADDR_M11: sh_m11_q <= reg_wdata_i[17:0];
+                    ADDR_CX:  sh_cx_q  <= reg_wdata_i[27:0];
+                    ADDR_CY:  sh_cy_q  <= reg_wdata_i[27:0];
+                    ADDR_OX:  sh_ox_q  <= reg_wdata_i[15:0];
+                    ADDR_OY:  sh_oy_q  <= reg_wdata_i[15:0];
+                    default: ;   // XF_COMMIT changes no shadow register
+                endcase
+            end
+            if (commit) begin
+                cx_q <= sh_cx_q;
+                cy_q <= sh_cy_q;
+            end
+            cmt_q <= commit;
+            if (cmt_q) begin
+                m00_q <= sh_m00_q;
+                m01_q <= sh_m01_q;
+                m10_q <= sh_m10_q;
+                m11_q <= sh_m11_q;
+                ox_q  <= sh_ox_q;
+                oy_q  <= sh_oy_q;
+            end
         end
     end
 

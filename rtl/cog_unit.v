@@ -67,50 +67,50 @@ module cog_unit (
     localparam [13:0] ADC_MAX = 14'h3FFF;
 
     // ---- sample stage ----
-    reg [27:0] acc_q, acc_d;       // sum of the pixel's ADC codes, 28-bit unsigned integer (up to 2^14 codes)
-    reg [2:0]  pfl_q, pfl_d;       // pixel flags so far: {XFSAT, RAIL, SAT}
-    reg        pdone_q, pdone_d;   // a pixel completed at the last edge
-    reg [13:0] s_idx_q, s_idx_d;   // its index
-    reg        s_last_q, s_last_d; // it is the line's last pixel
-    reg [3:0]  s_avg_q, s_avg_d;   // log2 A
-    reg [13:0] s_thr_q, s_thr_d;   // threshold T
-    reg [7:0]  s_id_q, s_id_d;     // line id
-    reg [1:0]  s_mode_q, s_mode_d; // line mode
+    reg [27:0] acc_q;              // sum of the pixel's ADC codes, 28-bit unsigned integer (up to 2^14 codes)
+    reg [2:0]  pfl_q;              // pixel flags so far: {XFSAT, RAIL, SAT}
+    reg        pdone_q;            // a pixel completed at the last edge
+    reg [13:0] s_idx_q;            // its index
+    reg        s_last_q;           // it is the line's last pixel
+    reg [3:0]  s_avg_q;            // log2 A
+    reg [13:0] s_thr_q;            // threshold T
+    reg [7:0]  s_id_q;             // line id
+    reg [1:0]  s_mode_q;           // line mode
 
     // ---- stage 1 ----
-    reg        v1_q, v1_d;         // stage holds a pixel
-    reg [13:0] p1_q, p1_d;         // pixel value p
-    reg [13:0] t1_q, t1_d;         // t(p)
-    reg        ab1_q, ab1_d;       // p > T
-    reg [13:0] idx1_q, idx1_d;
-    reg        last1_q, last1_d;
-    reg [7:0]  id1_q, id1_d;
-    reg        trk1_q, trk1_d;     // TRACK
-    reg [3:0]  fl1_q, fl1_d;       // {XFSAT, RAIL, PIXDROP, SAT}
+    reg        v1_q;               // stage holds a pixel
+    reg [13:0] p1_q;               // pixel value p
+    reg [13:0] t1_q;               // t(p)
+    reg        ab1_q;              // p > T
+    reg [13:0] idx1_q;
+    reg        last1_q;
+    reg [7:0]  id1_q;
+    reg        trk1_q;             // TRACK
+    reg [3:0]  fl1_q;              // {XFSAT, RAIL, PIXDROP, SAT}
 
     // ---- stage 2 ----
-    reg        v2_q, v2_d;
-    reg [27:0] m2_q, m2_d;         // i * t(p), 28-bit unsigned integer
-    reg [13:0] p2_q, p2_d;
-    reg [13:0] t2_q, t2_d;
-    reg        ab2_q, ab2_d;
-    reg [13:0] idx2_q, idx2_d;
-    reg        last2_q, last2_d;
-    reg [7:0]  id2_q, id2_d;
-    reg        trk2_q, trk2_d;
-    reg [3:0]  fl2_q, fl2_d;
+    reg        v2_q;
+    reg [27:0] m2_q;               // i * t(p), 28-bit unsigned integer
+    reg [13:0] p2_q;
+    reg [13:0] t2_q;
+    reg        ab2_q;
+    reg [13:0] idx2_q;
+    reg        last2_q;
+    reg [7:0]  id2_q;
+    reg        trk2_q;
+    reg [3:0]  fl2_q;
 
     // ---- stage 3: line accumulators ----
-    reg [40:0] sw_q, sw_d;         // s_w, 41-bit unsigned integer (< 2^41, section 6)
-    reg [27:0] sv_q, sv_d;         // s_v, 28-bit unsigned integer (< 2^28)
-    reg [13:0] pmin_q, pmin_d;
-    reg [13:0] pmax_q, pmax_d;
-    reg [14:0] nab_q, nab_d;       // n_above, 0 .. 16384
-    reg [3:0]  lfl_q, lfl_d;       // line flags {XFSAT, RAIL, PIXDROP, SAT}
-    reg [7:0]  rid_q, rid_d;       // line id
-    reg [14:0] cnt_q, cnt_d;       // index + 1 of the latest pixel: N after the last one
-    reg        rpush_q, rpush_d;   // a TRACK line's record is final
-    reg        ldone_q, ldone_d;   // a line's last pixel went through stage 3
+    reg [40:0] sw_q;               // s_w, 41-bit unsigned integer (< 2^41, section 6)
+    reg [27:0] sv_q;               // s_v, 28-bit unsigned integer (< 2^28)
+    reg [13:0] pmin_q;
+    reg [13:0] pmax_q;
+    reg [14:0] nab_q;              // n_above, 0 .. 16384
+    reg [3:0]  lfl_q;              // line flags {XFSAT, RAIL, PIXDROP, SAT}
+    reg [7:0]  rid_q;              // line id
+    reg [14:0] cnt_q;              // index + 1 of the latest pixel: N after the last one
+    reg        rpush_q;            // a TRACK line's record is final
+    reg        ldone_q;            // a line's last pixel went through stage 3
 
     // Stage-1 combinational values.
     wire [13:0] p     = acc_q[{1'b0, s_avg_q} +: 14];   // floor(sum / A)
@@ -128,98 +128,9 @@ module cog_unit (
     wire rail   = (adc_i == 14'd0) | (adc_i == ADC_MAX);
     wire first2 = (idx2_q == 14'd0);
 
-    always @* begin
-        // sample stage
-        acc_d    = acc_q;
-        pfl_d    = pfl_q;
-        pdone_d  = 1'b0;
-        s_idx_d  = s_idx_q;
-        s_last_d = s_last_q;
-        s_avg_d  = s_avg_q;
-        s_thr_d  = s_thr_q;
-        s_id_d   = s_id_q;
-        s_mode_d = s_mode_q;
-        if (valid_i) begin
-            acc_d   = (pfirst_i ? 28'd0 : acc_q) + {14'd0, adc_i};
-            pfl_d   = (pfirst_i ? 3'b000 : pfl_q) | {xfsat_i, rail, sat_i};
-            pdone_d = plast_i;
-            if (plast_i) begin
-                s_idx_d  = idx_i;
-                s_last_d = llast_i;
-                s_avg_d  = avg_i;
-                s_thr_d  = thresh_i;
-                s_id_d   = id_i;
-                s_mode_d = mode_i;
-            end
-        end
-
-        // stage 1
-        v1_d    = pdone_q;
-        p1_d    = p1_q;
-        t1_d    = t1_q;
-        ab1_d   = ab1_q;
-        idx1_d  = idx1_q;
-        last1_d = last1_q;
-        id1_d   = id1_q;
-        trk1_d  = trk1_q;
-        fl1_d   = fl1_q;
-        if (pdone_q) begin
-            p1_d    = p;
-            t1_d    = (p >= s_thr_q) ? (p - s_thr_q) : 14'd0;
-            ab1_d   = (p > s_thr_q);
-            idx1_d  = s_idx_q;
-            last1_d = s_last_q;
-            id1_d   = s_id_q;
-            trk1_d  = s_mode_q[0];
-            fl1_d   = {pfl_q[2], pfl_q[1], pixdrop_o, pfl_q[0]};
-        end
-
-        // stage 2
-        v2_d    = v1_q;
-        m2_d    = m2_q;
-        p2_d    = p2_q;
-        t2_d    = t2_q;
-        ab2_d   = ab2_q;
-        idx2_d  = idx2_q;
-        last2_d = last2_q;
-        id2_d   = id2_q;
-        trk2_d  = trk2_q;
-        fl2_d   = fl2_q;
-        if (v1_q) begin
-            m2_d    = {14'd0, idx1_q} * {14'd0, t1_q};
-            p2_d    = p1_q;
-            t2_d    = t1_q;
-            ab2_d   = ab1_q;
-            idx2_d  = idx1_q;
-            last2_d = last1_q;
-            id2_d   = id1_q;
-            trk2_d  = trk1_q;
-            fl2_d   = fl1_q;
-        end
-
-        // stage 3
-        sw_d    = sw_q;
-        sv_d    = sv_q;
-        pmin_d  = pmin_q;
-        pmax_d  = pmax_q;
-        nab_d   = nab_q;
-        lfl_d   = lfl_q;
-        rid_d   = rid_q;
-        cnt_d   = cnt_q;
-        rpush_d = v2_q & last2_q & trk2_q;
-        ldone_d = v2_q & last2_q;
-        if (v2_q) begin
-            sw_d   = (first2 ? 41'd0 : sw_q) + {13'd0, m2_q};
-            sv_d   = (first2 ? 28'd0 : sv_q) + {14'd0, t2_q};
-            pmin_d = (first2 || p2_q < pmin_q) ? p2_q : pmin_q;
-            pmax_d = (first2 || p2_q > pmax_q) ? p2_q : pmax_q;
-            nab_d  = (first2 ? 15'd0 : nab_q) + {14'd0, ab2_q};
-            lfl_d  = (first2 ? 4'b0000 : lfl_q) | fl2_q;
-            rid_d  = id2_q;
-            cnt_d  = {1'b0, idx2_q} + 15'd1;
-        end
-    end
-
+    // Next state in the clocked blocks, each stage loaded only when it takes a sample / pixel (and holding
+    // otherwise), as separate next-state logic with hold defaults would do: a simulator evaluates it once per
+    // edge and skips the idle stages.
     // Valid bits: reset.
     always @(posedge clk_i) begin
         if (rst_i) begin
@@ -229,49 +140,66 @@ module cog_unit (
             rpush_q <= 1'b0;
             ldone_q <= 1'b0;
         end else begin
-            pdone_q <= pdone_d;
-            v1_q    <= v1_d;
-            v2_q    <= v2_d;
-            rpush_q <= rpush_d;
-            ldone_q <= ldone_d;
+            pdone_q <= valid_i & plast_i;
+            v1_q    <= pdone_q;
+            v2_q    <= v1_q;
+            rpush_q <= v2_q & last2_q & trk2_q;
+            ldone_q <= v2_q & last2_q;
         end
     end
 
     // Datapath: only read under the valid bits above (or restarted by a first sample / first pixel).
     always @(posedge clk_i) begin
-        acc_q    <= acc_d;
-        pfl_q    <= pfl_d;
-        s_idx_q  <= s_idx_d;
-        s_last_q <= s_last_d;
-        s_avg_q  <= s_avg_d;
-        s_thr_q  <= s_thr_d;
-        s_id_q   <= s_id_d;
-        s_mode_q <= s_mode_d;
-        p1_q     <= p1_d;
-        t1_q     <= t1_d;
-        ab1_q    <= ab1_d;
-        idx1_q   <= idx1_d;
-        last1_q  <= last1_d;
-        id1_q    <= id1_d;
-        trk1_q   <= trk1_d;
-        fl1_q    <= fl1_d;
-        m2_q     <= m2_d;
-        p2_q     <= p2_d;
-        t2_q     <= t2_d;
-        ab2_q    <= ab2_d;
-        idx2_q   <= idx2_d;
-        last2_q  <= last2_d;
-        id2_q    <= id2_d;
-        trk2_q   <= trk2_d;
-        fl2_q    <= fl2_d;
-        sw_q     <= sw_d;
-        sv_q     <= sv_d;
-        pmin_q   <= pmin_d;
-        pmax_q   <= pmax_d;
-        nab_q    <= nab_d;
-        lfl_q    <= lfl_d;
-        rid_q    <= rid_d;
-        cnt_q    <= cnt_d;
+        // sample stage
+        if (valid_i) begin
+            acc_q <= (pfirst_i ? 28'd0 : acc_q) + {14'd0, adc_i};
+            pfl_q <= (pfirst_i ? 3'b000 : pfl_q) | {xfsat_i, rail, sat_i};
+            if (plast_i) begin
+                s_idx_q  <= idx_i;
+                s_last_q <= llast_i;
+                s_avg_q  <= avg_i;
+                s_thr_q  <= thresh_i;
+                s_id_q   <= id_i;
+                s_mode_q <= mode_i;
+            end
+        end
+
+        // stage 1
+        if (pdone_q) begin
+            p1_q    <= p;
+            t1_q    <= (p >= s_thr_q) ? (p - s_thr_q) : 14'd0;
+            ab1_q   <= (p > s_thr_q);
+            idx1_q  <= s_idx_q;
+            last1_q <= s_last_q;
+            id1_q   <= s_id_q;
+            trk1_q  <= s_mode_q[0];
+            fl1_q   <= {pfl_q[2], pfl_q[1], pixdrop_o, pfl_q[0]};
+        end
+
+        // stage 2
+        if (v1_q) begin
+            m2_q    <= {14'd0, idx1_q} * {14'd0, t1_q};
+            p2_q    <= p1_q;
+            t2_q    <= t1_q;
+            ab2_q   <= ab1_q;
+            idx2_q  <= idx1_q;
+            last2_q <= last1_q;
+            id2_q   <= id1_q;
+            trk2_q  <= trk1_q;
+            fl2_q   <= fl1_q;
+        end
+
+        // stage 3
+        if (v2_q) begin
+            sw_q   <= (first2 ? 41'd0 : sw_q) + {13'd0, m2_q};
+            sv_q   <= (first2 ? 28'd0 : sv_q) + {14'd0, t2_q};
+            pmin_q <= (first2 || p2_q < pmin_q) ? p2_q : pmin_q;
+            pmax_q <= (first2 || p2_q > pmax_q) ? p2_q : pmax_q;
+            nab_q  <= (first2 ? 15'd0 : nab_q) + {14'd0, ab2_q};
+            lfl_q  <= (first2 ? 4'b0000 : lfl_q) | fl2_q;
+            rid_q  <= id2_q;
+            cnt_q  <= {1'b0, idx2_q} + 15'd1;
+        end
     end
 
     assign rec_push_o   = rpush_q;

@@ -146,17 +146,19 @@ module refine_unit #(
     reg [31:0] r_tpl_q;
 
     always @(posedge clk_i) begin
-        r_tpl_q <= tpl_mem[jx[7:0]];
+        if (run_q) r_tpl_q <= tpl_mem[jx[7:0]];
     end
 
     always @(posedge clk_i) begin
         if (rst_i) r_v_q <= 1'b0;
         else       r_v_q <= run_q;
-        r_jok_q   <= jok;
-        r_first_q <= pfirst_q;
-        r_last_q  <= plast_q;
-        r_s_q     <= s_q;
-        r_p_q     <= pv_q;
+        if (run_q) begin
+            r_jok_q   <= jok;
+            r_first_q <= pfirst_q;
+            r_last_q  <= plast_q;
+            r_s_q     <= s_q;
+            r_p_q     <= pv_q;
+        end
     end
 
     // ---------------------------------------------------------------- multiply stage
@@ -176,12 +178,14 @@ module refine_unit #(
     always @(posedge clk_i) begin
         if (rst_i) m_v_q <= 1'b0;
         else       m_v_q <= r_v_q;
-        m_first_q <= r_first_q;
-        m_last_q  <= r_last_q;
-        m_s_q     <= r_s_q;
-        m_pv_q    <= r_p_q;
-        mf_q      <= r_jok_q ? prod_f[30:0] : 31'd0;
-        mg_q      <= r_jok_q ? prod_g[30:0] : 31'd0;
+        if (r_v_q) begin
+            m_first_q <= r_first_q;
+            m_last_q  <= r_last_q;
+            m_s_q     <= r_s_q;
+            m_pv_q    <= r_p_q;
+            mf_q      <= r_jok_q ? prod_f[30:0] : 31'd0;
+            mg_q      <= r_jok_q ? prod_g[30:0] : 31'd0;
+        end
     end
 
     // ---------------------------------------------------------------- accumulate stage

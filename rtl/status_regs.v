@@ -41,13 +41,13 @@ module status_regs (
     localparam [3:0] ADDR_DELAY     = 4'h0;
     localparam [3:0] ADDR_ERR_CLEAR = 4'h1;
 
-    reg [5:0]  delay_q, delay_d;
-    reg [4:0]  err_q, err_d;
-    reg [15:0] csat_q, csat_d;
-    reg [15:0] cdrop_q, cdrop_d;
-    reg [15:0] cbad_q, cbad_d;
-    reg [15:0] ccfg_q, ccfg_d;
-    reg [15:0] cxf_q, cxf_d;
+    reg [5:0]  delay_q;
+    reg [4:0]  err_q;
+    reg [15:0] csat_q;
+    reg [15:0] cdrop_q;
+    reg [15:0] cbad_q;
+    reg [15:0] ccfg_q;
+    reg [15:0] cxf_q;
 
     // Counter after an optional clear and an optional event, saturating at 65535.
     function [15:0] cnt_next;
@@ -70,16 +70,9 @@ module status_regs (
     wire [4:0] clr      = clr_ok ? reg_wdata_i[4:0] : 5'd0;
     wire [4:0] ev       = {xfsat_ev_i, cfg_ev, badtask_ev_i, pixdrop_ev_i, sat_ev_i};
 
-    always @* begin
-        delay_d = delay_ok ? reg_wdata_i[5:0] : delay_q;
-        err_d   = (err_q & ~clr) | ev;
-        csat_d  = cnt_next(csat_q,  clr[0], ev[0]);
-        cdrop_d = cnt_next(cdrop_q, clr[1], ev[1]);
-        cbad_d  = cnt_next(cbad_q,  clr[2], ev[2]);
-        ccfg_d  = cnt_next(ccfg_q,  clr[3], ev[3]);
-        cxf_d   = cnt_next(cxf_q,   clr[4], ev[4]);
-    end
-
+    // The next state is computed in the clocked block, and only at an edge with a write, a clear or an event
+    // (otherwise every register holds): the same registers as separate next-state logic, evaluated once per
+    // edge by a simulator instead of whenever an input changes.
     always @(posedge clk_i) begin
         if (rst_i) begin
             delay_q <= 6'd0;
@@ -90,13 +83,16 @@ module status_regs (
             ccfg_q  <= 16'd0;
             cxf_q   <= 16'd0;
         end else begin
-            delay_q <= delay_d;
-            err_q   <= err_d;
-            csat_q  <= csat_d;
-            cdrop_q <= cdrop_d;
-            cbad_q  <= cbad_d;
-            ccfg_q  <= ccfg_d;
-            cxf_q   <= cxf_d;
+            if (delay_ok)
+                delay_q <= reg_wdata_i[5:0];
+            if ((clr | ev) != 5'd0) begin
+                err_q   <= (err_q & ~clr) | ev;
+                csat_q  <= cnt_next(csat_q,  clr[0], ev[0]);
+                cdrop_q <= cnt_next(cdrop_q, clr[1], ev[1]);
+                cbad_q  <= cnt_next(cbad_q,  clr[2], ev[2]);
+                ccfg_q  <= cnt_next(ccfg_q,  clr[3], ev[3]);
+                cxf_q   <= cnt_next(cxf_q,   clr[4], ev[4]);
+            end
         end
     end
 

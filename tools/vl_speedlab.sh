@@ -6,18 +6,26 @@
 #   target/release/scangen bench --dump-trace /tmp/trace.bin      # the bench's trace (seed 1, 2^20 cycles)
 #   tools/vl_speedlab.sh /tmp/trace.bin [CYCLES] [REPS] [CONFIGS]  # CYCLES default 10^7, REPS default 3
 #
-# CONFIGS (comma-separated, default all): base (untraced, -O3, x fast: rtl-sim's default flags), trace (base
-# with --trace compiled in, unused), O2, native (-march=native), pgo (-fprofile-generate on the first 2^20
-# cycles, then -fprofile-use), pgo_native, inline (Verilator --inline-mult 10000 --output-split 0),
-# nofp (-fno-plt -fomit-frame-pointer -fno-stack-protector). Prints one line per config: best cycles/s of REPS
-# runs, the ratio to `base` measured in the same run, and the output checksum (must be equal for all).
+# CONFIGS (comma-separated, default all): base (untraced, -O3, x fast: rtl-sim's default flags, and the edge of
+# the binding: one eval per edge, vl_bind::edge), two_eval (base, the clock low then high, two evals per edge),
+# trace (base with --trace compiled in, unused), O2, native (-march=native), pgo (-fprofile-generate on the
+# first 2^20 cycles, then -fprofile-use), pgo_native, inline (Verilator --inline-mult 10000 --output-split 0),
+# nofp (-fno-plt -fomit-frame-pointer -fno-stack-protector), ref (base built from the RTL in $SPEEDLAB_REF_RTL,
+# e.g. a `git worktree` of an older commit's rtl/: an RTL change's effect on simulation speed). Prints one line
+# per config: best cycles/s of REPS runs, the ratio to `base` measured in the same run, and the output checksum
+# (must be equal for all). SPEEDLAB_IR=1: instead of timing, Valgrind's instruction count per cycle (cachegrind,
+# the runs of CYCLES and 2 CYCLES edges subtracted; deterministic, so it compares RTL and option changes on a
+# noisy machine; REPS ignored). SPEEDLAB_RTL: the RTL directory of every config but ref (default rtl/).
 # Work files go to ${SPEEDLAB_DIR:-/tmp/vl_speedlab}. Run it under `nice` on a shared machine.
 set -euo pipefail
 
 trace=${1:?usage: tools/vl_speedlab.sh TRACE.bin [CYCLES] [REPS] [CONFIGS]}
 cycles=${2:-10000000}
 reps=${3:-3}
-configs=${4:-base,trace,O2,native,pgo,pgo_native,inline,nofp}
+configs=${4:-base,two_eval,trace,O2,native,pgo,pgo_native,inline,nofp}
+rtl_dir=${SPEEDLAB_RTL:-$(cd "$(dirname "$0")/.." && pwd)/rtl}
+ref_rtl=${SPEEDLAB_REF_RTL:-}
+ir=${SPEEDLAB_IR:-0}
 root=$(cd "$(dirname "$0")/.." && pwd)
 work=${SPEEDLAB_DIR:-/tmp/vl_speedlab}
 [ -f "$trace" ] || { echo "vl_speedlab: trace file $trace not found (scangen bench --dump-trace FILE)" >&2; exit 2; }
@@ -26,8 +34,9 @@ inc="$vroot/include"
 mkdir -p "$work"
 
 # The loop: scan_iface::Inputs / Outputs as C structs (repr(C), the trace file's records), the per-cycle
-# apply/collect of the binding (as rtl-sim's former hand-written shim had them), two evals per edge, and the
-# checksum of the bench's plain loop.
+# apply/collect of the binding (as rtl-sim's former hand-written shim had them), the edge (ONE_EVAL_PREV: the
+# clock's previous-value member set low and the clock high, one eval; otherwise two evals), and the checksum of
+# the bench's plain loop.
 cat >"$work/main.cpp" <<'EOF'
 #include <chrono>
 #include <cstdint>
@@ -36,6 +45,7 @@ cat >"$work/main.cpp" <<'EOF'
 #include <vector>
 #include "verilated.h"
 #include VMODEL_H
+#include "Vscan_core___024root.h"
 struct ScInputs {
     uint32_t task_x, task_y, task_dx, task_dy, reg_wdata;
     uint16_t task_n, task_settle, task_thresh, adc;
@@ -118,11 +128,17 @@ int main(int argc, char** argv) {
         ScOutputs o;
         size_t k = 0;
         sum = 0;
+        t.clk_i = 0;
+        t.eval();   // initial blocks and the settle region, with the clock low (as vl-bind's new())
         auto t0 = std::chrono::steady_clock::now();
         for (uint64_t i = 0; i < n; ++i) {
             sc_apply(&t, &tr[k]);
+#ifdef ONE_EVAL_PREV
+            t.rootp->ONE_EVAL_PREV = 0;
+#else
             t.clk_i = 0;
             t.eval();
+#endif
             t.clk_i = 1;
             t.eval();
             sc_collect(&t, &o);
@@ -143,11 +159,11 @@ cat >"$work/unity.cpp" <<'EOF'
 #include "main.cpp"
 EOF
 
-verilate() { # dir, extra verilator args...
-    local d=$1; shift
+verilate() { # dir, rtl dir, extra verilator args...
+    local d=$1 r=$2; shift 2
     if [ ! -f "$d/Vscan_core__ALL.cpp" ]; then
         verilator --cc -O3 --x-assign fast --x-initial fast --no-timing -Wno-fatal -Wno-lint -Wno-style \
-            --top-module scan_core --prefix Vscan_core "$@" -Mdir "$d" -I"$root/rtl" "$root"/rtl/*.v >/dev/null
+            --top-module scan_core --prefix Vscan_core "$@" -Mdir "$d" -I"$r" "$r"/*.v >/dev/null
         # the one file that includes every generated .cpp
         (cd "$d" && ls Vscan_core*.cpp | grep -v __ALL | sed 's/.*/#include "&"/' >Vscan_core__ALL.cpp)
     fi
@@ -160,6 +176,11 @@ runtime() { # dir flags...: the Verilator runtime, compiled once per flag set
 }
 build() { # dir out flags...
     local d=$1 out=$2; shift 2
+    # The clock's previous-value member (Verilator 5.006: __Vtrigrprev__TOP__clk_i; 5.04x: __Vtrigprevexpr_...).
+    local prev
+    prev=$(grep -o '__Vtrig[a-z]*prev[a-z]*_*TOP__clk_i[_0-9]*' "$d/Vscan_core___024root.h" | head -1)
+    [ -n "$prev" ] || { echo "vl_speedlab: no clock trigger member in $d/Vscan_core___024root.h" >&2; exit 2; }
+    [ "$two" = 1 ] || set -- "$@" -DONE_EVAL_PREV="$prev"
     g++ -std=c++17 -O3 -fno-semantic-interposition "$@" -I"$inc" -I"$inc/vltstd" -I"$d" \
         -I"$work" -DVMODEL_H='"Vscan_core.h"' -DMODEL_ALL='"Vscan_core__ALL.cpp"' \
         -DVL_THREADED=1 "$work/unity.cpp" "$d/rt.o" "$d/rt_thr.o" "$d/rt_vcd.o" -o "$out" -lpthread
@@ -171,18 +192,23 @@ for c in ${configs//,/ }; do
     d="$work/m_$c"
     flags=()
     vargs=()
+    two=0
+    r=$rtl_dir
     case $c in
         base) ;;
+        two_eval) two=1 ;;
+        ref) [ -n "$ref_rtl" ] && [ -d "$ref_rtl" ] || { echo "vl_speedlab: config ref needs SPEEDLAB_REF_RTL=<rtl directory>" >&2; exit 2; }
+             r=$ref_rtl ;;
         trace) vargs=(--trace) flags=(-DVM_TRACE=1) ;;
         O2) flags=(-O2) ;;
         native | pgo_native) flags=(-march=native) ;;
         pgo) ;;
         inline) vargs=(--inline-mult 10000 --output-split 0) ;;
         nofp) flags=(-fno-plt -fomit-frame-pointer -fno-stack-protector) ;;
-        *) echo "vl_speedlab: unknown config $c (allowed base,trace,O2,native,pgo,pgo_native,inline,nofp)" >&2; exit 2 ;;
+        *) echo "vl_speedlab: unknown config $c (allowed base,two_eval,trace,O2,native,pgo,pgo_native,inline,nofp,ref)" >&2; exit 2 ;;
     esac
     mkdir -p "$d"
-    verilate "$d" "${vargs[@]}"
+    verilate "$d" "$r" "${vargs[@]}"
     runtime "$d" "${flags[@]}"
     if [[ $c == pgo* ]]; then
         rm -f "$d"/*.gcda
@@ -195,6 +221,24 @@ for c in ${configs//,/ }; do
     fi
     order+=("$c")
 done
+if [ "$ir" = 1 ]; then
+    command -v valgrind >/dev/null 2>&1 || { echo "vl_speedlab: SPEEDLAB_IR=1 needs valgrind (apt-get install valgrind)" >&2; exit 2; }
+    irefs() { # binary cycles -> instructions executed (whole process)
+        valgrind --tool=cachegrind --cache-sim=no --cachegrind-out-file=/dev/null "$1" "$trace" "$2" 1 2>&1 >/dev/null |
+            awk '/I *refs:/ { gsub(",", "", $4); print $4 }'
+    }
+    printf '%-12s %14s %8s\n' config instr/cycle ratio
+    base_ir=
+    for c in "${order[@]}"; do
+        a=$(irefs "$work/m_$c/sim" "$cycles")
+        b=$(irefs "$work/m_$c/sim" $((2 * cycles)))
+        x=$(awk -v a="$a" -v b="$b" -v n="$cycles" 'BEGIN{printf "%.1f", (b - a) / n}')
+        [ -n "$base_ir" ] || base_ir=$x
+        printf '%-12s %14s %8.3f\n' "$c" "$x" "$(awk -v a="$x" -v b="$base_ir" 'BEGIN{print a/b}')"
+    done
+    echo "(instructions per edge: runs of $cycles and $((2 * cycles)) edges of trace $trace, cachegrind; ratio to ${order[0]})"
+    exit 0
+fi
 # Measure after all builds, interleaved rep by rep, so that load changes hit every config alike.
 for c in "${order[@]}"; do rate[$c]=0; done
 for ((r = 0; r < reps; r++)); do
