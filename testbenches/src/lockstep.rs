@@ -129,13 +129,20 @@ impl<D: ScanCoreModel, R: ScanCoreModel> Lockstep<D, R> {
             return d;
         }
         let r = self.reference.step(inputs);
-        if !same_outputs(&d, &r) {
-            self.record(inputs, &d, &r);
+        self.check(inputs, &d, &r);
+        d
+    }
+
+    /// Compare one edge's outputs of both models, stepped elsewhere (the overlapped locksteps step the model
+    /// of the checking thread a whole batch at a time), and count the edge: the compare of [`Lockstep::step`].
+    #[inline]
+    pub(crate) fn check(&mut self, inputs: &Inputs, d: &Outputs, r: &Outputs) {
+        if !same_outputs(d, r) {
+            self.record(inputs, d, r);
         } else {
-            self.windows.clean(self.cycle, inputs, &d);
+            self.windows.clean(self.cycle, inputs, d);
         }
         self.cycle += 1;
-        d
     }
 
     #[cold]

@@ -490,6 +490,34 @@ impl ScanCoreModel for RtlCore {
     fn outputs(&self) -> Outputs {
         self.last
     }
+
+    /// The batch in one call into the shim per `$stop` (none in a correct run): an RTL invariant violation
+    /// is handled at its own edge, as by [`ScanCoreModel::step`] (panic, or go on with the rest).
+    fn step_batch(&mut self, inputs: &[Inputs], outputs: &mut [Outputs]) {
+        assert_eq!(inputs.len(), outputs.len(), "step_batch: one output per input");
+        if self.history.is_some() {
+            for i in inputs {
+                self.record(i);
+            }
+        }
+        let raw = self.raw;
+        let mut at = 0;
+        while at < inputs.len() {
+            let (i, o) = (&inputs[at..], &mut outputs[at..]);
+            // SAFETY: raw valid, of model `kind`; the slices are live, of equal length, and their element layout
+            // is the model's (checked at compile time against the generated structs).
+            let mut fired = 0;
+            let done = with_model!(self.kind, m => unsafe {
+                m::ffi::step_batch(raw as *mut m::ffi::Raw, i.as_ptr() as *const m::Inputs, i.len(), o.as_mut_ptr() as *mut m::Outputs, &mut fired)
+            });
+            at += done;
+            self.cycles += done as u64;
+            self.last = outputs[at - 1];
+            if fired != 0 {
+                self.on_violation();
+            }
+        }
+    }
 }
 
 impl Drop for RtlCore {

@@ -168,3 +168,25 @@ fn trace_to_mid_run_switches_to_the_traced_model_from_edge_0() {
     t.trace_close();
     let _ = std::fs::remove_file(&path);
 }
+
+/// `step_batch` (one call into the shim per batch) is `step` edge by edge: the same outputs at every edge, the
+/// same edge count and last outputs, whatever the batch boundaries.
+#[test]
+fn step_batch_equals_step_edge_by_edge() {
+    let want = run(5_000);
+    let ins: Vec<Inputs> = (0..5_000).map(inputs).collect();
+    for chunk in [1, 7, 1024, 5_000] {
+        let mut c = RtlCore::new().unwrap();
+        c.step(&reset());
+        let mut got = vec![Outputs::default(); ins.len()];
+        for (i, o) in ins.chunks(chunk).zip(got.chunks_mut(chunk)) {
+            c.step_batch(i, o);
+        }
+        assert_eq!(c.cycles(), 5_001, "chunk {chunk}");
+        assert_eq!(c.outputs(), *want.last().unwrap(), "chunk {chunk}");
+        if let Some(k) = (0..want.len()).find(|&k| got[k] != want[k]) {
+            panic!("chunk {chunk}: edge {k} differs: {:?} vs {:?}", got[k], want[k]);
+        }
+    }
+    assert!(want.iter().any(|o| o.res_valid == 1), "the stimulus produced results");
+}

@@ -334,4 +334,13 @@ pub trait ScanCoreModel {
     fn step(&mut self, inputs: &Inputs) -> Outputs;
     /// The outputs after the last edge (the reset state before the first).
     fn outputs(&self) -> Outputs;
+    /// One edge per element of `inputs`, the outputs after each into `outputs` (same length): the same as
+    /// calling [`ScanCoreModel::step`] for each in turn, which is the default. A model behind a foreign-function
+    /// boundary (the RTL binding) runs the whole batch in one call.
+    fn step_batch(&mut self, inputs: &[Inputs], outputs: &mut [Outputs]) {
+        assert_eq!(inputs.len(), outputs.len(), "step_batch: one output per input");
+        for (i, o) in inputs.iter().zip(outputs.iter_mut()) {
+            *o = self.step(i);
+        }
+    }
 }

@@ -218,6 +218,29 @@ pub fn run(a: BenchArgs) -> Result<i32, Box<dyn std::error::Error>> {
             }),
         ),
         (
+            "rtl_batch",
+            "RTL alone, one FFI call per 1024 cycles (step_batch)",
+            Box::new(move || {
+                let mut r = RtlCore::new()?;
+                let mut out = vec![Outputs::default(); 1024];
+                let mut s = 0u64;
+                let rep = timed(|| {
+                    let mut left = n;
+                    let mut k = 0;
+                    while left > 0 {
+                        let m = (left as usize).min(out.len()).min(tr.len() - k);
+                        r.step_batch(&tr[k..k + m], &mut out[..m]);
+                        s = s.wrapping_add(out[m - 1].dac_x as u64);
+                        k = if k + m == tr.len() { 0 } else { k + m };
+                        left -= m as u64;
+                    }
+                    (n, 0)
+                });
+                std::hint::black_box(s);
+                rep
+            }),
+        ),
+        (
             "golden",
             "golden model alone",
             Box::new(move || {

@@ -24,6 +24,7 @@ fn bench_json_has_every_row_with_rate_and_ratio() {
             "plain_cpp",
             "plain_cpp_two_eval",
             "rtl",
+            "rtl_batch",
             "golden",
             "lockstep",
             "lockstep_overlap",
@@ -48,7 +49,7 @@ fn bench_json_has_every_row_with_rate_and_ratio() {
         assert!((rate - cycles as f64 / r["seconds"].as_f64().unwrap()).abs() <= 1e-6 * rate, "{r}");
     }
     // The closed loops run the track experiment: at least 1 ms (25 000 cycles) of simulated time.
-    for r in &rows[8..] {
+    for r in &rows[9..] {
         assert!(r["cycles"].as_u64().unwrap() >= 25_000, "{r}");
     }
 }

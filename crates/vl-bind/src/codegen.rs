@@ -242,6 +242,10 @@ pub mod ffi {{
         /// One rising clock edge; returns 1 if a `$stop` was executed during it.
         #[link_name = "{n}_step"]
         pub fn step(c: *mut Raw, i: *const Inputs, o: *mut Outputs) -> i32;
+        /// Up to `n` edges, `i[k]` in, `o[k]` out, in one call; stops after the first edge with a `$stop`
+        /// (`*fired` = 1 then, else 0). Returns the edges applied.
+        #[link_name = "{n}_step_batch"]
+        pub fn step_batch(c: *mut Raw, i: *const Inputs, n: usize, o: *mut Outputs, fired: *mut i32) -> usize;
         /// Apply inputs and evaluate without a clock edge (combinational paths).
         #[link_name = "{n}_eval"]
         pub fn eval(c: *mut Raw, i: *const Inputs, o: *mut Outputs);
@@ -330,6 +334,21 @@ impl Model {{
         unsafe {{ ffi::step(self.raw.as_ptr(), i, &mut self.last) }};
         self.cycles += 1;
         &self.last
+    }}
+
+    /// One edge per element of `inputs` (at most `outputs.len()`), outputs into `outputs`, in one call into
+    /// the shim; stops after an edge that executes a `$stop` ([`Model::stop`]). Returns the edges applied.
+    pub fn step_batch(&mut self, inputs: &[Inputs], outputs: &mut [Outputs]) -> usize {{
+        let n = inputs.len().min(outputs.len());
+        if n == 0 {{
+            return 0;
+        }}
+        let mut fired = 0;
+        // SAFETY: raw valid; both slices are live and hold at least n elements.
+        let done = unsafe {{ ffi::step_batch(self.raw.as_ptr(), inputs.as_ptr(), n, outputs.as_mut_ptr(), &mut fired) }};
+        self.cycles += done as u64;
+        self.last = outputs[done - 1];
+        done
     }}
 
     /// `n` edges with the same inputs.
@@ -598,6 +617,26 @@ VLB_EXPORT int {n}_step(Inst_{n}* c, const {n}_in* in, {n}_out* out) {{
     ++c->cycles;
     collect_{n}(c->top.get(), out);
     return c->stops != before;
+}}
+
+// Up to `n` edges, inputs ins[k], outputs into outs[k]; stops after the first edge that executes a `$stop`
+// (then *fired = 1, else 0). Returns the number of edges applied.
+VLB_EXPORT size_t {n}_step_batch(Inst_{n}* c, const {n}_in* ins, size_t n, {n}_out* outs, int* fired) {{
+    const uint64_t before = c->stops;
+    vlb_enter(c);
+    {p}* t = c->top.get();
+    *fired = 0;
+    for (size_t k = 0; k < n; ++k) {{
+        apply_{n}(t, &ins[k]);
+        edge_{n}(c);
+        ++c->cycles;
+        collect_{n}(t, &outs[k]);
+        if (VL_UNLIKELY(c->stops != before)) {{
+            *fired = 1;
+            return k + 1;
+        }}
+    }}
+    return n;
 }}
 
 VLB_EXPORT void {n}_eval(Inst_{n}* c, const {n}_in* in, {n}_out* out) {{

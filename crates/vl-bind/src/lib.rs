@@ -69,7 +69,7 @@
 //! * `assert_inputs_layout!(Theirs, name::Inputs)` / `assert_outputs_layout!(..)`: compile-time checks that
 //!   another struct has exactly these fields, types, offsets and size (a crate keeping its own port structs, as
 //!   the scan engine's `scan-iface`, is checked against the RTL at every build).
-//! * `ffi`: the C functions (`new`, `free`, `step`, `eval`, `outputs`, `trace_open`, `trace_close`,
+//! * `ffi`: the C functions (`new`, `free`, `step`, `step_batch`, `eval`, `outputs`, `trace_open`, `trace_close`,
 //!   `violations`, `coverage_write`, `plain_loop`, `sizes`, `time`, `finished`), and `Model`, a safe owner of one
 //!   instance with its own `VerilatedContext` (`Send`, not `Sync`).
 //!

@@ -9,10 +9,12 @@
 //!   reported). Faster when the environment costs much (the experiments' SEM and firmware): the Verilated
 //!   model then runs alone on its core. [`Mode::Auto`] picks it.
 //!
-//! The checking side is an ordinary [`Lockstep`] one of whose models is a [`Recorded`] model that replays the
-//! outputs the calling thread's model produced, so mismatch collection, cycle numbers, the [`Report`] and the
-//! bounded mismatch waveform windows are exactly those of the single-thread lockstep: a mismatch still reports
-//! its exact cycle.
+//! The checking side is an ordinary [`Lockstep`] one of whose models is a [`Recorded`] model standing for the
+//! calling thread's model; the other model is stepped over each batch with one [`ScanCoreModel::step_batch`]
+//! (for the RTL, one call into C++ per batch instead of one per cycle), and each edge is then compared with the
+//! recorded outputs by the single-thread lockstep's own compare, so mismatch collection, cycle numbers, the
+//! [`Report`] and the bounded mismatch waveform windows are exactly those of the single-thread lockstep: a
+//! mismatch still reports its exact cycle.
 //!
 //! Bounds: at most [`QUEUE_BATCHES`] full batches wait in the queue (the calling thread blocks when the checker
 //! is that far behind), plus the one being filled and the one being checked, each of [`BATCH`] cycles; the
@@ -92,7 +94,8 @@ impl std::str::FromStr for Mode {
     }
 }
 
-/// A model that returns the outputs it was given: the device side of the checking thread's [`Lockstep`].
+/// A model that returns the outputs it was given: the calling thread's side of the checking thread's
+/// [`Lockstep`] (holding the last batch's last outputs).
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Recorded {
     pub next: Outputs,
@@ -108,7 +111,32 @@ impl ScanCoreModel for Recorded {
     }
 }
 
-type Batch = Vec<(Inputs, Outputs)>;
+/// One hand-over: the edges' inputs and the outputs of the model on the calling thread.
+#[derive(Default)]
+struct Batch {
+    inputs: Vec<Inputs>,
+    outputs: Vec<Outputs>,
+}
+
+impl Batch {
+    fn with_capacity(n: usize) -> Batch {
+        Batch { inputs: Vec::with_capacity(n), outputs: Vec::with_capacity(n) }
+    }
+    fn len(&self) -> usize {
+        self.inputs.len()
+    }
+    fn is_empty(&self) -> bool {
+        self.inputs.is_empty()
+    }
+    fn clear(&mut self) {
+        self.inputs.clear();
+        self.outputs.clear();
+    }
+}
+
+/// How the checking thread runs one batch on its lockstep: step its own model over the batch's inputs (one
+/// `step_batch`, so the RTL binding crosses into C++ once per batch) into `scratch`, then compare edge by edge.
+type RunBatch<D, R> = fn(&mut Lockstep<D, R>, &Batch, &mut Vec<Outputs>);
 
 enum Msg {
     Batch(Batch),
@@ -125,10 +153,10 @@ struct Shared {
 }
 
 /// The queue to the second thread and that thread, which runs an ordinary [`Lockstep`] `ls` over each queued
-/// (inputs, outputs of the model on the calling thread) pair: `feed(ls, outputs)` puts the outputs into the
-/// lockstep's [`Recorded`] side, then `ls.step(inputs)` steps the other side and compares. Both directions of
-/// the overlap ([`OverlapLockstep`], [`LeadLockstep`]) are this pipe with the [`Recorded`] model on the other
-/// side.
+/// batch of (inputs, outputs of the model on the calling thread): `run(ls, batch, scratch)` steps the
+/// lockstep's other model over the batch and compares edge by edge ([`Lockstep::check`], the compare of
+/// [`Lockstep::step`]). Both directions of the overlap ([`OverlapLockstep`], [`LeadLockstep`]) are this pipe
+/// with the [`Recorded`] model (never stepped) standing for the calling thread's model.
 struct Pipe<D: ScanCoreModel + Send + 'static, R: ScanCoreModel + Send + 'static> {
     batch: Batch,
     tx: Option<SyncSender<Msg>>,
@@ -141,7 +169,7 @@ struct Pipe<D: ScanCoreModel + Send + 'static, R: ScanCoreModel + Send + 'static
 }
 
 impl<D: ScanCoreModel + Send + 'static, R: ScanCoreModel + Send + 'static> Pipe<D, R> {
-    fn new(mut ls: Lockstep<D, R>, batch: usize, feed: fn(&mut Lockstep<D, R>, &Outputs)) -> Result<Self, String> {
+    fn new(mut ls: Lockstep<D, R>, batch: usize, run: RunBatch<D, R>) -> Result<Self, String> {
         if !BATCH_RANGE.contains(&batch) {
             return Err(format!("overlap batch = {batch}: allowed {}..={}", BATCH_RANGE.start(), BATCH_RANGE.end()));
         }
@@ -152,13 +180,11 @@ impl<D: ScanCoreModel + Send + 'static, R: ScanCoreModel + Send + 'static> Pipe<
         let worker = std::thread::Builder::new()
             .name("lockstep-check".into())
             .spawn(move || {
+                let mut scratch = Vec::with_capacity(batch);
                 while let Ok(m) = rx.recv() {
                     match m {
                         Msg::Batch(mut b) => {
-                            for (i, o) in &b {
-                                feed(&mut ls, o);
-                                ls.step(i);
-                            }
+                            run(&mut ls, &b, &mut scratch);
                             sh.mismatching.store(ls.mismatching_cycles(), Ordering::Relaxed);
                             sh.checked.store(ls.cycles(), Ordering::Release);
                             b.clear();
@@ -175,7 +201,7 @@ impl<D: ScanCoreModel + Send + 'static, R: ScanCoreModel + Send + 'static> Pipe<
             })
             .expect("spawn the lockstep checking thread");
         Ok(Pipe {
-            batch: Vec::with_capacity(batch),
+            batch: Batch::with_capacity(batch),
             tx: Some(tx),
             free,
             worker: Some(worker),
@@ -187,7 +213,8 @@ impl<D: ScanCoreModel + Send + 'static, R: ScanCoreModel + Send + 'static> Pipe<
     /// Queue one edge: its inputs and the calling thread's model's outputs.
     #[inline(always)]
     fn push(&mut self, inputs: &Inputs, outputs: Outputs) {
-        self.batch.push((*inputs, outputs));
+        self.batch.inputs.push(*inputs);
+        self.batch.outputs.push(outputs);
         if self.batch.len() == self.batch_len {
             self.flush();
         }
@@ -200,7 +227,7 @@ impl<D: ScanCoreModel + Send + 'static, R: ScanCoreModel + Send + 'static> Pipe<
         if self.batch.is_empty() {
             return;
         }
-        let next = self.free.try_recv().unwrap_or_else(|_| Vec::with_capacity(self.batch_len));
+        let next = self.free.try_recv().unwrap_or_else(|_| Batch::with_capacity(self.batch_len));
         let full = std::mem::replace(&mut self.batch, next);
         self.send(Msg::Batch(full));
     }
@@ -359,7 +386,14 @@ impl<D: ScanCoreModel, R: ScanCoreModel + Send + 'static> OverlapLockstep<D, R> 
     /// the checker sees the same cycles in the same order whatever the size, only the speed differs.
     pub fn with_batch(dut: D, reference: R, info: RunInfo, batch: usize) -> Result<Self, String> {
         let ls = Lockstep::new(Recorded::default(), reference, info.clone());
-        let pipe = Pipe::new(ls, batch, |ls, o| ls.dut.next = *o)?;
+        let pipe = Pipe::new(ls, batch, |ls, b, scratch| {
+            scratch.resize(b.len(), Outputs::default());
+            ls.reference.step_batch(&b.inputs, scratch);
+            for k in 0..b.len() {
+                ls.check(&b.inputs[k], &b.outputs[k], &scratch[k]);
+            }
+            ls.dut.next = *b.outputs.last().expect("batches are never empty");
+        })?;
         Ok(OverlapLockstep { dut, pipe, info, cycle: 0 })
     }
 
@@ -404,7 +438,14 @@ impl<D: ScanCoreModel + Send + 'static, R: ScanCoreModel> LeadLockstep<D, R> {
     /// [`LeadLockstep::new`] with `batch` cycles per hand-over ([`BATCH_RANGE`]; else an error naming it).
     pub fn with_batch(dut: D, reference: R, info: RunInfo, batch: usize) -> Result<Self, String> {
         let ls = Lockstep::new(dut, Recorded::default(), info.clone());
-        let pipe = Pipe::new(ls, batch, |ls, o| ls.reference.next = *o)?;
+        let pipe = Pipe::new(ls, batch, |ls, b, scratch| {
+            scratch.resize(b.len(), Outputs::default());
+            ls.dut.step_batch(&b.inputs, scratch);
+            for k in 0..b.len() {
+                ls.check(&b.inputs[k], &scratch[k], &b.outputs[k]);
+            }
+            ls.reference.next = *b.outputs.last().expect("batches are never empty");
+        })?;
         Ok(LeadLockstep { reference, pipe, info, cycle: 0 })
     }
 
