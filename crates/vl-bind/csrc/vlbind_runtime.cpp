@@ -3,11 +3,18 @@
 // simulation).
 #include "vlbind_runtime.h"
 
+#include <atomic>
 #include <cstdarg>
 #include <cstdio>
 #include <cstring>
 
-thread_local VlbInst* vlb_current = nullptr;
+VLB_TLS VlbInst* vlb_current = nullptr;
+VLB_TLS uint64_t vlb_current_id = 0;
+
+uint64_t vlb_next_id() {
+    static std::atomic<uint64_t> next{1};
+    return next.fetch_add(1, std::memory_order_relaxed);
+}
 
 // Matching lines printed per instance; later ones are only kept as the pending message (a violated invariant
 // usually stays violated).

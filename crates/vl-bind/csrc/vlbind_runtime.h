@@ -10,7 +10,11 @@
 
 #define VLB_EXPORT __attribute__((visibility("default")))
 
+// A process-unique instance number (never reused, unlike an address).
+uint64_t vlb_next_id();
+
 struct VlbInst {
+    const uint64_t id = vlb_next_id();
     std::unique_ptr<VerilatedContext> ctx;
     uint64_t time = 0;     // ns at the start of the next edge
     uint64_t cycles = 0;   // edges applied
@@ -24,18 +28,33 @@ struct VlbInst {
     virtual ~VlbInst() = default;
 };
 
+// Thread-local state of the shims, initial-exec: a plain %fs-relative access on every edge, with no TLS wrapper
+// call (the library is linked into the executable, never dlopen'ed).
+#define VLB_TLS __thread __attribute__((tls_model("initial-exec")))
+
 // The instance being evaluated on this thread (set around every eval): the $stop and $display hooks, which
-// Verilator calls without a model pointer, find it here.
-extern thread_local VlbInst* vlb_current;
+// Verilator calls without a model pointer, find it here. vlb_current_id is its id, or 0 after anything else set
+// Verilator's thread context.
+extern VLB_TLS VlbInst* vlb_current;
+extern VLB_TLS uint64_t vlb_current_id;
+
+// Set Verilator's thread context directly (construction, destruction, trace open): the next vlb_enter on this
+// thread sets it again for its instance.
+inline void vlb_thread_context(VerilatedContext* ctx) {
+    Verilated::threadContextp(ctx);
+    vlb_current_id = 0;
+}
 
 // Make `c` the instance being evaluated on this thread: the hooks' instance, and Verilator's thread context,
 // which `$time` in a `$display` reads (Verilated::threadContextp()->time()): without this, a thread that built
 // another model after this one, or never built one (the overlap's second thread), prints that other context's
-// time. Switched only when it differs: a thread-local compare per edge.
+// time. Nothing to do when this thread's last instance is `c` and nothing set the context since (every setter
+// in the shims goes through vlb_thread_context): one thread-local compare per edge.
 inline void vlb_enter(VlbInst* c) {
+    if (VL_LIKELY(vlb_current_id == c->id)) return;
     vlb_current = c;
-    VerilatedContext* const ctx = c->ctx.get();
-    if (VL_UNLIKELY(Verilated::threadContextp() != ctx)) Verilated::threadContextp(ctx);
+    vlb_current_id = c->id;
+    Verilated::threadContextp(c->ctx.get());
 }
 
 // One model construction at a time: with --x-initial unique the constructor draws initial values from the

@@ -586,7 +586,7 @@ VLB_EXPORT Inst_{n}* {n}_new(int rand_reset, int seed) {{
     ctx->fatalOnError(false);
     ctx->randReset(rand_reset);
     ctx->randSeed(seed);
-    Verilated::threadContextp(ctx);
+    vlb_thread_context(ctx);
     Inst_{n}* c = new Inst_{n};
     c->ctx.reset(ctx);
     c->stop_prefix = "{prefix}";
@@ -601,10 +601,11 @@ VLB_EXPORT Inst_{n}* {n}_new(int rand_reset, int seed) {{
 VLB_EXPORT void {n}_free(Inst_{n}* c) {{
     if (!c) return;
     // The destructor unregisters scopes from the thread's context: make it this instance's.
-    Verilated::threadContextp(c->ctx.get());
+    vlb_thread_context(c->ctx.get());
 {close_trace}    vlb_enter(c);
     c->top->final();
     vlb_current = nullptr;
+    vlb_current_id = 0;
     c->top.reset();
     delete c;
 }}
@@ -717,7 +718,7 @@ VLB_EXPORT uint64_t {n}_plain_loop(Inst_{n}* c, const {n}_in* tr, size_t n_in, u
         close_trace = if traced { "    if (c->trace) c->trace->close();\n" } else { "" },
         trace_open = if traced {
             format!(
-                "    if (c->trace) c->trace->close();\n    Verilated::threadContextp(c->ctx.get());\n    c->trace.reset(new {trace_t});\n    \
+                "    if (c->trace) c->trace->close();\n    vlb_thread_context(c->ctx.get());\n    c->trace.reset(new {trace_t});\n    \
                  c->top->trace(c->trace.get(), 99);\n    c->trace->set_time_unit(\"1ns\");\n    c->trace->set_time_resolution(\"1ns\");\n    \
                  c->trace->open(path);\n    if (!c->trace->isOpen()) {{\n        c->trace.reset();\n        return -1;\n    }}\n    return 0;"
             )
