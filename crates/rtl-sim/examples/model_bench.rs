@@ -34,8 +34,8 @@ fn trace(len: usize, seed: u64) -> Vec<Inputs> {
         let k = v.len();
         let mut i = Inputs {
             adc: (r.next() % 16384) as u16,
-            res_ready: (r.next() % 8 != 0) as u8,
-            pix_ready: (r.next() % 8 != 0) as u8,
+            res_ready: !r.next().is_multiple_of(8) as u8,
+            pix_ready: !r.next().is_multiple_of(8) as u8,
             ..Inputs::default()
         };
         if k % 64 < 8 {

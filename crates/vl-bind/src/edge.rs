@@ -160,10 +160,8 @@ pub fn analyse(mdir: &Path, prefix: &str, clk: &str) -> EdgeEval {
     let Ok(rd) = fs::read_dir(mdir) else {
         return two(format!("cannot list {}", mdir.display()));
     };
-    let mut files: Vec<_> = rd
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|e| e == "cpp"))
-        .collect();
+    let mut files: Vec<_> =
+        rd.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| p.extension().is_some_and(|e| e == "cpp")).collect();
     files.sort();
     for f in &files {
         match fs::read_to_string(f) {
@@ -172,8 +170,7 @@ pub fn analyse(mdir: &Path, prefix: &str, clk: &str) -> EdgeEval {
         }
         cpp.push('\n');
     }
-    let descs: Vec<String> =
-        trigger_descriptions(&cpp).into_iter().filter(|d| !d.starts_with("Internal '")).collect();
+    let descs: Vec<String> = trigger_descriptions(&cpp).into_iter().filter(|d| !d.starts_with("Internal '")).collect();
     let rise = format!("@(posedge {clk})");
     if descs.is_empty() {
         return two("no trigger description in the generated code (unknown Verilator output layout)");

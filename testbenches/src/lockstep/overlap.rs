@@ -389,8 +389,8 @@ impl<D: ScanCoreModel, R: ScanCoreModel + Send + 'static> OverlapLockstep<D, R> 
         let pipe = Pipe::new(ls, batch, |ls, b, scratch| {
             scratch.resize(b.len(), Outputs::default());
             ls.reference.step_batch(&b.inputs, scratch);
-            for k in 0..b.len() {
-                ls.check(&b.inputs[k], &b.outputs[k], &scratch[k]);
+            for ((i, d), r) in b.inputs.iter().zip(&b.outputs).zip(scratch.iter()) {
+                ls.check(i, d, r);
             }
             ls.dut.next = *b.outputs.last().expect("batches are never empty");
         })?;
@@ -441,8 +441,8 @@ impl<D: ScanCoreModel + Send + 'static, R: ScanCoreModel> LeadLockstep<D, R> {
         let pipe = Pipe::new(ls, batch, |ls, b, scratch| {
             scratch.resize(b.len(), Outputs::default());
             ls.dut.step_batch(&b.inputs, scratch);
-            for k in 0..b.len() {
-                ls.check(&b.inputs[k], &scratch[k], &b.outputs[k]);
+            for ((i, r), d) in b.inputs.iter().zip(&b.outputs).zip(scratch.iter()) {
+                ls.check(i, d, r);
             }
             ls.reference.next = *b.outputs.last().expect("batches are never empty");
         })?;
