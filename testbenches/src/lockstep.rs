@@ -133,6 +133,30 @@ impl<D: ScanCoreModel, R: ScanCoreModel> Lockstep<D, R> {
         d
     }
 
+    /// [`Lockstep::check`] for consecutive edges (inputs, device outputs, reference outputs of each): the same
+    /// verdicts, cycle numbers and windows, with the clean stretches handed to the windows in one piece.
+    pub(crate) fn check_batch(&mut self, inputs: &[Inputs], d: &[Outputs], r: &[Outputs]) {
+        assert!(inputs.len() == d.len() && d.len() == r.len(), "check_batch: one output of each model per input");
+        let n = inputs.len();
+        let mut k = 0;
+        while k < n {
+            let mut m = k;
+            while m < n && same_outputs(&d[m], &r[m]) {
+                m += 1;
+            }
+            if m > k {
+                self.windows.clean_run(self.cycle, &inputs[k..m], &d[k..m]);
+                self.cycle += (m - k) as u64;
+            }
+            if m < n {
+                self.record(&inputs[m], &d[m], &r[m]);
+                self.cycle += 1;
+                m += 1;
+            }
+            k = m;
+        }
+    }
+
     /// Compare one edge's outputs of both models, stepped elsewhere (the overlapped locksteps step the model
     /// of the checking thread a whole batch at a time), and count the edge: the compare of [`Lockstep::step`].
     #[inline]
@@ -346,6 +370,51 @@ impl std::fmt::Display for Report {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `check_batch` over any split into batches is `check` edge by edge: the same mismatch list, counts,
+    /// windows (every snapshot), history ring and uncaptured count, for stretches of every length around the
+    /// window size, enough mismatches to fill every later window and overflow them.
+    #[test]
+    fn check_batch_is_check_edge_by_edge() {
+        use super::overlap::Recorded;
+        let n = 6000usize;
+        let ins: Vec<Inputs> =
+            (0..n).map(|k| Inputs { adc: k as u16, task_x: k as u32 * 7, ..Inputs::default() }).collect();
+        let d: Vec<Outputs> =
+            (0..n).map(|k| Outputs { dac_x: k as u16, res_sw: k as u64, ..Outputs::default() }).collect();
+        // Mismatches: a burst, isolated ones at distances below, at and above WINDOW, then many (uncaptured).
+        let bad = |k: usize| {
+            (100..103).contains(&k) || [300, 330, 394, 395, 600, 700, 1500].contains(&k) || (k > 3000 && k % 97 == 0)
+        };
+        let r: Vec<Outputs> = (0..n).map(|k| if bad(k) { Outputs { busy: 1, ..d[k] } } else { d[k] }).collect();
+        let state = |ls: &Lockstep<Recorded, Recorded>| {
+            format!(
+                "{:?} {} {} {} {:?} {} {}",
+                ls.listed,
+                ls.mismatching_cycles,
+                ls.mismatching_ports,
+                ls.cycle,
+                ls.windows.windows(),
+                ls.windows.held(),
+                ls.windows.uncaptured()
+            )
+        };
+        let mut one = Lockstep::new(Recorded::default(), Recorded::default(), RunInfo::default());
+        for k in 0..n {
+            one.check(&ins[k], &d[k], &r[k]);
+        }
+        assert!(one.windows.uncaptured() > 0 && one.windows.windows().len() == 1 + window::LATER_WINDOWS);
+        for batch in [1, 7, 63, 64, 65, 1024, n] {
+            let mut many = Lockstep::new(Recorded::default(), Recorded::default(), RunInfo::default());
+            let mut k = 0;
+            while k < n {
+                let e = (k + batch).min(n);
+                many.check_batch(&ins[k..e], &d[k..e], &r[k..e]);
+                k = e;
+            }
+            assert_eq!(state(&many), state(&one), "batch {batch}");
+        }
+    }
 
     /// Every byte of `Outputs` belongs to a field the derived compare looks at, and the word-wise compare gives
     /// the derived answer for a change in any byte (an implicit padding byte would make the two disagree).

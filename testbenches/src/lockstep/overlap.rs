@@ -154,8 +154,8 @@ struct Shared {
 
 /// The queue to the second thread and that thread, which runs an ordinary [`Lockstep`] `ls` over each queued
 /// batch of (inputs, outputs of the model on the calling thread): `run(ls, batch, scratch)` steps the
-/// lockstep's other model over the batch and compares edge by edge ([`Lockstep::check`], the compare of
-/// [`Lockstep::step`]). Both directions of the overlap ([`OverlapLockstep`], [`LeadLockstep`]) are this pipe
+/// lockstep's other model over the batch and compares edge by edge ([`Lockstep::check_batch`], the compare of
+/// [`Lockstep::step`] over the batch). Both directions of the overlap ([`OverlapLockstep`], [`LeadLockstep`]) are this pipe
 /// with the [`Recorded`] model (never stepped) standing for the calling thread's model.
 struct Pipe<D: ScanCoreModel + Send + 'static, R: ScanCoreModel + Send + 'static> {
     batch: Batch,
@@ -389,9 +389,7 @@ impl<D: ScanCoreModel, R: ScanCoreModel + Send + 'static> OverlapLockstep<D, R> 
         let pipe = Pipe::new(ls, batch, |ls, b, scratch| {
             scratch.resize(b.len(), Outputs::default());
             ls.reference.step_batch(&b.inputs, scratch);
-            for ((i, d), r) in b.inputs.iter().zip(&b.outputs).zip(scratch.iter()) {
-                ls.check(i, d, r);
-            }
+            ls.check_batch(&b.inputs, &b.outputs, scratch);
             ls.dut.next = *b.outputs.last().expect("batches are never empty");
         })?;
         Ok(OverlapLockstep { dut, pipe, info, cycle: 0 })
@@ -441,9 +439,7 @@ impl<D: ScanCoreModel + Send + 'static, R: ScanCoreModel> LeadLockstep<D, R> {
         let pipe = Pipe::new(ls, batch, |ls, b, scratch| {
             scratch.resize(b.len(), Outputs::default());
             ls.dut.step_batch(&b.inputs, scratch);
-            for ((i, r), d) in b.inputs.iter().zip(&b.outputs).zip(scratch.iter()) {
-                ls.check(i, d, r);
-            }
+            ls.check_batch(&b.inputs, scratch, &b.outputs);
             ls.reference.next = *b.outputs.last().expect("batches are never empty");
         })?;
         Ok(LeadLockstep { reference, pipe, info, cycle: 0 })

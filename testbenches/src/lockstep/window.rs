@@ -85,6 +85,28 @@ impl Windows {
         }
     }
 
+    /// Consecutive clean cycles from `first`: the same as [`Windows::clean`] for each of them in turn, but with
+    /// no window open only the last [`WINDOW`] of them are written into the ring (the earlier ones would be
+    /// overwritten by them), so a long clean run costs a copy of at most [`WINDOW`] entries.
+    pub fn clean_run(&mut self, first: u64, inputs: &[Inputs], outs: &[Outputs]) {
+        debug_assert_eq!(inputs.len(), outs.len());
+        let mut k = 0;
+        while k < inputs.len() && self.open_until.is_some() {
+            self.clean(first + k as u64, &inputs[k], &outs[k]);
+            k += 1;
+        }
+        if self.windows.len() > LATER_WINDOWS || k == inputs.len() {
+            return;
+        }
+        // Skipped entries are the ones the last WINDOW writes overwrite: the ring as after writing them all.
+        let skip = (inputs.len() - k).saturating_sub(WINDOW);
+        self.head = (self.head + skip) % WINDOW;
+        self.held = (self.held + skip).min(WINDOW);
+        for j in k + skip..inputs.len() {
+            self.clean(first + j as u64, &inputs[j], &outs[j]);
+        }
+    }
+
     /// A cycle at which the models disagree.
     #[cold]
     pub fn mismatch(&mut self, cycle: u64, inputs: &Inputs, d: &Outputs, r: &Outputs) {
