@@ -384,7 +384,9 @@ mod tests {
             (0..n).map(|k| Outputs { dac_x: k as u16, res_sw: k as u64, ..Outputs::default() }).collect();
         // Mismatches: a burst, isolated ones at distances below, at and above WINDOW, then many (uncaptured).
         let bad = |k: usize| {
-            (100..103).contains(&k) || [300, 330, 394, 395, 600, 700, 1500].contains(&k) || (k > 3000 && k.is_multiple_of(97))
+            (100..103).contains(&k)
+                || [300, 330, 394, 395, 600, 700, 1500].contains(&k)
+                || (k > 3000 && k.is_multiple_of(97))
         };
         let r: Vec<Outputs> = (0..n).map(|k| if bad(k) { Outputs { busy: 1, ..d[k] } } else { d[k] }).collect();
         let state = |ls: &Lockstep<Recorded, Recorded>| {
