@@ -20,8 +20,14 @@ impl ConfigError {
     }
 }
 
+/// Whether `v` passes [`check_range`] with these bounds.
+#[inline]
+pub(crate) fn in_range(v: f64, lo: f64, hi: f64) -> bool {
+    v.is_finite() && v >= lo && v <= hi
+}
+
 pub(crate) fn check_range(field: &str, v: f64, lo: f64, hi: f64, unit: &str) -> Result<(), ConfigError> {
-    if v.is_finite() && v >= lo && v <= hi {
+    if in_range(v, lo, hi) {
         Ok(())
     } else {
         Err(ConfigError::new(field.to_string(), v, format!("{lo} ..= {hi} {unit} (finite)")))

@@ -56,7 +56,7 @@
 //! or one). The tool is checked against its bounding circle (one compare). The texture costs four hashes. Outside
 //! the grid only the tool and the texture are evaluated.
 
-use crate::error::{check_range, check_yield, ConfigError};
+use crate::error::{check_range, check_yield, in_range, ConfigError};
 use crate::rng::{RngCore, SeedableRng, Xoshiro256pp};
 use crate::specimen::{ParticlePattern, PatternRt, PatternSpec, Pose, ProfileTable, RingPattern, SpotKernel};
 
@@ -357,6 +357,10 @@ fn check_finite_pose(field: &str, p: Pose) -> Result<(), ConfigError> {
 }
 
 pub(crate) fn check_in_range(field: &str, p: Pose, half: f64) -> Result<(), ConfigError> {
+    // The field names are formatted only for an error: the robot's motion calls this for every pose it sets.
+    if in_range(p.x_nm, -half, half) && in_range(p.y_nm, -half, half) && in_range(p.angle_rad, -1e6, 1e6) {
+        return Ok(());
+    }
     check_range(&format!("{field}.x_nm"), p.x_nm, -half, half, "nm (inside the working range)")?;
     check_range(&format!("{field}.y_nm"), p.y_nm, -half, half, "nm (inside the working range)")?;
     check_range(&format!("{field}.angle_rad"), p.angle_rad, -1e6, 1e6, "rad")
