@@ -401,13 +401,13 @@ mod tests {
                 ls.windows.uncaptured()
             )
         };
-        let mut one = Lockstep::new(Recorded::default(), Recorded::default(), RunInfo::default());
+        let mut one = Lockstep::new(Recorded, Recorded, RunInfo::default());
         for k in 0..n {
             one.check(&ins[k], &d[k], &r[k]);
         }
         assert!(one.windows.uncaptured() > 0 && one.windows.windows().len() == 1 + window::LATER_WINDOWS);
         for batch in [1, 7, 63, 64, 65, 1024, n] {
-            let mut many = Lockstep::new(Recorded::default(), Recorded::default(), RunInfo::default());
+            let mut many = Lockstep::new(Recorded, Recorded, RunInfo::default());
             let mut k = 0;
             while k < n {
                 let e = (k + batch).min(n);

@@ -457,10 +457,11 @@ impl RtlCore {
 
     #[cold]
     #[inline(never)]
-    fn record(&mut self, inputs: &Inputs) {
+    fn record(&mut self, inputs: &[Inputs]) {
         if let Some(h) = &mut self.history {
-            if h.len() < REPLAY_MAX {
-                h.push(*inputs);
+            // Past REPLAY_MAX edges the switch to the traced model is no longer possible: drop the history.
+            if h.len() + inputs.len() <= REPLAY_MAX {
+                h.extend_from_slice(inputs);
             } else {
                 self.history = None;
             }
@@ -472,7 +473,7 @@ impl ScanCoreModel for RtlCore {
     #[inline]
     fn step(&mut self, inputs: &Inputs) -> Outputs {
         if self.history.is_some() {
-            self.record(inputs);
+            self.record(std::slice::from_ref(inputs));
         }
         let raw = self.raw;
         // SAFETY: raw valid, of model `kind`; both pointers reference live structs whose layout is that model's
@@ -496,9 +497,7 @@ impl ScanCoreModel for RtlCore {
     fn step_batch(&mut self, inputs: &[Inputs], outputs: &mut [Outputs]) {
         assert_eq!(inputs.len(), outputs.len(), "step_batch: one output per input");
         if self.history.is_some() {
-            for i in inputs {
-                self.record(i);
-            }
+            self.record(inputs);
         }
         let raw = self.raw;
         let mut at = 0;

@@ -190,3 +190,17 @@ fn step_batch_equals_step_edge_by_edge() {
     }
     assert!(want.iter().any(|o| o.res_valid == 1), "the stimulus produced results");
 }
+
+/// The plain C++ loop with the model's edge (one eval for scan_core's untraced model) and with two evals per edge
+/// gives the same outputs: the same checksum over 20 000 edges of the task stimulus.
+#[test]
+fn plain_loop_one_eval_edge_equals_two_evals() {
+    let tr: Vec<Inputs> = std::iter::once(reset()).chain((0..4_999).map(inputs)).collect();
+    let sum = |evals: u32| RtlCore::new().unwrap().plain_cpp_loop_evals(&tr, 20_000, evals);
+    if !RtlCore::coverage_built() {
+        assert_eq!(RtlCore::new().unwrap().edge_evals().0, 1, "scan_core's untraced model takes the one-eval edge");
+    }
+    assert_eq!(sum(1), sum(2));
+    // The checksum sees the outputs: a shorter run differs.
+    assert_ne!(sum(1), RtlCore::new().unwrap().plain_cpp_loop_evals(&tr, 19_999, 1));
+}

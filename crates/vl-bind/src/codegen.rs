@@ -543,22 +543,6 @@ pub(crate) fn cpp_unit(v: &Verilated, tf: TraceFormat) -> Result<String, Error> 
         writeln!(s, "    if (c->trace) c->trace->dump(c->time + {half});").unwrap();
     }
     writeln!(s, "    c->time += {};\n}}\n", m.period_ns).unwrap();
-    match &v.edge {
-        EdgeEval::One { prev } => writeln!(
-            s,
-            "// One rising edge, one eval ({}): the clock's previous value low, the clock high.\n\
-             inline void edge_{n}(Inst_{n}* c) {{\n    {p}* t = c->top.get();\n    t->rootp->{prev} = 0;\n    \
-             t->rootp->{clk} = 1;\n    c->ctx->time((c->time + {half}) * c->tscale);\n    t->eval();\n    c->time += {};\n}}\n",
-            v.edge.describe(),
-            m.period_ns
-        )
-        .unwrap(),
-        EdgeEval::Two { why } => {
-            writeln!(s, "// The step's edge: {why}.\ninline void edge_{n}(Inst_{n}* c) {{ edge2_{n}(c); }}\n").unwrap()
-        }
-    }
-    writeln!(s, "}}  // namespace\n").unwrap();
-
     let checksum: Vec<&Field> = match &m.checksum {
         Some(names) => names.iter().filter_map(|nm| fo.iter().find(|x| &x.port.name == nm)).collect(),
         None => fo.iter().collect(),
@@ -568,8 +552,48 @@ pub(crate) fn cpp_unit(v: &Verilated, tf: TraceFormat) -> Result<String, Error> 
     } else {
         checksum.iter().map(|x| format!("uint64_t(o.p_{})", x.plain)).collect::<Vec<_>>().join(" + ")
     };
-    let fst = tf == TraceFormat::Fst;
-    let _ = fst;
+    // The model's rising edge without time or trace bookkeeping: rise2 always two evals (the plain loop's
+    // reference), rise the step's edge (one eval where crate::edge allows it).
+    writeln!(
+        s,
+        "inline void rise2_{n}({p}* t) {{\n    t->rootp->{clk} = 0;\n    t->eval();\n    t->rootp->{clk} = 1;\n    t->eval();\n}}\n"
+    )
+    .unwrap();
+    match &v.edge {
+        EdgeEval::One { prev } => {
+            writeln!(
+                s,
+                "// The step's edge, {}.\ninline void rise_{n}({p}* t) {{\n    t->rootp->{prev} = 0;\n    \
+                 t->rootp->{clk} = 1;\n    t->eval();\n}}\n",
+                v.edge.describe()
+            )
+            .unwrap();
+            writeln!(
+                s,
+                "inline void edge_{n}(Inst_{n}* c) {{\n    c->ctx->time((c->time + {half}) * c->tscale);\n    \
+                 rise_{n}(c->top.get());\n    c->time += {};\n}}\n",
+                m.period_ns
+            )
+            .unwrap()
+        }
+        EdgeEval::Two { why } => writeln!(
+            s,
+            "// The step's edge: {why}.\ninline void rise_{n}({p}* t) {{ rise2_{n}(t); }}\n\
+             inline void edge_{n}(Inst_{n}* c) {{ edge2_{n}(c); }}\n"
+        )
+        .unwrap(),
+    }
+    // The plain loop's body, once: `rise` is a lambda, so each edge gets its own inlined instantiation.
+    writeln!(
+        s,
+        "template <typename Rise>\ninline uint64_t plain_{n}({p}* t, const {n}_in* tr, size_t n_in, uint64_t cycles, Rise rise) {{\n    \
+         uint64_t sum = 0;\n    size_t k = 0;\n    {n}_out o;\n    for (uint64_t i = 0; i < cycles; ++i) {{\n        \
+         apply_{n}(t, &tr[k]);\n        rise(t);\n        collect_{n}(t, &o);\n        sum = sum * 31u + {sum_expr};\n        \
+         if (++k == n_in) k = 0;\n    }}\n    return sum;\n}}\n"
+    )
+    .unwrap();
+    writeln!(s, "}}  // namespace\n").unwrap();
+
     writeln!(
         s,
         r#"extern "C" {{
@@ -675,29 +699,8 @@ VLB_EXPORT int {n}_finished(const Inst_{n}* c) {{ return c->ctx->gotFinish() ? 1
 VLB_EXPORT uint64_t {n}_plain_loop(Inst_{n}* c, const {n}_in* tr, size_t n_in, uint64_t cycles, int evals) {{
     {p}* t = c->top.get();
     vlb_enter(c);
-    uint64_t sum = 0;
-    size_t k = 0;
-    {n}_out o;
-    if (evals == 2) {{
-        for (uint64_t i = 0; i < cycles; ++i) {{
-            apply_{n}(t, &tr[k]);
-            t->rootp->{clk} = 0;
-            t->eval();
-            t->rootp->{clk} = 1;
-            t->eval();
-            collect_{n}(t, &o);
-            sum = sum * 31u + {sum_expr};
-            if (++k == n_in) k = 0;
-        }}
-    }} else {{
-        for (uint64_t i = 0; i < cycles; ++i) {{
-            apply_{n}(t, &tr[k]);
-{plain_edge}
-            collect_{n}(t, &o);
-            sum = sum * 31u + {sum_expr};
-            if (++k == n_in) k = 0;
-        }}
-    }}
+    const uint64_t sum = evals == 2 ? plain_{n}(t, tr, n_in, cycles, []({p}* m) {{ rise2_{n}(m); }})
+                                    : plain_{n}(t, tr, n_in, cycles, []({p}* m) {{ rise_{n}(m); }});
     c->cycles += cycles;
     c->time += cycles * {period};
     return sum;
@@ -709,12 +712,6 @@ VLB_EXPORT uint64_t {n}_plain_loop(Inst_{n}* c, const {n}_in* tr, size_t n_in, u
         prefix = m.stop_prefix,
         top = m.top,
         period = m.period_ns,
-        plain_edge = match &v.edge {
-            EdgeEval::One { prev } => format!("            t->rootp->{prev} = 0;\n            t->rootp->{clk} = 1;\n            t->eval();"),
-            EdgeEval::Two { .. } => format!(
-                "            t->rootp->{clk} = 0;\n            t->eval();\n            t->rootp->{clk} = 1;\n            t->eval();"
-            ),
-        },
         close_trace = if traced { "    if (c->trace) c->trace->close();\n" } else { "" },
         trace_open = if traced {
             format!(

@@ -94,20 +94,17 @@ impl std::str::FromStr for Mode {
     }
 }
 
-/// A model that returns the outputs it was given: the calling thread's side of the checking thread's
-/// [`Lockstep`] (holding the last batch's last outputs).
+/// The calling thread's model as the checking thread's [`Lockstep`] sees it: a place holder, never stepped (its
+/// outputs arrive with each batch and go straight to [`Lockstep::check_batch`]).
 #[derive(Clone, Copy, Debug, Default)]
-pub struct Recorded {
-    pub next: Outputs,
-}
+pub struct Recorded;
 
 impl ScanCoreModel for Recorded {
-    #[inline(always)]
     fn step(&mut self, _inputs: &Inputs) -> Outputs {
-        self.next
+        unreachable!("Recorded stands for the calling thread's model and is never stepped")
     }
     fn outputs(&self) -> Outputs {
-        self.next
+        unreachable!("Recorded stands for the calling thread's model and has no outputs of its own")
     }
 }
 
@@ -385,12 +382,11 @@ impl<D: ScanCoreModel, R: ScanCoreModel + Send + 'static> OverlapLockstep<D, R> 
     /// [`OverlapLockstep::new`] with `batch` cycles per hand-over ([`BATCH_RANGE`]; else an error naming it):
     /// the checker sees the same cycles in the same order whatever the size, only the speed differs.
     pub fn with_batch(dut: D, reference: R, info: RunInfo, batch: usize) -> Result<Self, String> {
-        let ls = Lockstep::new(Recorded::default(), reference, info.clone());
+        let ls = Lockstep::new(Recorded, reference, info.clone());
         let pipe = Pipe::new(ls, batch, |ls, b, scratch| {
             scratch.resize(b.len(), Outputs::default());
             ls.reference.step_batch(&b.inputs, scratch);
             ls.check_batch(&b.inputs, &b.outputs, scratch);
-            ls.dut.next = *b.outputs.last().expect("batches are never empty");
         })?;
         Ok(OverlapLockstep { dut, pipe, info, cycle: 0 })
     }
@@ -435,12 +431,11 @@ impl<D: ScanCoreModel + Send + 'static, R: ScanCoreModel> LeadLockstep<D, R> {
 
     /// [`LeadLockstep::new`] with `batch` cycles per hand-over ([`BATCH_RANGE`]; else an error naming it).
     pub fn with_batch(dut: D, reference: R, info: RunInfo, batch: usize) -> Result<Self, String> {
-        let ls = Lockstep::new(dut, Recorded::default(), info.clone());
+        let ls = Lockstep::new(dut, Recorded, info.clone());
         let pipe = Pipe::new(ls, batch, |ls, b, scratch| {
             scratch.resize(b.len(), Outputs::default());
             ls.dut.step_batch(&b.inputs, scratch);
             ls.check_batch(&b.inputs, scratch, &b.outputs);
-            ls.reference.next = *b.outputs.last().expect("batches are never empty");
         })?;
         Ok(LeadLockstep { reference, pipe, info, cycle: 0 })
     }
