@@ -109,7 +109,6 @@ impl ScanCoreModel for Recorded {
 }
 
 /// One hand-over: the edges' inputs and the outputs of the model on the calling thread.
-#[derive(Default)]
 struct Batch {
     inputs: Vec<Inputs>,
     outputs: Vec<Outputs>,
